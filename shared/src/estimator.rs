@@ -1,0 +1,1 @@
+//! Leader-state estimators (stub: being written).

@@ -1,0 +1,15 @@
+//! # echelon-shared
+//!
+//! The library every Echelon process uses: the control laws, models and estimators of
+//! Roldão, Cunha, Cabecinhas, Silvestre and Oliveira, "A leader-following trajectory generator
+//! with application to quadrotor formation flight", Robotics and Autonomous Systems 62 (2014)
+//! (equation numbers in the doc comments are the paper's), plus reference paths, scenario
+//! configuration and the single-process simulator.
+//!
+//! ## Axis convention
+//! Every vector is in the inertial NED frame {I} unless its name or doc says otherwise:
+//! x north, y east, z **down** (heights are negative, the floor is z = 0), right-hand rule.
+//! Body frame {B}: x forward, y right, z down; thrust acts along -z_B. All units are SI.
+
+pub mod paths;
+pub mod estimator;
