@@ -11,5 +11,10 @@
 //! x north, y east, z **down** (heights are negative, the floor is z = 0), right-hand rule.
 //! Body frame {B}: x forward, y right, z down; thrust acts along -z_B. All units are SI.
 
-pub mod paths;
 pub mod estimator;
+pub mod generator;
+pub mod paths;
+pub mod quadrotor;
+pub mod saturation;
+pub mod tracking;
+pub mod virtual_vehicle;

@@ -1,0 +1,87 @@
+//! Section 3.3, "Trajectory tracking": the quadrotor starts upside down at p(0) = [-5 10 -10]
+//! (phi = pi) and must track the lemniscate (32) at h = -1.5 m, with m = 0.1 kg,
+//! Ixx = Iyy = 1e-3, Izz = 2e-3 and k1 = 0.5, k2 = 1.5, k3 = 10, k4 = 0.5, kz = 1, K = 5.
+//! What must hold: the vehicle rights itself, the position error is below 1 cm after 20 s, and
+//! V4 (68) does not increase along the run beyond the integration error stated below.
+
+use echelon_shared::paths::PathSample;
+use echelon_shared::quadrotor::{ActuatorInput, Quadrotor, QuadrotorParams, QuadrotorState};
+use echelon_shared::tracking::{TrackingController, TrackingGains};
+use nalgebra::Vector3;
+
+/// Lemniscate (32) at height h with its analytic derivatives.
+fn lemniscate32(t: f64, h: f64) -> PathSample {
+    let (a, b) = (0.25_f64, 0.5_f64);
+    let (sa, ca) = (a * t).sin_cos();
+    let (sb, cb) = (b * t).sin_cos();
+    PathSample {
+        position: Vector3::new(2.0 * ca, sb, h),
+        velocity: Vector3::new(-2.0 * a * sa, b * cb, 0.0),
+        acceleration: Vector3::new(-2.0 * a * a * ca, -b * b * sb, 0.0),
+        jerk: Vector3::new(2.0 * a.powi(3) * sa, -b.powi(3) * cb, 0.0),
+        snap: Vector3::new(2.0 * a.powi(4) * ca, b.powi(4) * sb, 0.0),
+    }
+}
+
+#[test]
+fn section_3_3_tracking_from_upside_down() {
+    let params = QuadrotorParams::default();
+    let ctrl = TrackingController::new(TrackingGains::default(), params).unwrap();
+    let start = QuadrotorState::in_air(
+        Vector3::new(-5.0, 10.0, -10.0),
+        std::f64::consts::PI,
+        0.0,
+        0.0,
+    );
+    let mut quad = Quadrotor::new(params, start).unwrap();
+    // The paper's simulation has no floor; the vehicle falls about 12 m while it rights itself.
+    quad.floor_enabled = false;
+    let dt = 1e-3;
+    let mut t = 0.0;
+    let mut v_prev = f64::INFINITY;
+    let mut worst_increase: f64 = 0.0;
+    let mut err_after_20 = 0.0_f64;
+    let steps = 30_000;
+    for k in 0..steps {
+        let t0 = t;
+        let out = ctrl.compute(&quad.state, &lemniscate32(t0, -1.5));
+        if out.v4 > v_prev {
+            worst_increase = worst_increase.max(out.v4 - v_prev);
+        }
+        v_prev = out.v4;
+        if t0 >= 20.0 {
+            err_after_20 = err_after_20.max(out.e1_m.norm());
+        }
+        // Continuous-time closed loop: the controller is evaluated at every RK stage.
+        let mut stage = 0;
+        quad.step_with(dt, |s| {
+            let ts = t0 + [0.0, 0.5, 0.5, 1.0][stage.min(3)] * dt;
+            stage += 1;
+            let o = ctrl.compute(s, &lemniscate32(ts, -1.5));
+            ActuatorInput {
+                thrust_n: o.thrust_n,
+                torque_body_nm: o.torque_body_nm,
+            }
+        });
+        t += dt;
+        if k % 1000 == 0 {
+            eprintln!(
+                "t={t0:5.1} e1={:.4} V4={:.5} r3z={:.3}",
+                out.e1_m.norm(),
+                out.v4,
+                quad.state.body_z().z
+            );
+        }
+    }
+    eprintln!(
+        "worst V4 increase per step {worst_increase:e}, max |e1| after 20 s {err_after_20:e}"
+    );
+    assert!(
+        err_after_20 < 0.01,
+        "position error after 20 s: {err_after_20} m"
+    );
+    // Integration error of RK4 at 1 kHz on this loop: V4 changes by ~1e-3 per step at the start;
+    // a local error of O(dt^5) times the loop's derivatives stays far below 1e-9 per step.
+    assert!(worst_increase < 1e-9, "V4 increased by {worst_increase}");
+    assert!(quad.state.body_z().z > 0.99, "vehicle did not right itself");
+}
