@@ -75,7 +75,9 @@ pub trait LeaderEstimator: Send + fmt::Debug {
     /// Nominal delay (s) of the position estimate at the nominal sample rate for smooth motion
     /// (0 for estimators that are unbiased for constant-acceleration motion).
     fn nominal_delay_s(&self) -> f64;
-    /// Whether the next accepted sample produces an estimate (enough history).
+    /// Whether the estimator has enough history. For the windowed estimators ([`MovingAverage`],
+    /// [`SavitzkyGolay`]) the next accepted sample then produces an estimate; for [`Kalman`] it
+    /// means the covariance has converged (a long gap between samples can undo that).
     fn is_ready(&self) -> bool;
 }
 
