@@ -11,10 +11,15 @@
 //! x north, y east, z **down** (heights are negative, the floor is z = 0), right-hand rule.
 //! Body frame {B}: x forward, y right, z down; thrust acts along -z_B. All units are SI.
 
+pub mod brain;
 pub mod estimator;
+pub mod firmware;
 pub mod generator;
+pub mod mocap;
 pub mod paths;
+pub mod plant;
 pub mod quadrotor;
 pub mod saturation;
+pub mod scenario;
 pub mod tracking;
 pub mod virtual_vehicle;

@@ -1,0 +1,329 @@
+//! The emulated motion-capture system: what a VICON-like system reports of each rigid body, and
+//! the two measurement models the paper uses.
+//!
+//! - [`MeasurementModel::Pose`] (Section 4): the cameras give position and attitude only, at
+//!   50 Hz; velocity and acceleration are estimated by the brains ([`crate::estimator`]).
+//! - [`MeasurementModel::FullState`] (Section 3.3): "noise was added to the state measurement of
+//!   each quadrotor": white Gaussian noise of 0.2 m on position, 0.1 m/s on linear velocity,
+//!   0.01 m/s² on acceleration, 0.02 °/s on angular velocity and 0.02 ° on attitude.
+//!
+//! Noise is drawn from a ChaCha8 stream per rigid body, seeded from the run's seed and the body's
+//! name (FNV-1a), so a run is reproducible whatever the order in which bodies appear, and a body
+//! that joins late does not change the noise of the others. Latency holds each body's samples for
+//! a whole number of frames; a dropout marks a frame untracked (the last tracked values are
+//! repeated, as a VICON does with its occlusion flag).
+
+use nalgebra::{UnitQuaternion, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal, StandardUniform};
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+const DEG: f64 = std::f64::consts::PI / 180.0;
+
+/// What the motion-capture system measures, and with what noise (standard deviations).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum MeasurementModel {
+    /// Position and attitude only (Section 4). Defaults: 0.5 mm, 0.1 °, a lab VICON.
+    Pose {
+        #[serde(default = "default_pose_position_sigma")]
+        position_sigma_m: f64,
+        #[serde(default = "default_pose_attitude_sigma")]
+        attitude_sigma_rad: f64,
+    },
+    /// The whole state (Section 3.3), with the paper's noise as defaults.
+    FullState {
+        #[serde(default = "default_full_position_sigma")]
+        position_sigma_m: f64,
+        #[serde(default = "default_full_velocity_sigma")]
+        velocity_sigma_mps: f64,
+        #[serde(default = "default_full_acceleration_sigma")]
+        acceleration_sigma_mps2: f64,
+        #[serde(default = "default_full_rate_sigma")]
+        angular_velocity_sigma_radps: f64,
+        #[serde(default = "default_full_attitude_sigma")]
+        attitude_sigma_rad: f64,
+    },
+}
+
+fn default_pose_position_sigma() -> f64 {
+    0.0005
+}
+fn default_pose_attitude_sigma() -> f64 {
+    0.1 * DEG
+}
+fn default_full_position_sigma() -> f64 {
+    0.2
+}
+fn default_full_velocity_sigma() -> f64 {
+    0.1
+}
+fn default_full_acceleration_sigma() -> f64 {
+    0.01
+}
+fn default_full_rate_sigma() -> f64 {
+    0.02 * DEG
+}
+fn default_full_attitude_sigma() -> f64 {
+    0.02 * DEG
+}
+
+impl Default for MeasurementModel {
+    fn default() -> Self {
+        Self::pose()
+    }
+}
+
+impl MeasurementModel {
+    /// Section 4's model with its defaults.
+    pub fn pose() -> Self {
+        Self::Pose {
+            position_sigma_m: default_pose_position_sigma(),
+            attitude_sigma_rad: default_pose_attitude_sigma(),
+        }
+    }
+
+    /// Section 3.3's model with the paper's noise.
+    pub fn full_state() -> Self {
+        Self::FullState {
+            position_sigma_m: default_full_position_sigma(),
+            velocity_sigma_mps: default_full_velocity_sigma(),
+            acceleration_sigma_mps2: default_full_acceleration_sigma(),
+            angular_velocity_sigma_radps: default_full_rate_sigma(),
+            attitude_sigma_rad: default_full_attitude_sigma(),
+        }
+    }
+
+    /// The same model without noise.
+    pub fn noiseless(&self) -> Self {
+        match self {
+            Self::Pose { .. } => Self::Pose {
+                position_sigma_m: 0.0,
+                attitude_sigma_rad: 0.0,
+            },
+            Self::FullState { .. } => Self::FullState {
+                position_sigma_m: 0.0,
+                velocity_sigma_mps: 0.0,
+                acceleration_sigma_mps2: 0.0,
+                angular_velocity_sigma_radps: 0.0,
+                attitude_sigma_rad: 0.0,
+            },
+        }
+    }
+
+    /// Whether velocity, acceleration and angular velocity are measured.
+    pub fn measures_rates(&self) -> bool {
+        matches!(self, Self::FullState { .. })
+    }
+
+    /// Every standard deviation with its field name.
+    pub fn sigmas(&self) -> Vec<(&'static str, f64)> {
+        match *self {
+            Self::Pose {
+                position_sigma_m,
+                attitude_sigma_rad,
+            } => vec![
+                ("position_sigma_m", position_sigma_m),
+                ("attitude_sigma_rad", attitude_sigma_rad),
+            ],
+            Self::FullState {
+                position_sigma_m,
+                velocity_sigma_mps,
+                acceleration_sigma_mps2,
+                angular_velocity_sigma_radps,
+                attitude_sigma_rad,
+            } => vec![
+                ("position_sigma_m", position_sigma_m),
+                ("velocity_sigma_mps", velocity_sigma_mps),
+                ("acceleration_sigma_mps2", acceleration_sigma_mps2),
+                ("angular_velocity_sigma_radps", angular_velocity_sigma_radps),
+                ("attitude_sigma_rad", attitude_sigma_rad),
+            ],
+        }
+    }
+}
+
+/// Settings of the motion-capture emulator.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MocapConfig {
+    /// Frame rate, Hz. Default 50 (the paper's VICON).
+    pub rate_hz: f64,
+    /// What is measured and with what noise.
+    pub model: MeasurementModel,
+    /// Latency, whole frames. Default 0.
+    pub latency_frames: u32,
+    /// Probability that a body is not tracked in a frame, in [0, 1). Default 0.
+    pub dropout_probability: f64,
+}
+
+impl Default for MocapConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 50.0,
+            model: MeasurementModel::default(),
+            latency_frames: 0,
+            dropout_probability: 0.0,
+        }
+    }
+}
+
+/// The true state of a rigid body, as a plant reports it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyTruth {
+    /// NED, m.
+    pub position_m: Vector3<f64>,
+    /// NED, m/s.
+    pub velocity_mps: Vector3<f64>,
+    /// NED, m/s².
+    pub acceleration_mps2: Vector3<f64>,
+    /// Body → NED.
+    pub attitude: UnitQuaternion<f64>,
+    /// Body frame, rad/s.
+    pub angular_velocity_radps: Vector3<f64>,
+}
+
+/// One motion-capture measurement of one body.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement {
+    /// Motion-capture frame number.
+    pub frame: u64,
+    /// Time of the frame, s.
+    pub time_s: f64,
+    /// Whether the body was seen in this frame; if not, the other fields repeat the last
+    /// tracked values.
+    pub tracked: bool,
+    /// NED, m.
+    pub position_m: Vector3<f64>,
+    /// Body → NED.
+    pub attitude: UnitQuaternion<f64>,
+    /// NED, m/s ([`MeasurementModel::FullState`] only).
+    pub velocity_mps: Option<Vector3<f64>>,
+    /// NED, m/s² ([`MeasurementModel::FullState`] only).
+    pub acceleration_mps2: Option<Vector3<f64>>,
+    /// Body frame, rad/s ([`MeasurementModel::FullState`] only).
+    pub angular_velocity_radps: Option<Vector3<f64>>,
+}
+
+/// FNV-1a of a name: a stable per-body seed component.
+pub fn name_hash(name: &str) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in name.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// The measurement channel of one rigid body: its noise stream, latency line and last value.
+#[derive(Debug, Clone)]
+pub struct BodyTracker {
+    config: MocapConfig,
+    rng: ChaCha8Rng,
+    pipeline: VecDeque<Measurement>,
+    last_tracked: Option<Measurement>,
+}
+
+fn noise(rng: &mut ChaCha8Rng, sigma: f64) -> Vector3<f64> {
+    if sigma <= 0.0 {
+        return Vector3::zeros();
+    }
+    let n = Normal::new(0.0, sigma).unwrap_or_else(|_| Normal::new(0.0, 1.0).expect("unit"));
+    Vector3::new(n.sample(rng), n.sample(rng), n.sample(rng))
+}
+
+impl BodyTracker {
+    /// A tracker for body `name` in a run seeded with `seed`.
+    pub fn new(config: MocapConfig, seed: u64, name: &str) -> Self {
+        Self {
+            config,
+            rng: ChaCha8Rng::seed_from_u64(seed ^ name_hash(name)),
+            pipeline: VecDeque::with_capacity(config.latency_frames as usize + 1),
+            last_tracked: None,
+        }
+    }
+
+    /// Measures `truth` at frame `frame`, time `time_s`, and returns what the system outputs
+    /// this frame (the measurement of `latency_frames` frames ago), or `None` while the latency
+    /// line fills.
+    pub fn measure(&mut self, frame: u64, time_s: f64, truth: &BodyTruth) -> Option<Measurement> {
+        let dropped = self.config.dropout_probability > 0.0 && {
+            let u: f64 = StandardUniform.sample(&mut self.rng);
+            u < self.config.dropout_probability
+        };
+        let m = if dropped {
+            match self.last_tracked {
+                Some(last) => Measurement {
+                    frame,
+                    time_s,
+                    tracked: false,
+                    ..last
+                },
+                None => Measurement {
+                    frame,
+                    time_s,
+                    tracked: false,
+                    position_m: Vector3::zeros(),
+                    attitude: UnitQuaternion::identity(),
+                    velocity_mps: None,
+                    acceleration_mps2: None,
+                    angular_velocity_radps: None,
+                },
+            }
+        } else {
+            let rng = &mut self.rng;
+            let m = match self.config.model {
+                MeasurementModel::Pose {
+                    position_sigma_m,
+                    attitude_sigma_rad,
+                } => Measurement {
+                    frame,
+                    time_s,
+                    tracked: true,
+                    position_m: truth.position_m + noise(rng, position_sigma_m),
+                    attitude: truth.attitude
+                        * UnitQuaternion::from_scaled_axis(noise(rng, attitude_sigma_rad)),
+                    velocity_mps: None,
+                    acceleration_mps2: None,
+                    angular_velocity_radps: None,
+                },
+                MeasurementModel::FullState {
+                    position_sigma_m,
+                    velocity_sigma_mps,
+                    acceleration_sigma_mps2,
+                    angular_velocity_sigma_radps,
+                    attitude_sigma_rad,
+                } => Measurement {
+                    frame,
+                    time_s,
+                    tracked: true,
+                    position_m: truth.position_m + noise(rng, position_sigma_m),
+                    attitude: truth.attitude
+                        * UnitQuaternion::from_scaled_axis(noise(rng, attitude_sigma_rad)),
+                    velocity_mps: Some(truth.velocity_mps + noise(rng, velocity_sigma_mps)),
+                    acceleration_mps2: Some(
+                        truth.acceleration_mps2 + noise(rng, acceleration_sigma_mps2),
+                    ),
+                    angular_velocity_radps: Some(
+                        truth.angular_velocity_radps + noise(rng, angular_velocity_sigma_radps),
+                    ),
+                },
+            };
+            self.last_tracked = Some(m);
+            m
+        };
+        self.pipeline.push_back(m);
+        if self.pipeline.len() > self.config.latency_frames as usize {
+            self.pipeline.pop_front().map(|mut out| {
+                // Reported with the frame it is delivered in; its content is older.
+                out.frame = frame;
+                out.time_s = time_s;
+                out
+            })
+        } else {
+            None
+        }
+    }
+}
