@@ -11,5 +11,7 @@
 //! x north, y east, z **down** (heights are negative, the floor is z = 0), right-hand rule.
 //! Body frame {B}: x forward, y right, z down; thrust acts along -z_B. All units are SI.
 
-pub mod paths;
+pub mod bus;
 pub mod estimator;
+pub mod messages;
+pub mod paths;
