@@ -12,9 +12,11 @@
 //! Body frame {B}: x forward, y right, z down; thrust acts along -z_B. All units are SI.
 
 pub mod brain;
+pub mod bus;
 pub mod estimator;
 pub mod firmware;
 pub mod generator;
+pub mod messages;
 pub mod mocap;
 pub mod paths;
 pub mod plant;
