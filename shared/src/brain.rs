@@ -29,54 +29,19 @@ use crate::generator::{
     FormationOffset, GeneratorErrors, GeneratorGains, LeaderMotion, TrajectoryGenerator,
 };
 use crate::mocap::Measurement;
+use crate::mocap::MeasurementModel;
+use crate::own_state::{OwnStateConfig, OwnStateFilter};
 use crate::paths::{PathConfig, PathSample, ReferencePath};
 use crate::quadrotor::{QuadrotorParams, QuadrotorState};
 use crate::tracking::{TrackingController, TrackingGains, TrackingOutput};
 use crate::virtual_vehicle::VirtualVehicle;
 use nalgebra::{Vector2, Vector3};
 
-/// A brain's state (module doc).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
-#[repr(u8)]
-pub enum BrainState {
-    #[default]
-    Waiting = 0,
-    Ready = 1,
-    Formation = 2,
-    Hold = 3,
-    Rejoin = 4,
-    Landing = 5,
-    Failed = 6,
-}
+pub use crate::messages::BrainState;
 
-impl BrainState {
-    /// From its wire value.
-    pub fn from_u8(v: u8) -> Option<Self> {
-        Some(match v {
-            0 => Self::Waiting,
-            1 => Self::Ready,
-            2 => Self::Formation,
-            3 => Self::Hold,
-            4 => Self::Rejoin,
-            5 => Self::Landing,
-            6 => Self::Failed,
-            _ => return None,
-        })
-    }
-
-    /// Lower-case name.
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            Self::Waiting => "waiting",
-            Self::Ready => "ready",
-            Self::Formation => "formation",
-            Self::Hold => "hold",
-            Self::Rejoin => "rejoin",
-            Self::Landing => "landing",
-            Self::Failed => "failed",
-        }
-    }
-}
+/// The start error reported before the start reference is known, m: finite (it travels on the
+/// bus) and never below any trigger threshold.
+pub const UNKNOWN_START_ERROR_M: f64 = 1e9;
 
 /// What a brain is.
 #[derive(Debug, Clone, PartialEq)]
@@ -105,8 +70,10 @@ pub struct BrainConfig {
     pub tracking: TrackingGains,
     /// Torque or body-rate actuation.
     pub actuation: ActuationMode,
-    /// Estimator of the vehicle's own velocity from its poses (when the mocap does not measure it).
-    pub own_estimator: EstimatorConfig,
+    /// Filter of the vehicle's own position and velocity ([`crate::own_state`]).
+    pub own_state: OwnStateConfig,
+    /// What the motion capture measures, and its noise (the own-state filter's measurement model).
+    pub measurement: MeasurementModel,
     /// `e_max` of the trigger (35), m.
     pub trigger_e_max_m: f64,
     /// Frames without a tracked leader pose after which the leader is lost.
@@ -168,7 +135,8 @@ pub struct BrainStatus {
     pub is_leader: bool,
     /// See [`PeerStatus::formation_started`].
     pub formation_started: bool,
-    /// Distance to its initial reference `‖p - p_v(0)‖` of (35), m (infinite if unknown).
+    /// Distance to its initial reference `‖p - p_v(0)‖` of (35), m ([`UNKNOWN_START_ERROR_M`] if
+    /// unknown).
     pub start_error_m: f64,
     /// See [`PeerStatus::start_position_m`].
     pub start_position_m: Option<Vector3<f64>>,
@@ -279,7 +247,8 @@ pub struct Brain {
     role: RoleState,
     state: BrainState,
     tracking: TrackingController,
-    own_estimator: Box<dyn LeaderEstimator>,
+    own_filter: OwnStateFilter,
+    last_thrust_n: f64,
     own_missing_frames: u32,
     own_last: Option<Measurement>,
     hold_reference: Option<PathSample>,
@@ -309,10 +278,19 @@ impl Brain {
             .map_err(|e| BrainError::Params(e.to_string()))?;
         let tracking = TrackingController::new(config.tracking, config.params)
             .map_err(|e| BrainError::Tracking(e.to_string()))?;
-        let own_estimator = config
-            .own_estimator
-            .build(mocap_rate_hz)
-            .map_err(|e| BrainError::Estimator(e.to_string()))?;
+        let sig = |name: &str| {
+            config
+                .measurement
+                .sigmas()
+                .into_iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, s)| s)
+        };
+        let own_filter = OwnStateFilter::new(
+            config.own_state,
+            sig("position_sigma_m").unwrap_or(0.0),
+            sig("velocity_sigma_mps"),
+        );
         let role = match &config.role {
             Role::Leader { path } => {
                 let path = path.build().map_err(|e| BrainError::Path(e.to_string()))?;
@@ -350,7 +328,8 @@ impl Brain {
             role,
             state: BrainState::Waiting,
             tracking,
-            own_estimator,
+            own_filter,
+            last_thrust_n: 0.0,
             own_missing_frames: 0,
             own_last: None,
             hold_reference: None,
@@ -371,13 +350,21 @@ impl Brain {
     /// The vehicle's own state as the controller sees it: measured position and attitude, measured
     /// or estimated velocity, gyro or measured angular velocity.
     fn own_state(&mut self, m: &Measurement, gyro: Option<Vector3<f64>>) -> QuadrotorState {
-        let est = self.own_estimator.update(m.time_s, &m.position_m);
-        let velocity = m
-            .velocity_mps
-            .or(est.map(|e| e.velocity_mps))
-            .unwrap_or_else(Vector3::zeros);
+        // The acceleration the last command gives under (38), (40); none on the floor.
+        let p = &self.config.params;
+        let r3 = m.attitude * Vector3::z();
+        let on_floor =
+            m.position_m.z > -0.02 && self.last_thrust_n * r3.z <= p.mass_kg * p.gravity_mps2;
+        let accel = if on_floor {
+            Vector3::zeros()
+        } else {
+            -r3 * (self.last_thrust_n / p.mass_kg) + Vector3::z() * p.gravity_mps2
+        };
+        let (position, velocity) =
+            self.own_filter
+                .update(m.time_s, &accel, &m.position_m, m.velocity_mps.as_ref());
         QuadrotorState {
-            position_m: m.position_m,
+            position_m: position,
             velocity_mps: velocity,
             attitude: m.attitude,
             angular_velocity_radps: gyro
@@ -422,7 +409,7 @@ impl Brain {
         let mut status = BrainStatus {
             state: self.state,
             is_leader: matches!(self.role, RoleState::Leader { .. }),
-            start_error_m: f64::INFINITY,
+            start_error_m: UNKNOWN_START_ERROR_M,
             ..Default::default()
         };
         let mut generator_report = None;
@@ -639,6 +626,13 @@ impl Brain {
             self.state = BrainState::Formation;
         }
         self.last_command = command;
+        self.last_thrust_n = match command {
+            FirmwareCommand::Torque { thrust_n, .. }
+            | FirmwareCommand::BodyRate { thrust_n, .. } => {
+                thrust_n.clamp(0.0, self.config.params.max_thrust_n)
+            }
+            FirmwareCommand::Disarm => 0.0,
+        };
         status.state = self.state;
         BrainOutput {
             command,

@@ -340,10 +340,8 @@ pub struct TrajectoryGenerator {
     vehicle: VirtualVehicle,
     /// `ξ` (17).
     xi: Vector2<f64>,
-    /// The input applied at the end of the last step, and its backward-difference rate, which
-    /// feed the reference's jerk.
+    /// The input applied at the end of the last step, which feeds the reference's acceleration.
     last_input: VirtualInput,
-    last_input_rate: VirtualInput,
 }
 
 impl TrajectoryGenerator {
@@ -374,7 +372,6 @@ impl TrajectoryGenerator {
             vehicle: VirtualVehicle::default(),
             xi: Vector2::zeros(),
             last_input: VirtualInput::default(),
-            last_input_rate: VirtualInput::default(),
         })
     }
 
@@ -424,7 +421,6 @@ impl TrajectoryGenerator {
         };
         self.xi = Vector2::zeros();
         self.last_input = VirtualInput::default();
-        self.last_input_rate = VirtualInput::default();
     }
 
     /// The errors (7), (12), (33) and `ψ_r` for the current state and a leader's motion.
@@ -550,32 +546,25 @@ impl TrajectoryGenerator {
         self.vehicle = vv;
         self.xi = xi;
         let (input, _) = self.control(&vv, &xi, &leader.extrapolated(dt_s));
-        self.last_input_rate = VirtualInput {
-            forward_accel_mps2: (input.forward_accel_mps2 - self.last_input.forward_accel_mps2)
-                / dt_s,
-            yaw_accel_radps2: (input.yaw_accel_radps2 - self.last_input.yaw_accel_radps2) / dt_s,
-            z_accel_mps2: (input.z_accel_mps2 - self.last_input.z_accel_mps2) / dt_s,
-        };
         self.last_input = input;
         true
     }
 
     /// The reference handed to the tracking controller: the virtual follower's position, velocity
-    /// (4) and acceleration (its derivative), exact; its jerk with `Ṫ` and the vertical jerk taken
-    /// as the backward difference of the inputs over the last step (error O(dt · T̈), about
-    /// 1e-3 m/s³ at 50 Hz in the paper's scenarios); its snap, which needs `τ̇` and `T̈` and so the
-    /// leader's unknown jerk, is set to zero.
+    /// (4) and acceleration (its derivative), exact; its jerk `R [Ṫ - u r²   2 T r + u τ]ᵀ` with
+    /// the unknown input rates `Ṫ` and `p⃛_Fz` (they need the leader's jerk, which no follower
+    /// observes) taken as zero; its snap as zero. The neglected terms are bounded by the rate of
+    /// change of the control law (20), small for the smooth formations of the paper (the
+    /// single-process tests track within 5 mm). A backward difference of the inputs was tried
+    /// and rejected: with a noisy leader it amplifies the noise by the frame rate (measured:
+    /// followers 0.9 m behind at 500 Hz with the Section 3.3 noise).
     pub fn reference(&self) -> crate::paths::PathSample {
         let vv = &self.vehicle;
         crate::paths::PathSample {
             position: vv.position_m(),
             velocity: vv.velocity_mps(),
             acceleration: vv.acceleration_mps2(&self.last_input),
-            jerk: vv.jerk_mps3(
-                &self.last_input,
-                self.last_input_rate.forward_accel_mps2,
-                self.last_input_rate.z_accel_mps2,
-            ),
+            jerk: vv.jerk_mps3(&self.last_input, 0.0, 0.0),
             snap: Vector3::zeros(),
         }
     }

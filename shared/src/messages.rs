@@ -189,6 +189,9 @@ pub struct Truth {
     pub attitude_wxyz: [f64; 4],
     /// Angular velocity of {B} relative to {I}, in {B} (what a gyro reads), rad/s.
     pub angular_velocity_body_radps: [f64; 3],
+    /// Inertial acceleration in {I} (NED) under the applied thrust and gravity, m/s²
+    /// (what the full-state measurement model of Section 3.3 measures).
+    pub acceleration_ned_mps2: [f64; 3],
     /// Thrust applied, along -z_B, N (>= 0).
     pub thrust_n: f64,
     /// Frame number of the last command applied (`Command::frame`).
@@ -223,6 +226,7 @@ impl Truth {
             && all_finite(&self.velocity_ned_mps)
             && all_finite(&self.attitude_wxyz)
             && all_finite(&self.angular_velocity_body_radps)
+            && all_finite(&self.acceleration_ned_mps2)
             && self.thrust_n.is_finite()
     }
 
@@ -270,6 +274,7 @@ impl Default for Truth {
             velocity_ned_mps: [0.0; 3],
             attitude_wxyz: IDENTITY_WXYZ,
             angular_velocity_body_radps: [0.0; 3],
+            acceleration_ned_mps2: [0.0; 3],
             thrust_n: 0.0,
             command_frame: 0,
             flags: 0,
@@ -299,10 +304,19 @@ pub struct Pose {
     pub position_ned_m: [f64; 3],
     /// Measured attitude, unit quaternion `[w, x, y, z]`, body {B} -> NED {I}.
     pub attitude_wxyz: [f64; 4],
+    /// Measured inertial velocity in {I} (NED), m/s: only when `rates_valid == 1` (the
+    /// full-state measurement model of Section 3.3); zero otherwise.
+    pub velocity_ned_mps: [f64; 3],
+    /// Measured inertial acceleration in {I} (NED), m/s² (`rates_valid == 1` only).
+    pub acceleration_ned_mps2: [f64; 3],
+    /// Measured angular velocity in {B}, rad/s (`rates_valid == 1` only).
+    pub angular_velocity_body_radps: [f64; 3],
     /// 1 when the body was tracked in this frame, 0 on a dropout.
     pub tracked: u8,
+    /// 1 when the three rate fields above carry measurements.
+    pub rates_valid: u8,
     /// Padding, always zero.
-    pub reserved: [u8; 7],
+    pub reserved: [u8; 6],
 }
 
 impl Pose {
@@ -311,6 +325,9 @@ impl Pose {
         self.time_s.is_finite()
             && all_finite(&self.position_ned_m)
             && all_finite(&self.attitude_wxyz)
+            && all_finite(&self.velocity_ned_mps)
+            && all_finite(&self.acceleration_ned_mps2)
+            && all_finite(&self.angular_velocity_body_radps)
     }
     /// True when the body was tracked in this frame.
     pub const fn is_tracked(&self) -> bool {
@@ -342,8 +359,12 @@ impl Default for Pose {
             stamp_wall_ns: 0,
             position_ned_m: [0.0; 3],
             attitude_wxyz: IDENTITY_WXYZ,
+            velocity_ned_mps: [0.0; 3],
+            acceleration_ned_mps2: [0.0; 3],
+            angular_velocity_body_radps: [0.0; 3],
             tracked: 0,
-            reserved: [0; 7],
+            rates_valid: 0,
+            reserved: [0; 6],
         }
     }
 }
@@ -616,6 +637,21 @@ pub enum BrainState {
     Failed = 6,
 }
 
+impl BrainState {
+    /// Lower-case name, as the launcher shows it.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::Waiting => "waiting",
+            Self::Ready => "ready",
+            Self::Formation => "formation",
+            Self::Hold => "hold",
+            Self::Rejoin => "rejoin",
+            Self::Landing => "landing",
+            Self::Failed => "failed",
+        }
+    }
+}
+
 /// A `Status::state` byte that names no [`BrainState`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct InvalidBrainState(pub u8);
@@ -707,14 +743,25 @@ pub struct Status {
     pub frames_late: u64,
     /// Frames for which no pose arrived at all.
     pub frames_missed: u64,
+    /// Where this brain's reference starts (Section 2.6), {I} (NED), m: a leader's path start,
+    /// a follower's virtual vehicle at initialisation. Valid when `has_start == 1`. A follower of
+    /// this brain initialises its virtual vehicle with respect to it.
+    pub start_position_ned_m: [f64; 3],
+    /// Heading of that start reference, rad (from north towards east).
+    pub start_heading_rad: f64,
+    /// Heading of this brain's reference now, rad (a rejoining follower uses it when its leader
+    /// does not move).
+    pub heading_rad: f64,
     /// [`BrainState`] as a byte.
     pub state: u8,
     /// [`Role`] as a byte: 0 leader, 1 follower.
     pub role: u8,
     /// 1 once the trigger (35) has fired (set by the leader, echoed by followers).
     pub formation_started: u8,
+    /// 1 when `start_position_ned_m` and `start_heading_rad` are valid.
+    pub has_start: u8,
     /// Padding, always zero.
-    pub reserved: [u8; 5],
+    pub reserved: [u8; 4],
 }
 
 impl Status {
@@ -724,6 +771,9 @@ impl Status {
             && self.start_error_m.is_finite()
             && self.tracking_error_m.is_finite()
             && self.formation_error_m.is_finite()
+            && all_finite(&self.start_position_ned_m)
+            && self.start_heading_rad.is_finite()
+            && self.heading_rad.is_finite()
     }
     /// The decoded state.
     pub fn brain_state(&self) -> Result<BrainState, InvalidBrainState> {
@@ -750,8 +800,12 @@ impl Default for Status {
             frames_missed: 0,
             state: BrainState::Waiting as u8,
             role: Role::Leader as u8,
+            start_position_ned_m: [0.0; 3],
+            start_heading_rad: 0.0,
+            heading_rad: 0.0,
             formation_started: 0,
-            reserved: [0; 5],
+            has_start: 0,
+            reserved: [0; 4],
         }
     }
 }
@@ -815,11 +869,11 @@ mod tests {
 
     #[test]
     fn layouts_have_no_implicit_padding() {
-        assert_eq!(core::mem::size_of::<Truth>(), 152);
-        assert_eq!(core::mem::size_of::<Pose>(), 8 * 10 + 8);
+        assert_eq!(core::mem::size_of::<Truth>(), 152 + 24);
+        assert_eq!(core::mem::size_of::<Pose>(), 8 * 19 + 8);
         assert_eq!(core::mem::size_of::<Command>(), 8 * 10 + 8);
         assert_eq!(core::mem::size_of::<Reference>(), 8 * 27 + 8);
-        assert_eq!(core::mem::size_of::<Status>(), 8 * 10 + 8);
+        assert_eq!(core::mem::size_of::<Status>(), 8 * 15 + 8);
         assert_eq!(core::mem::size_of::<Tick>(), 8 * 4 + 8);
     }
 

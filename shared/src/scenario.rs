@@ -39,6 +39,7 @@ use crate::estimator::EstimatorConfig;
 use crate::firmware::{ActuationMode, FailsafeConfig};
 use crate::generator::{FormationOffset, GeneratorGains, GeneratorWarning, check_conditions};
 use crate::mocap::MocapConfig;
+use crate::own_state::OwnStateConfig;
 use crate::paths::PathConfig;
 use crate::quadrotor::QuadrotorParams;
 use crate::tracking::TrackingGains;
@@ -135,8 +136,8 @@ pub struct VehicleDefaults {
     pub generator: GeneratorGains,
     /// Estimator of the leader's motion from its poses.
     pub estimator: EstimatorConfig,
-    /// Estimator of a vehicle's own velocity from its poses.
-    pub own_estimator: EstimatorConfig,
+    /// Filter of a vehicle's own position and velocity.
+    pub own_state: OwnStateConfig,
     /// Plant firmware: rate loop and failsafe.
     pub failsafe: FailsafeConfig,
 }
@@ -149,7 +150,7 @@ impl Default for VehicleDefaults {
             tracking: TrackingGains::default(),
             generator: GeneratorGains::default(),
             estimator: EstimatorConfig::default(),
-            own_estimator: EstimatorConfig::default(),
+            own_state: OwnStateConfig::default(),
             failsafe: FailsafeConfig::default(),
         }
     }
@@ -636,9 +637,13 @@ impl Scenario {
         s.estimator
             .build(self.mocap.rate_hz)
             .map_err(|e| err(format!("{at}.estimator"), e.to_string()))?;
-        s.own_estimator
-            .build(self.mocap.rate_hz)
-            .map_err(|e| err(format!("{at}.own_estimator"), e.to_string()))?;
+        let d = s.own_state.disturbance_mps2_per_rthz;
+        if !(d.is_finite() && d > 0.0) {
+            return Err(err(
+                format!("{at}.own_state.disturbance_mps2_per_rthz"),
+                format!("must be finite and > 0, got {d}"),
+            ));
+        }
         let fs = &s.failsafe;
         for (name, v) in [
             ("command_timeout_s", fs.command_timeout_s),
@@ -666,7 +671,7 @@ impl Scenario {
             tracking: v.tracking.unwrap_or(d.tracking),
             generator: v.generator.unwrap_or(d.generator),
             estimator: v.estimator.clone().unwrap_or_else(|| d.estimator.clone()),
-            own_estimator: d.own_estimator.clone(),
+            own_state: d.own_state,
             failsafe: d.failsafe,
         }
     }
@@ -699,7 +704,8 @@ impl Scenario {
             params: s.params,
             tracking: s.tracking,
             actuation: s.actuation,
-            own_estimator: s.own_estimator,
+            own_state: s.own_state,
+            measurement: self.mocap.model,
             trigger_e_max_m: f.trigger_e_max_m,
             leader_lost_frames: f.leader_lost_frames,
             status_stale_frames: f.status_stale_frames,

@@ -47,16 +47,25 @@
 //! state and the current thrust. `ω_d` does not depend on `ω`, so `ω̇_d` has no algebraic loop.
 //! For a leader the reference is an analytic path ([`crate::paths`]) and the derivatives are
 //! exact (a test compares `ω̇_d` with a finite difference along a run). For a follower the
-//! reference is the virtual vehicle of [`crate::generator`]: its jerk uses a backward difference
-//! of the generator's inputs and its snap is taken as zero (see
+//! reference is the virtual vehicle of [`crate::generator`]: its jerk omits the unknown rates of
+//! the generator's inputs and its snap is taken as zero (see
 //! [`crate::generator::TrajectoryGenerator::reference`]); the neglected snap enters `ω̇_d` as
 //! `Rᵀ S(r₃d) Π⊥ p_d⁽⁴⁾ / ‖f‖`, about `|p_d⁽⁴⁾| / g` rad/s², 1e-3 rad/s² for the paper's
 //! formations.
 //!
 //! **Body-rate variant (Section 4).** The Blade mQX takes thrust and angular velocity, and its
-//! firmware tracks the rates. [`TrackingController::body_rate_command`] sends `T` (57) and
-//! `ω_cmd = [ω_d,x  ω_d,y  0]`: the yaw rate is driven to zero as (72) does, and an ideal inner
-//! loop makes `e₄ = 0`, so `V̇₃ = -W₃ ≤ 0` (64). It needs no gyro and no `ω̇_d`.
+//! firmware tracks the rates; the paper calls its controller "an adaptation" of Section 3.2
+//! without details. Commanding `ω = ω_d` of (66) would make `e₄ = 0` and `V̇₃ = -W₃` (64), but
+//! the `(T_d/m) δ` term of (66), which cancels the cross term of (59) exactly, has a gain of
+//! `(T_d/m)‖δ‖`, about 40 rad/s for a 2 m position error with the Section 3.3 gains, even when
+//! `r₃ = r₃d`: far beyond what a 50 Hz loop can command (measured: the vehicle oscillates on the
+//! floor and never climbs). [`TrackingController::body_rate_command`] therefore sends `T` (57) and
+//! `ω_cmd = Π(Rᵀ S(r₃d) ṙ₃d + k₃ S(u₃) Rᵀ r₃d)`: the exact feedforward of `r₃d`'s motion and a
+//! pull of `r₃` to `r₃d` at rate `k₃` (the attitude loop of a cascaded design), with the yaw rate
+//! commanded to zero as (72) does and the vector clipped to
+//! [`TrackingGains::max_body_rate_radps`]. With `ω = ω_cmd`, `d/dt (1 - cos θ₃) = -k₃‖S(r₃)r₃d‖²`
+//! when `ṙ₃d` is fed forward, and the translational loop sees the bounded perturbation
+//! `-(T_d/m) S(r₃)² r₃d` of (46), which vanishes with `θ₃`. It needs no gyro and no `ω̇_d`.
 
 use crate::paths::PathSample;
 use crate::quadrotor::{QuadrotorParams, QuadrotorState, skew, u3};
@@ -84,6 +93,9 @@ pub struct TrackingGains {
     /// `b` of `P₀` (56), in `(0, k₂)`; `a` and `c` follow from Lemma 3 (module doc).
     /// Default `k₂ / 2`.
     pub lyapunov_b: Option<f64>,
+    /// Largest body rate the body-rate variant commands, rad/s (the vector is scaled down to it,
+    /// keeping its direction). Not in the paper: see the module doc. Default 3.
+    pub max_body_rate_radps: f64,
 }
 
 impl Default for TrackingGains {
@@ -96,6 +108,7 @@ impl Default for TrackingGains {
             kz: 1.0,
             saturation_limit: 5.0,
             lyapunov_b: None,
+            max_body_rate_radps: 3.0,
         }
     }
 }
@@ -146,6 +159,7 @@ impl TrackingGains {
             ("k4", self.k4),
             ("kz", self.kz),
             ("saturation_limit", self.saturation_limit),
+            ("max_body_rate_radps", self.max_body_rate_radps),
         ] {
             if !(value.is_finite() && value > 0.0) {
                 return Err(TrackingGainsError::NotPositive { name, value });
@@ -174,6 +188,9 @@ pub struct TrackingOutput {
     pub omega_d_radps: Vector3<f64>,
     /// `ω̇_d`, body, rad/s².
     pub omega_d_rate_radps2: Vector3<f64>,
+    /// `Rᵀ S(r₃d) ṙ₃d + k₃ S(u₃) Rᵀ r₃d`: (66) without the `(T_d/m) δ` term, the body-rate
+    /// command of the Section 4 variant (module doc), body, rad/s.
+    pub body_rate_feedforward_radps: Vector3<f64>,
     /// `τ` (70), (72): the commanded angular acceleration, body, rad/s².
     pub angular_acceleration_radps2: Vector3<f64>,
     /// `m_ext = J τ + ω × J ω` (41), body, N m.
@@ -261,6 +278,7 @@ impl TrackingController {
         let delta = (sig * ca - e2 * cb).component_mul(&sig1) * k2 + sig * (k2 - cb) + e2 * cc;
         let h = r3d * k3 + delta * (td / m);
         let omega_d = rt * r3d.cross(&r3d_dot) + s_u3 * rt * h;
+        let body_rate_feedforward = rt * r3d.cross(&r3d_dot) + s_u3 * rt * r3d * k3;
 
         // Second order: ω̇_d by the chain rule.
         let r3_dot = rot * w.cross(&u3);
@@ -316,6 +334,7 @@ impl TrackingController {
             r3d_rate: r3d_dot,
             omega_d_radps: omega_d,
             omega_d_rate_radps2: omega_d_dot,
+            body_rate_feedforward_radps: body_rate_feedforward,
             angular_acceleration_radps2: tau,
             torque_body_nm: torque,
             e1_m: e1,
@@ -329,9 +348,10 @@ impl TrackingController {
 
     /// The body-rate command of Section 4: `(T, [ω_d,x  ω_d,y  0])` (module doc).
     pub fn body_rate_command(&self, out: &TrackingOutput) -> (f64, Vector3<f64>) {
-        (
-            out.thrust_n,
-            Vector3::new(out.omega_d_radps.x, out.omega_d_radps.y, 0.0),
-        )
+        let w = out.body_rate_feedforward_radps;
+        let w = Vector3::new(w.x, w.y, 0.0);
+        let n = w.norm();
+        let max = self.gains.max_body_rate_radps;
+        (out.thrust_n, if n > max { w * (max / n) } else { w })
     }
 }

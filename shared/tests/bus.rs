@@ -86,6 +86,7 @@ fn round_trip_of_every_payload() -> TestResult {
         velocity_ned_mps: [0.1, 0.2, -0.3],
         attitude_wxyz: [0.5, 0.5, -0.5, 0.5],
         angular_velocity_body_radps: [0.01, -0.02, 0.03],
+        acceleration_ned_mps2: [0.5, -0.25, 9.0],
         thrust_n: 0.981,
         command_frame: 41,
         flags: Truth::ARMED | Truth::COMMAND_STALE,
@@ -99,8 +100,12 @@ fn round_trip_of_every_payload() -> TestResult {
         stamp_wall_ns: 9,
         position_ned_m: [3.0, 4.0, -5.0],
         attitude_wxyz: [0.0, 1.0, 0.0, 0.0],
+        velocity_ned_mps: [0.1, 0.2, 0.3],
+        acceleration_ned_mps2: [-0.1, -0.2, -0.3],
+        angular_velocity_body_radps: [0.01, 0.02, 0.03],
         tracked: 1,
-        reserved: [0; 7],
+        rates_valid: 1,
+        reserved: [0; 6],
     };
     round_trip(&a, &b, "v1", pose)?;
 
@@ -151,8 +156,12 @@ fn round_trip_of_every_payload() -> TestResult {
         frames_missed: 3,
         state: BrainState::Formation as u8,
         role: 1,
+        start_position_ned_m: [1.0, 0.5, -1.3],
+        start_heading_rad: 2.35,
+        heading_rad: 1.0,
         formation_started: 1,
-        reserved: [0; 5],
+        has_start: 1,
+        reserved: [0; 4],
     };
     round_trip(&a, &b, "v2", status)?;
 

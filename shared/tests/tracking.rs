@@ -4,29 +4,23 @@
 //! What must hold: the vehicle rights itself, the position error is below 1 cm after 20 s, and
 //! V4 (68) does not increase along the run beyond the integration error stated below.
 
-use echelon_shared::paths::PathSample;
+use echelon_shared::paths::PathConfig;
 use echelon_shared::quadrotor::{ActuatorInput, Quadrotor, QuadrotorParams, QuadrotorState};
 use echelon_shared::tracking::{TrackingController, TrackingGains};
 use nalgebra::Vector3;
-
-/// Lemniscate (32) at height h with its analytic derivatives.
-fn lemniscate32(t: f64, h: f64) -> PathSample {
-    let (a, b) = (0.25_f64, 0.5_f64);
-    let (sa, ca) = (a * t).sin_cos();
-    let (sb, cb) = (b * t).sin_cos();
-    PathSample {
-        position: Vector3::new(2.0 * ca, sb, h),
-        velocity: Vector3::new(-2.0 * a * sa, b * cb, 0.0),
-        acceleration: Vector3::new(-2.0 * a * a * ca, -b * b * sb, 0.0),
-        jerk: Vector3::new(2.0 * a.powi(3) * sa, -b.powi(3) * cb, 0.0),
-        snap: Vector3::new(2.0 * a.powi(4) * ca, b.powi(4) * sb, 0.0),
-    }
-}
 
 #[test]
 fn section_3_3_tracking_from_upside_down() {
     let params = QuadrotorParams::default();
     let ctrl = TrackingController::new(TrackingGains::default(), params).unwrap();
+    // The lemniscate (32) at h = -1.5 m, with its analytic derivatives.
+    let path = PathConfig::Lemniscate32 {
+        height_m: -1.5,
+        center_m: [0.0, 0.0],
+    }
+    .build()
+    .expect("valid path");
+    let lemniscate32 = |t: f64| path.sample(t);
     let start = QuadrotorState::in_air(
         Vector3::new(-5.0, 10.0, -10.0),
         std::f64::consts::PI,
@@ -44,7 +38,7 @@ fn section_3_3_tracking_from_upside_down() {
     let steps = 30_000;
     for k in 0..steps {
         let t0 = t;
-        let out = ctrl.compute(&quad.state, &lemniscate32(t0, -1.5));
+        let out = ctrl.compute(&quad.state, &lemniscate32(t0));
         if out.v4 > v_prev {
             worst_increase = worst_increase.max(out.v4 - v_prev);
         }
@@ -57,7 +51,7 @@ fn section_3_3_tracking_from_upside_down() {
         quad.step_with(dt, |s| {
             let ts = t0 + [0.0, 0.5, 0.5, 1.0][stage.min(3)] * dt;
             stage += 1;
-            let o = ctrl.compute(s, &lemniscate32(ts, -1.5));
+            let o = ctrl.compute(s, &lemniscate32(ts));
             ActuatorInput {
                 thrust_n: o.thrust_n,
                 torque_body_nm: o.torque_body_nm,
@@ -80,8 +74,9 @@ fn section_3_3_tracking_from_upside_down() {
         err_after_20 < 0.01,
         "position error after 20 s: {err_after_20} m"
     );
-    // Integration error of RK4 at 1 kHz on this loop: V4 changes by ~1e-3 per step at the start;
-    // a local error of O(dt^5) times the loop's derivatives stays far below 1e-9 per step.
+    // V4 (68) must not increase beyond the integration error. RK4 at 1 kHz has a local error of
+    // O(dt^5) times the loop's fifth derivatives; V4 falls by up to 5 per step at the start, and
+    // we allow 1e-9 per step (measured: 0, V4 decreases at every step).
     assert!(worst_increase < 1e-9, "V4 increased by {worst_increase}");
     assert!(quad.state.body_z().z > 0.99, "vehicle did not right itself");
 }

@@ -1,0 +1,305 @@
+//! The numbers a run is judged by, computed incrementally from per-frame samples, the same way by
+//! the single-process simulator, the launcher (from the bus) and `echelon report` (from a
+//! recording).
+//!
+//! - **Formation error** of a follower `i` with leader `j` and offset `d`: the true positions
+//!   expressed as the generator sees them, `e = R(ψ_vi)ᵀ (p_j - p_i)_xy - d_xy` and
+//!   `e_z = p_jz - p_iz - d_z` (7), (33), with `ψ_vi` the heading of `i`'s virtual vehicle, and
+//!   the error is `‖(e, e_z)‖`. Summarised (RMS and max) from `settle_s` after the trigger (35).
+//! - **Tracking error**: `‖p - p_d‖` as the vehicle's controller computes it (43), RMS over the
+//!   same window.
+//! - **Minimum separation**: the smallest distance between any two vehicles' true positions while
+//!   at least one of them is in the air, over the whole run.
+
+use crate::generator::FormationOffset;
+use crate::virtual_vehicle::rotation;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+/// One vehicle in one frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleSample {
+    /// True position, NED, m.
+    pub position_m: Vector3<f64>,
+    /// On the floor.
+    pub on_ground: bool,
+    /// Heading of its virtual vehicle (followers), rad.
+    pub virtual_heading_rad: Option<f64>,
+    /// `‖p - p_d‖`, m, when its controller ran.
+    pub tracking_error_m: Option<f64>,
+    /// Its status says its formation started.
+    pub formation_started: bool,
+    /// Lower-case brain state.
+    pub state: &'static str,
+}
+
+/// The summary of one vehicle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VehicleSummary {
+    pub name: String,
+    /// "leader" or "follower".
+    pub role: String,
+    pub leader: Option<String>,
+    /// RMS of the formation error after settling, m (followers).
+    pub formation_rms_m: Option<f64>,
+    /// Max of the formation error after settling, m (followers).
+    pub formation_max_m: Option<f64>,
+    /// RMS of the tracking error after settling, m.
+    pub tracking_rms_m: Option<f64>,
+    /// Smallest distance to any other vehicle, m.
+    pub min_separation_m: Option<f64>,
+    /// Frames in which the vehicle's sample was missing (no pose or no status).
+    pub frames_missed: u64,
+    /// Brain state in the last frame.
+    pub final_state: String,
+}
+
+/// The summary of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
+    pub scenario: String,
+    pub frames: u64,
+    /// Sim time of the last frame, s.
+    pub duration_s: f64,
+    /// Sim time at which the trigger (35) fired.
+    pub trigger_time_s: Option<f64>,
+    /// Errors are summarised from `trigger_time_s + settle_s`.
+    pub settle_s: f64,
+    /// Smallest distance between any two vehicles, m.
+    pub min_separation_m: Option<f64>,
+    /// Worst formation RMS over the followers, m.
+    pub worst_formation_rms_m: Option<f64>,
+    pub vehicles: Vec<VehicleSummary>,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Acc {
+    formation_sq: f64,
+    formation_max: f64,
+    formation_n: u64,
+    tracking_sq: f64,
+    tracking_n: u64,
+    min_sep: f64,
+    missed: u64,
+    state: &'static str,
+}
+
+/// Accumulates frames into a [`RunSummary`].
+#[derive(Debug, Clone)]
+pub struct SummaryBuilder {
+    scenario: String,
+    names: Vec<String>,
+    leaders: Vec<Option<(usize, FormationOffset)>>,
+    settle_s: f64,
+    trigger_time_s: Option<f64>,
+    frames: u64,
+    last_time_s: f64,
+    acc: Vec<Acc>,
+    last_formation: Vec<Option<f64>>,
+}
+
+impl SummaryBuilder {
+    /// For vehicles `names`; `leaders[i]` is the index of `i`'s leader and its offset.
+    pub fn new(
+        scenario: &str,
+        names: Vec<String>,
+        leaders: Vec<Option<(usize, FormationOffset)>>,
+        settle_s: f64,
+    ) -> Self {
+        let n = names.len();
+        Self {
+            scenario: scenario.to_string(),
+            names,
+            leaders,
+            settle_s,
+            trigger_time_s: None,
+            frames: 0,
+            last_time_s: 0.0,
+            acc: vec![
+                Acc {
+                    min_sep: f64::INFINITY,
+                    state: "waiting",
+                    ..Default::default()
+                };
+                n
+            ],
+            last_formation: vec![None; n],
+        }
+    }
+
+    /// For the vehicles of a scenario, in its order.
+    pub fn for_scenario(s: &crate::scenario::Scenario) -> Self {
+        let names: Vec<String> = s.vehicles.iter().map(|v| v.name.clone()).collect();
+        let leaders = s
+            .vehicles
+            .iter()
+            .map(|v| {
+                let l = v.leader.as_ref()?;
+                let j = names.iter().position(|n| n == l)?;
+                let d = v.offset_m?;
+                Some((
+                    j,
+                    FormationOffset {
+                        dx_m: d[0],
+                        dy_m: d[1],
+                        dz_m: d[2],
+                    },
+                ))
+            })
+            .collect();
+        Self::new(&s.name, names, leaders, s.formation.settle_s)
+    }
+
+    /// The formation error of each vehicle in the last frame (followers), m.
+    pub fn last_formation_errors(&self) -> &[Option<f64>] {
+        &self.last_formation
+    }
+
+    /// The trigger time, once known.
+    pub fn trigger_time_s(&self) -> Option<f64> {
+        self.trigger_time_s
+    }
+
+    /// Adds one frame; `samples[i]` is `None` when vehicle `i` was not seen.
+    pub fn add_frame(&mut self, time_s: f64, samples: &[Option<VehicleSample>]) {
+        self.frames += 1;
+        self.last_time_s = time_s;
+        if self.trigger_time_s.is_none() && samples.iter().flatten().any(|s| s.formation_started) {
+            self.trigger_time_s = Some(time_s);
+        }
+        let settled = self
+            .trigger_time_s
+            .is_some_and(|t0| time_s >= t0 + self.settle_s);
+        for i in 0..self.names.len().min(samples.len()) {
+            let Some(s) = samples[i] else {
+                self.acc[i].missed += 1;
+                self.last_formation[i] = None;
+                continue;
+            };
+            self.acc[i].state = s.state;
+            for (j, o) in samples.iter().enumerate().skip(i + 1) {
+                if let Some(o) = o
+                    && !(s.on_ground && o.on_ground)
+                {
+                    let d = (s.position_m - o.position_m).norm();
+                    self.acc[i].min_sep = self.acc[i].min_sep.min(d);
+                    self.acc[j].min_sep = self.acc[j].min_sep.min(d);
+                }
+            }
+            self.last_formation[i] = None;
+            if let (Some((j, d)), Some(h)) = (self.leaders[i], s.virtual_heading_rad)
+                && let Some(Some(l)) = samples.get(j)
+            {
+                let rel =
+                    rotation(h).transpose() * (l.position_m - s.position_m).xy() - d.horizontal();
+                let ez = l.position_m.z - s.position_m.z - d.dz_m;
+                let e = (rel.norm_squared() + ez * ez).sqrt();
+                self.last_formation[i] = Some(e);
+                if settled {
+                    let a = &mut self.acc[i];
+                    a.formation_sq += e * e;
+                    a.formation_max = a.formation_max.max(e);
+                    a.formation_n += 1;
+                }
+            }
+            if settled && let Some(t) = s.tracking_error_m {
+                let a = &mut self.acc[i];
+                a.tracking_sq += t * t;
+                a.tracking_n += 1;
+            }
+        }
+    }
+
+    /// The summary so far.
+    pub fn finish(&self) -> RunSummary {
+        let vehicles: Vec<VehicleSummary> = self
+            .names
+            .iter()
+            .enumerate()
+            .map(|(i, name)| {
+                let a = &self.acc[i];
+                let rms = |sq: f64, n: u64| (n > 0).then(|| (sq / n as f64).sqrt());
+                VehicleSummary {
+                    name: name.clone(),
+                    role: if self.leaders[i].is_some() {
+                        "follower".into()
+                    } else {
+                        "leader".into()
+                    },
+                    leader: self.leaders[i].map(|(j, _)| self.names[j].clone()),
+                    formation_rms_m: rms(a.formation_sq, a.formation_n),
+                    formation_max_m: (a.formation_n > 0).then_some(a.formation_max),
+                    tracking_rms_m: rms(a.tracking_sq, a.tracking_n),
+                    min_separation_m: a.min_sep.is_finite().then_some(a.min_sep),
+                    frames_missed: a.missed,
+                    final_state: a.state.to_string(),
+                }
+            })
+            .collect();
+        let min_sep = vehicles
+            .iter()
+            .filter_map(|v| v.min_separation_m)
+            .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.min(x))));
+        let worst = vehicles
+            .iter()
+            .filter_map(|v| v.formation_rms_m)
+            .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))));
+        RunSummary {
+            scenario: self.scenario.clone(),
+            frames: self.frames,
+            duration_s: self.last_time_s,
+            trigger_time_s: self.trigger_time_s,
+            settle_s: self.settle_s,
+            min_separation_m: min_sep,
+            worst_formation_rms_m: worst,
+            vehicles,
+        }
+    }
+}
+
+impl RunSummary {
+    /// The per-vehicle table, as the launcher prints it.
+    pub fn table(&self) -> String {
+        let f = |x: Option<f64>| x.map_or_else(|| "-".to_string(), |v| format!("{v:.3}"));
+        let mut out = format!(
+            "{:<10} {:<9} {:<8} {:>10} {:>10} {:>10} {:>9} {:>7} {:<9}\n",
+            "vehicle",
+            "role",
+            "leader",
+            "form.rms",
+            "form.max",
+            "track.rms",
+            "min.sep",
+            "missed",
+            "state"
+        );
+        out.push_str(&format!(
+            "{:<10} {:<9} {:<8} {:>10} {:>10} {:>10} {:>9} {:>7} {:<9}\n",
+            "", "", "", "[m]", "[m]", "[m]", "[m]", "[frames]", ""
+        ));
+        for v in &self.vehicles {
+            out.push_str(&format!(
+                "{:<10} {:<9} {:<8} {:>10} {:>10} {:>10} {:>9} {:>7} {:<9}\n",
+                v.name,
+                v.role,
+                v.leader.as_deref().unwrap_or("-"),
+                f(v.formation_rms_m),
+                f(v.formation_max_m),
+                f(v.tracking_rms_m),
+                f(v.min_separation_m),
+                v.frames_missed,
+                v.final_state
+            ));
+        }
+        out.push_str(&format!(
+            "{} frames, {:.2} s sim time; trigger at {}; errors from {} s after it; minimum separation {} m\n",
+            self.frames,
+            self.duration_s,
+            self.trigger_time_s
+                .map_or_else(|| "never".to_string(), |t| format!("{t:.2} s")),
+            self.settle_s,
+            f(self.min_separation_m)
+        ));
+        out
+    }
+}
