@@ -342,17 +342,17 @@ impl Qos {
     /// Per-vehicle topics (truth, pose, cmd, reference, status).
     pub const TOPIC: Qos = Qos {
         history: 1,
-        subscriber_buffer: 4,
+        subscriber_buffer: 64,
         max_publishers: 4,
-        max_subscribers: 64,
-        max_nodes: 128,
+        max_subscribers: 24,
+        max_nodes: 64,
         max_notifiers: 4,
-        max_listeners: 64,
+        max_listeners: 24,
     };
     /// The swarm-wide clock, read by every brain and plant.
     pub const CLOCK: Qos = Qos {
         history: 1,
-        subscriber_buffer: 4,
+        subscriber_buffer: 64,
         max_publishers: 4,
         max_subscribers: 256,
         max_nodes: 256,
