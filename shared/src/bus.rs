@@ -680,6 +680,9 @@ impl Bus {
     /// Opens the bus of `swarm` as node `node_name`, with the swarm's root folder
     /// `<base>/<swarm>/` (`base` must be absolute).
     pub fn open_in(base: &Path, swarm: &str, node_name: &str) -> Result<Bus, BusOpenError> {
+        // iceoryx2 warns that no config file was loaded (the wait set reads the global config,
+        // which is built in code here): keep its log to errors unless IOX2_LOG_LEVEL says more.
+        iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
         let (config, root, prefix) = swarm_config(base, swarm)?;
         let name = NodeName::new(node_name).map_err(|_| BusOpenError::InvalidNodeName {
             name: node_name.to_string(),

@@ -203,7 +203,10 @@ impl Simulation {
                     position_m: r.truth.position_m,
                     on_ground: r.on_ground,
                     virtual_heading_rad: r.output.generator.map(|g| g.vehicle.heading_rad),
-                    tracking_error_m: r.output.tracking.map(|o| o.e1_m.norm()),
+                    tracking_error_m: r
+                        .output
+                        .tracking
+                        .map(|_| (r.truth.position_m - r.output.reference.position).norm()),
                     formation_started: r.output.status.formation_started,
                     state: r.output.status.state.as_str(),
                 })

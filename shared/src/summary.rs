@@ -10,6 +10,9 @@
 //!   same window.
 //! - **Minimum separation**: the smallest distance between any two vehicles' true positions while
 //!   at least one of them is in the air, over the whole run.
+//! - **Siblings**: for two followers of the same leader with the same `d_x`, Section 2.4 predicts
+//!   a rigid formation at distance `|d_y1 - d_y2|` (horizontal); the mean and the largest
+//!   deviation from the mean of their horizontal distance after settling.
 
 use crate::generator::FormationOffset;
 use crate::virtual_vehicle::rotation;
@@ -54,6 +57,19 @@ pub struct VehicleSummary {
     pub final_state: String,
 }
 
+/// Two followers of the same leader (module doc).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SiblingSummary {
+    pub a: String,
+    pub b: String,
+    /// `|d_y,a - d_y,b|`, m: the distance Section 2.4 predicts when `d_x,a = d_x,b`.
+    pub predicted_m: f64,
+    /// Mean horizontal distance after settling, m.
+    pub mean_m: Option<f64>,
+    /// Largest deviation from the mean, m.
+    pub max_deviation_m: Option<f64>,
+}
+
 /// The summary of a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
@@ -70,6 +86,8 @@ pub struct RunSummary {
     /// Worst formation RMS over the followers, m.
     pub worst_formation_rms_m: Option<f64>,
     pub vehicles: Vec<VehicleSummary>,
+    /// Pairs of followers of the same leader with equal `d_x`.
+    pub siblings: Vec<SiblingSummary>,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -96,6 +114,8 @@ pub struct SummaryBuilder {
     last_time_s: f64,
     acc: Vec<Acc>,
     last_formation: Vec<Option<f64>>,
+    /// (a, b, predicted distance, samples of the distance after settling).
+    siblings: Vec<(usize, usize, f64, Vec<f64>)>,
 }
 
 impl SummaryBuilder {
@@ -107,7 +127,19 @@ impl SummaryBuilder {
         settle_s: f64,
     ) -> Self {
         let n = names.len();
+        let mut siblings = Vec::new();
+        for a in 0..n {
+            for b in a + 1..n {
+                if let (Some((la, da)), Some((lb, db))) = (leaders[a], leaders[b])
+                    && la == lb
+                    && da.dx_m == db.dx_m
+                {
+                    siblings.push((a, b, (da.dy_m - db.dy_m).abs(), Vec::new()));
+                }
+            }
+        }
         Self {
+            siblings,
             scenario: scenario.to_string(),
             names,
             leaders,
@@ -208,6 +240,13 @@ impl SummaryBuilder {
                 a.tracking_n += 1;
             }
         }
+        if settled {
+            for (a, b, _, xs) in &mut self.siblings {
+                if let (Some(Some(x)), Some(Some(y))) = (samples.get(*a), samples.get(*b)) {
+                    xs.push((x.position_m - y.position_m).xy().norm());
+                }
+            }
+        }
     }
 
     /// The summary so far.
@@ -253,6 +292,21 @@ impl SummaryBuilder {
             min_separation_m: min_sep,
             worst_formation_rms_m: worst,
             vehicles,
+            siblings: self
+                .siblings
+                .iter()
+                .map(|(a, b, predicted, xs)| {
+                    let mean = (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64);
+                    SiblingSummary {
+                        a: self.names[*a].clone(),
+                        b: self.names[*b].clone(),
+                        predicted_m: *predicted,
+                        mean_m: mean,
+                        max_deviation_m: mean
+                            .map(|m| xs.iter().map(|x| (x - m).abs()).fold(0.0, f64::max)),
+                    }
+                })
+                .collect(),
         }
     }
 }
@@ -289,6 +343,16 @@ impl RunSummary {
                 f(v.min_separation_m),
                 v.frames_missed,
                 v.final_state
+            ));
+        }
+        for s in &self.siblings {
+            out.push_str(&format!(
+                "followers {} and {}: {} +- {} m apart (Section 2.4 predicts {:.3} m)\n",
+                s.a,
+                s.b,
+                f(s.mean_m),
+                f(s.max_deviation_m),
+                s.predicted_m
             ));
         }
         out.push_str(&format!(

@@ -169,28 +169,37 @@ pub fn peer_of(s: &Status) -> PeerStatus {
     }
 }
 
-/// The reference payload of a follower's output (`None` for a leader).
-pub fn reference_of(out: &BrainOutput, frame: u64, time_s: f64) -> Option<Reference> {
-    let g = out.generator?;
-    let v = &g.vehicle;
-    Some(Reference {
+/// The reference payload of a brain's output: the reference handed to its tracking controller
+/// and, for followers, the virtual vehicle and the generator's errors (zero for a leader).
+pub fn reference_of(out: &BrainOutput, frame: u64, time_s: f64) -> Reference {
+    let mut r = Reference {
         frame,
         time_s,
-        stamp_wall_ns: 0,
-        position_ned_m: arr3(&v.position_m()),
-        heading_rad: v.heading_rad,
-        speed_mps: v.speed_mps,
-        yaw_rate_radps: v.yaw_rate_radps,
-        vertical_velocity_mps: v.vz_mps,
         ref_position_ned_m: arr3(&out.reference.position),
         ref_velocity_ned_mps: arr3(&out.reference.velocity),
         ref_acceleration_ned_mps2: arr3(&out.reference.acceleration),
-        e1_m: [g.errors.e1_m.x, g.errors.e1_m.y],
-        e2: [g.errors.e2.x, g.errors.e2.y],
-        xi: [g.xi.x, g.xi.y],
-        psi_r_rad: g.errors.psi_r_rad,
-        e_z_m: g.errors.e_z_m,
-        generator_on: u8::from(g.on),
         ..Reference::default()
-    })
+    };
+    match out.generator {
+        Some(g) => {
+            let v = &g.vehicle;
+            r.position_ned_m = arr3(&v.position_m());
+            r.heading_rad = v.heading_rad;
+            r.speed_mps = v.speed_mps;
+            r.yaw_rate_radps = v.yaw_rate_radps;
+            r.vertical_velocity_mps = v.vz_mps;
+            r.e1_m = [g.errors.e1_m.x, g.errors.e1_m.y];
+            r.e2 = [g.errors.e2.x, g.errors.e2.y];
+            r.xi = [g.xi.x, g.xi.y];
+            r.psi_r_rad = g.errors.psi_r_rad;
+            r.e_z_m = g.errors.e_z_m;
+            r.generator_on = u8::from(g.on);
+        }
+        None => {
+            // A leader: its "virtual vehicle" is its reference itself.
+            r.position_ned_m = r.ref_position_ned_m;
+            r.heading_rad = out.status.heading_rad;
+        }
+    }
+    r
 }

@@ -1,0 +1,522 @@
+//! `leader-proc` and `follower-proc`: one vehicle's brain ([`echelon_shared::brain`]) on the bus.
+//!
+//! For every frame `k` on `<swarm>/mocap/frame` it reads its own pose of frame `k`, its plant's
+//! gyro, and, for a follower, its leader's pose of frame `k` and the leader's newest status from
+//! an earlier frame; a leader reads the newest earlier status of every brain it waits for (the
+//! trigger (35)). It publishes its status, its reference and then its command for frame `k`, in
+//! that order, so that in lockstep every status of frame `k` is out before any plant moves on.
+
+use crate::args::{NameList, SwarmArgs, parse_names, parse_vec3, scenario_vehicle};
+use crate::exit::RunError;
+use crate::signals::StopFlag;
+use echelon_shared::brain::{Brain, BrainConfig, BrainInput, PeerStatus, Role};
+use echelon_shared::bus::{Bus, CLOCK_SOURCE, Subscriber, TopicKind, WaitOutcome, Waiter};
+use echelon_shared::estimator::EstimatorConfig;
+use echelon_shared::firmware::ActuationMode;
+use echelon_shared::generator::FormationOffset;
+use echelon_shared::messages::{Command, Pose, Reference, Status, Tick, Truth};
+use echelon_shared::mocap::{Measurement, MeasurementModel};
+use echelon_shared::paths::PathConfig;
+use echelon_shared::scenario::{FormationConfig, Scenario, VehicleDefaults, check_name};
+use echelon_shared::sim::counts_as_ready;
+use echelon_shared::wire::{command_of, measurement_of, peer_of, reference_of, status_of};
+use std::time::{Duration, Instant};
+
+/// Settings both brains take.
+#[derive(Debug, Clone, clap::Args)]
+pub struct BrainCommon {
+    #[command(flatten)]
+    pub swarm: SwarmArgs,
+    /// Vehicle name (its plant has the same name).
+    #[arg(long)]
+    pub vehicle: String,
+    /// Actuation: "body-rate" (thrust + angular velocity, Section 4) or "torque" (thrust +
+    /// torque, Section 3.2). Default: the scenario's, else body-rate.
+    #[arg(long)]
+    pub actuation: Option<String>,
+    /// e_max of the trigger (35), m. Default: the scenario's, else 0.1.
+    #[arg(long)]
+    pub trigger_e_max_m: Option<f64>,
+    /// Motion-capture rate, Hz (sizes the estimators). Default: the scenario's, else 50.
+    #[arg(long)]
+    pub mocap_rate_hz: Option<f64>,
+    /// Motion-capture model the own-state filter assumes: "pose" or "full-state".
+    /// Default: the scenario's, else pose.
+    #[arg(long)]
+    pub mocap_model: Option<String>,
+}
+
+/// `leader-proc`: a leader's brain.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(
+    name = "leader-proc",
+    version,
+    about = "The brain of a leader: flies a reference path with the tracking controller of Section 3.2"
+)]
+pub struct LeaderArgs {
+    #[command(flatten)]
+    pub common: BrainCommon,
+    /// The reference path: a kind (lemniscate73, lemniscate32, circle, line, hover, waypoints)
+    /// with its defaults, or an inline TOML table such as
+    /// '{ kind = "circle", radius_m = 2.0, speed_mps = 0.5, center_m = [0.0, 0.0, -1.5] }'.
+    /// Default: the scenario's, else lemniscate73 (the experiment's, Section 4.1).
+    #[arg(long)]
+    pub path: Option<String>,
+    /// Brains that must be at their initial references before the path starts (the trigger
+    /// (35)), comma-separated. Default: every other vehicle of the scenario, else none.
+    #[arg(long, value_parser = parse_names)]
+    pub wait_for: Option<NameList>,
+}
+
+/// `follower-proc`: a follower's brain.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(
+    name = "follower-proc",
+    version,
+    about = "The brain of a follower: generates its trajectory from its leader's motion (Section 2) and tracks it (Section 3.2)"
+)]
+pub struct FollowerArgs {
+    #[command(flatten)]
+    pub common: BrainCommon,
+    /// The vehicle it follows: a leader or another follower (a cascade).
+    /// Default: the scenario's.
+    #[arg(long)]
+    pub leader: Option<String>,
+    /// The distance vector d = dx,dy,dz, m (7), (33): where the leader is seen from the virtual
+    /// follower (x forward, y right, z down). d_x must not be 0. Default: the scenario's.
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub offset: Option<[f64; 3]>,
+    /// Estimator of the leader's velocity and acceleration: "moving-average" (the paper's 100
+    /// taps), "kalman", "savitzky-golay", or an inline TOML table
+    /// '{ kind = "moving_average", taps = 50 }'. Default: the scenario's, else kalman.
+    #[arg(long)]
+    pub estimator: Option<String>,
+}
+
+fn parse_inline<T: serde::de::DeserializeOwned>(flag: &str, spec: &str) -> Result<T, RunError> {
+    let text = if spec.trim_start().starts_with('{') {
+        format!("value = {spec}")
+    } else {
+        format!("value = {{ kind = {:?} }}", spec.replace('-', "_"))
+    };
+    #[derive(serde::Deserialize)]
+    struct Wrap<T> {
+        value: T,
+    }
+    toml::from_str::<Wrap<T>>(&text)
+        .map(|w| w.value)
+        .map_err(|e| RunError::Usage(format!("{flag} {spec:?}: {}", e.message())))
+}
+
+/// The brain's configuration and what it listens to.
+#[derive(Debug, Clone)]
+pub struct BrainRunConfig {
+    pub swarm: String,
+    pub brain: BrainConfig,
+    pub mocap_rate_hz: f64,
+    /// Brains whose status feeds the trigger (leaders).
+    pub wait_for: Vec<String>,
+}
+
+fn common_config(
+    c: &BrainCommon,
+    role_of_scenario: impl FnOnce(&Scenario) -> Result<Role, RunError>,
+    role_default: impl FnOnce() -> Result<Role, RunError>,
+) -> Result<(BrainConfig, Option<Scenario>, f64), RunError> {
+    c.swarm.validate()?;
+    check_name(&c.vehicle).map_err(|m| RunError::Usage(format!("--vehicle: {m}")))?;
+    let scenario = c.swarm.load_scenario()?;
+    let mut config = match &scenario {
+        Some(s) => {
+            scenario_vehicle(s, &c.vehicle)?;
+            let mut b = s.brain_config(&c.vehicle).ok_or_else(|| {
+                RunError::Usage(format!(
+                    "vehicle {:?} has neither a path nor a leader",
+                    c.vehicle
+                ))
+            })?;
+            b.role = role_of_scenario(s)?;
+            b
+        }
+        None => {
+            let d = VehicleDefaults::default();
+            let f = FormationConfig::default();
+            BrainConfig {
+                name: c.vehicle.clone(),
+                role: role_default()?,
+                params: d.params,
+                tracking: d.tracking,
+                actuation: d.actuation,
+                own_state: d.own_state,
+                measurement: MeasurementModel::default(),
+                trigger_e_max_m: f.trigger_e_max_m,
+                leader_lost_frames: f.leader_lost_frames,
+                status_stale_frames: f.status_stale_frames,
+                rejoin_frames: f.rejoin_frames,
+                own_lost_frames: f.own_lost_frames,
+            }
+        }
+    };
+    if let Some(a) = &c.actuation {
+        config.actuation = match a.as_str() {
+            "body-rate" | "body_rate" => ActuationMode::BodyRate,
+            "torque" => ActuationMode::Torque,
+            other => {
+                return Err(RunError::Usage(format!(
+                    "--actuation {other:?}: expected \"body-rate\" or \"torque\""
+                )));
+            }
+        };
+    }
+    if let Some(e) = c.trigger_e_max_m {
+        if !(e.is_finite() && e > 0.0) {
+            return Err(RunError::Usage(format!(
+                "--trigger-e-max-m must be > 0, got {e}"
+            )));
+        }
+        config.trigger_e_max_m = e;
+    }
+    if let Some(m) = &c.mocap_model {
+        config.measurement = match m.as_str() {
+            "pose" => MeasurementModel::pose(),
+            "full-state" | "full_state" => MeasurementModel::full_state(),
+            other => {
+                return Err(RunError::Usage(format!(
+                    "--mocap-model {other:?}: expected \"pose\" or \"full-state\""
+                )));
+            }
+        };
+    }
+    let rate = c
+        .mocap_rate_hz
+        .or(scenario.as_ref().map(|s| s.mocap.rate_hz))
+        .unwrap_or(50.0);
+    if !(rate.is_finite() && rate > 0.0) {
+        return Err(RunError::Usage(format!(
+            "--mocap-rate-hz must be > 0, got {rate}"
+        )));
+    }
+    Ok((config, scenario, rate))
+}
+
+impl LeaderArgs {
+    /// Resolves the configuration.
+    pub fn config(&self) -> Result<BrainRunConfig, RunError> {
+        let path = self
+            .path
+            .as_deref()
+            .map(|p| parse_inline::<PathConfig>("--path", p))
+            .transpose()?;
+        let path2 = path.clone();
+        let name = self.common.vehicle.clone();
+        let (brain, scenario, rate) = common_config(
+            &self.common,
+            |s| match (&s.vehicle(&name).and_then(|v| v.path.clone()), path2) {
+                (_, Some(p)) => Ok(Role::Leader { path: p }),
+                (Some(p), None) => Ok(Role::Leader { path: p.clone() }),
+                (None, None) => Err(RunError::Usage(format!(
+                    "vehicle {name:?} is a follower in the scenario: run follower-proc for it"
+                ))),
+            },
+            || {
+                Ok(Role::Leader {
+                    path: path.clone().unwrap_or_default(),
+                })
+            },
+        )?;
+        if let Role::Leader { path } = &brain.role {
+            path.build()
+                .map_err(|e| RunError::Usage(format!("--path: {e}")))?;
+        }
+        let wait_for = match (&self.wait_for, &scenario) {
+            (Some(w), _) => w.0.clone(),
+            (None, Some(s)) => s
+                .vehicles
+                .iter()
+                .filter(|v| v.name != self.common.vehicle)
+                .map(|v| v.name.clone())
+                .collect(),
+            (None, None) => Vec::new(),
+        };
+        Ok(BrainRunConfig {
+            swarm: self.common.swarm.swarm.clone(),
+            brain,
+            mocap_rate_hz: rate,
+            wait_for,
+        })
+    }
+}
+
+impl FollowerArgs {
+    /// Resolves the configuration.
+    pub fn config(&self) -> Result<BrainRunConfig, RunError> {
+        let estimator = self
+            .estimator
+            .as_deref()
+            .map(|e| parse_inline::<EstimatorConfig>("--estimator", e))
+            .transpose()?;
+        let name = self.common.vehicle.clone();
+        let (leader, offset) = (self.leader.clone(), self.offset);
+        let defaults = VehicleDefaults::default();
+        let (brain, _, rate) = common_config(
+            &self.common,
+            |s| {
+                let v = s.vehicle(&name).expect("checked");
+                let settings = s.settings_of(v);
+                let leader = leader.clone().or(v.leader.clone()).ok_or_else(|| {
+                    RunError::Usage(format!(
+                        "vehicle {name:?} is a leader in the scenario: run leader-proc for it"
+                    ))
+                })?;
+                let d = offset.or(v.offset_m).unwrap_or([0.0; 3]);
+                Ok(Role::Follower {
+                    leader,
+                    offset: FormationOffset {
+                        dx_m: d[0],
+                        dy_m: d[1],
+                        dz_m: d[2],
+                    },
+                    generator: settings.generator,
+                    estimator: estimator.clone().unwrap_or(settings.estimator),
+                })
+            },
+            || {
+                let leader = leader.clone().ok_or_else(|| {
+                    RunError::Usage("--leader NAME is required without --scenario".into())
+                })?;
+                let d = offset.ok_or_else(|| {
+                    RunError::Usage("--offset dx,dy,dz is required without --scenario".into())
+                })?;
+                Ok(Role::Follower {
+                    leader,
+                    offset: FormationOffset {
+                        dx_m: d[0],
+                        dy_m: d[1],
+                        dz_m: d[2],
+                    },
+                    generator: defaults.generator,
+                    estimator: estimator.clone().unwrap_or(defaults.estimator.clone()),
+                })
+            },
+        )?;
+        if let Role::Follower { leader, offset, .. } = &brain.role {
+            check_name(leader).map_err(|m| RunError::Usage(format!("--leader: {m}")))?;
+            if leader == &brain.name {
+                return Err(RunError::Usage(format!(
+                    "--leader: vehicle {leader:?} cannot lead itself"
+                )));
+            }
+            if offset.dx_m == 0.0 {
+                return Err(RunError::Usage(
+                    "--offset: d_x = 0 makes Gamma of eq (15) singular; choose a non-zero d_x"
+                        .into(),
+                ));
+            }
+        }
+        Ok(BrainRunConfig {
+            swarm: self.common.swarm.swarm.clone(),
+            brain,
+            mocap_rate_hz: rate,
+            wait_for: Vec::new(),
+        })
+    }
+}
+
+/// The newest status of a peer published for a frame before the current one.
+struct PeerTracker {
+    sub: Subscriber<Status>,
+    newest: Option<Status>,
+    before: Option<Status>,
+}
+
+impl PeerTracker {
+    fn new(sub: Subscriber<Status>) -> Self {
+        Self {
+            sub,
+            newest: None,
+            before: None,
+        }
+    }
+
+    /// Drains the port and returns the newest status with `frame < k`.
+    fn before_frame(&mut self, k: u64) -> Option<PeerStatus> {
+        let (newest, before) = (&mut self.newest, &mut self.before);
+        self.sub.drain(|s| {
+            if newest.is_some_and(|n| n.frame < s.frame) {
+                *before = *newest;
+            }
+            *newest = Some(s);
+        });
+        [self.newest, self.before]
+            .into_iter()
+            .flatten()
+            .filter(|s| s.frame < k)
+            .max_by_key(|s| s.frame)
+            .map(|s| peer_of(&s))
+    }
+}
+
+/// The pose of frame `k` from a port (older frames are skipped, a missing one is `None`).
+fn pose_for(sub: &mut Subscriber<Pose>, k: u64, last: &mut Option<Pose>) -> Option<Measurement> {
+    sub.drain(|p| {
+        if p.frame <= k {
+            *last = Some(p);
+        }
+    });
+    last.filter(|p| p.frame == k).map(|p| measurement_of(&p))
+}
+
+/// Runs a leader until SIGINT/SIGTERM.
+pub fn run_leader(args: LeaderArgs) -> Result<(), RunError> {
+    let config = args.config()?;
+    let stop = StopFlag::install().map_err(|e| RunError::failed("signal handlers", e))?;
+    run_with(&config, &stop)
+}
+
+/// Runs a follower until SIGINT/SIGTERM.
+pub fn run_follower(args: FollowerArgs) -> Result<(), RunError> {
+    let config = args.config()?;
+    let stop = StopFlag::install().map_err(|e| RunError::failed("signal handlers", e))?;
+    run_with(&config, &stop)
+}
+
+/// Runs a brain with a given configuration until `stop` is set.
+pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError> {
+    let name = &config.brain.name;
+    let bus = Bus::open(&config.swarm, &format!("{name}-brain"))
+        .map_err(|e| RunError::failed("opening the bus", e))?;
+    bus.cleanup_dead_nodes();
+    let f = |what: &'static str| {
+        move |e: echelon_shared::bus::SubscriberOpenError| RunError::failed(what, e)
+    };
+    let g = |what: &'static str| {
+        move |e: echelon_shared::bus::PublisherOpenError| RunError::failed(what, e)
+    };
+    let mut tick_sub = bus
+        .subscriber::<Tick>(CLOCK_SOURCE, TopicKind::Frame)
+        .map_err(f("clock subscriber"))?;
+    let mut own_pose = bus
+        .subscriber::<Pose>(name, TopicKind::Pose)
+        .map_err(f("pose subscriber"))?;
+    let mut own_truth = bus
+        .subscriber::<Truth>(name, TopicKind::Truth)
+        .map_err(f("truth subscriber"))?;
+    let mut status_pub = bus
+        .publisher::<Status>(name, TopicKind::Status)
+        .map_err(g("status publisher"))?;
+    let mut reference_pub = bus
+        .publisher::<Reference>(name, TopicKind::Reference)
+        .map_err(g("reference publisher"))?;
+    let mut cmd_pub = bus
+        .publisher::<Command>(name, TopicKind::Cmd)
+        .map_err(g("command publisher"))?;
+    let (mut leader_pose, mut leader_status) = match &config.brain.role {
+        Role::Follower { leader, .. } => (
+            Some(
+                bus.subscriber::<Pose>(leader, TopicKind::Pose)
+                    .map_err(f("leader pose subscriber"))?,
+            ),
+            Some(PeerTracker::new(
+                bus.subscriber::<Status>(leader, TopicKind::Status)
+                    .map_err(f("leader status subscriber"))?,
+            )),
+        ),
+        Role::Leader { .. } => (None, None),
+    };
+    let mut peers = Vec::with_capacity(config.wait_for.len());
+    for p in &config.wait_for {
+        peers.push(PeerTracker::new(
+            bus.subscriber::<Status>(p, TopicKind::Status)
+                .map_err(f("peer status subscriber"))?,
+        ));
+    }
+    let mut waiter = Waiter::new().map_err(|e| RunError::failed("wait set", e))?;
+    waiter
+        .attach(&tick_sub)
+        .map_err(|e| RunError::failed("wait set", e))?;
+    let mut brain = Brain::new(config.brain.clone(), config.mocap_rate_hz)
+        .map_err(|e| RunError::Usage(e.to_string()))?;
+
+    let mut last_own: Option<Pose> = None;
+    let mut last_leader: Option<Pose> = None;
+    let mut last_frame: Option<u64> = None;
+    let mut last_time_s: Option<f64> = None;
+    let (mut received, mut missed, mut late) = (0u64, 0u64, 0u64);
+    let mut last_cleanup = Instant::now();
+    while !stop.is_set() {
+        match waiter
+            .wait(Duration::from_millis(200))
+            .map_err(|e| RunError::failed("waiting", e))?
+        {
+            WaitOutcome::Interrupted | WaitOutcome::Timeout => continue,
+            WaitOutcome::Fired(_) => {}
+        }
+        let mut newest: Option<Tick> = None;
+        let mut ticks = 0u64;
+        tick_sub.drain(|t| {
+            ticks += 1;
+            newest = Some(t);
+        });
+        let Some(tick) = newest else { continue };
+        if last_frame.is_some_and(|f| tick.frame <= f) && tick.frame + 1 >= last_frame.unwrap_or(0)
+        {
+            continue; // nothing new
+        }
+        if let Some(f) = last_frame
+            && tick.frame > f + 1
+        {
+            missed += tick.frame - f - 1;
+            late += ticks.saturating_sub(1);
+        }
+        let k = tick.frame;
+        let own = pose_for(&mut own_pose, k, &mut last_own);
+        if own.is_some() {
+            received += 1;
+        }
+        let leader = leader_pose
+            .as_mut()
+            .and_then(|s| pose_for(s, k, &mut last_leader));
+        let leader_peer = leader_status.as_mut().and_then(|t| t.before_frame(k));
+        let swarm_ready = peers
+            .iter_mut()
+            .all(|p| p.before_frame(k).is_some_and(|s| counts_as_ready(s.state)));
+        let gyro = own_truth.latest().map(|t| t.angular_velocity());
+        let dt = match last_time_s {
+            Some(t0) if tick.time_s > t0 => tick.time_s - t0,
+            _ => tick.dt_s,
+        };
+        let input = BrainInput {
+            frame: k,
+            time_s: tick.time_s,
+            dt_s: dt,
+            own: own.as_ref(),
+            gyro_radps: gyro,
+            leader: leader.as_ref(),
+            leader_status: leader_peer.as_ref(),
+            swarm_ready,
+        };
+        let out = brain.step(&input);
+        let mut status = status_of(&out.status, k, tick.time_s);
+        let counters = own_pose.counters();
+        status.frames_received = received;
+        status.frames_rejected = counters.rejected();
+        status.frames_late = late;
+        status.frames_missed = missed;
+        status_pub
+            .publish(&status)
+            .map_err(|e| RunError::failed("publishing status", e))?;
+        reference_pub
+            .publish(&reference_of(&out, k, tick.time_s))
+            .map_err(|e| RunError::failed("publishing reference", e))?;
+        cmd_pub
+            .publish(&command_of(&out.command, k, tick.time_s))
+            .map_err(|e| RunError::failed("publishing command", e))?;
+        last_frame = Some(k);
+        last_time_s = Some(tick.time_s);
+        if last_cleanup.elapsed() > Duration::from_secs(5) {
+            bus.cleanup_dead_nodes();
+            last_cleanup = Instant::now();
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,567 @@
+//! `echelon run`: flies a scenario as real processes. It spawns the motion-capture emulator, one
+//! plant and one brain per vehicle, watches the bus (the clock, every truth, status and reference)
+//! to show a live status line and compute the run's summary ([`echelon_shared::summary`]), stops
+//! everything cleanly after `--duration-s` of sim time or on Ctrl-C, and prints the summary table
+//! (and writes it as JSON with `--summary FILE`).
+//!
+//! Nothing it does is needed to fly: `scripts/` starts the same processes by hand. Its children
+//! get `PR_SET_PDEATHSIG` = SIGTERM, so a launcher that dies does not leave them flying. In
+//! lockstep the launcher is an observer of the clock: the mocap does not run more than a few
+//! frames ahead of its acknowledgement, so its summary sees every frame.
+
+use crate::args::parse_clock;
+use crate::exit::RunError;
+use crate::signals::StopFlag;
+use echelon_shared::bus::{
+    Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter,
+    remove_swarm_namespace,
+};
+use echelon_shared::messages::{BrainState, Reference, Status, Tick, Truth};
+use echelon_shared::scenario::{ClockMode, DEFAULT_SCENARIO, Scenario, check_name};
+use echelon_shared::summary::{RunSummary, SummaryBuilder, VehicleSample};
+use std::collections::VecDeque;
+use std::io::{IsTerminal, Write};
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// `echelon`: the launcher.
+#[derive(Debug, clap::Parser)]
+#[command(
+    name = "echelon",
+    version,
+    about = "Echelon: leader-following formation flight of quadrotor swarms, one process per vehicle"
+)]
+pub struct EchelonArgs {
+    #[command(subcommand)]
+    pub command: EchelonCommand,
+}
+
+/// The launcher's commands.
+#[derive(Debug, clap::Subcommand)]
+pub enum EchelonCommand {
+    /// Fly a scenario: spawn every process, supervise, summarise, stop cleanly.
+    Run(RunArgs),
+    /// Check a scenario and print it with every default filled in.
+    Check {
+        /// Scenario file or built-in name.
+        scenario: String,
+    },
+    /// List the built-in scenarios.
+    Scenarios,
+}
+
+/// `echelon run`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// Scenario TOML file or built-in name. Default: section-4, the paper's lab experiment
+    /// (three vehicles, real time).
+    pub scenario: Option<String>,
+    /// Sim time to fly, s. Default: the scenario's duration_s.
+    #[arg(long)]
+    pub duration_s: Option<f64>,
+    /// Clock mode: "real-time" or "lockstep". Default: the scenario's.
+    #[arg(long, value_parser = parse_clock)]
+    pub clock: Option<ClockMode>,
+    /// Swarm name (the iceoryx2 namespace). Default: echelon-<pid>.
+    #[arg(long)]
+    pub swarm: Option<String>,
+    /// Write the summary as JSON to this file.
+    #[arg(long)]
+    pub summary: Option<PathBuf>,
+    /// Folder for the run's files (scenario copy, process logs). Default: runs/<scenario>-<time>.
+    #[arg(long)]
+    pub run_dir: Option<PathBuf>,
+    /// Folder holding the process binaries. Default: the launcher's own folder.
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+    /// Mocap seed (overrides the scenario's).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// No live status line.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Runs the launcher.
+pub fn run(args: EchelonArgs) -> Result<(), RunError> {
+    match args.command {
+        EchelonCommand::Run(r) => run_scenario(&r).map(|_| ()),
+        EchelonCommand::Check { scenario } => {
+            let s =
+                Scenario::load_or_builtin(&scenario).map_err(|e| RunError::Usage(e.to_string()))?;
+            let warnings = s.validate().map_err(|e| RunError::Usage(e.to_string()))?;
+            for w in warnings {
+                eprintln!("warning: {w}");
+            }
+            print!("{}", s.to_toml());
+            Ok(())
+        }
+        EchelonCommand::Scenarios => {
+            for (name, _) in echelon_shared::scenario::BUILTIN {
+                let s = Scenario::builtin(name).expect("built-in scenarios parse");
+                println!("{name:<14} {}", s.description);
+            }
+            Ok(())
+        }
+    }
+}
+
+/// One spawned process.
+struct Proc {
+    name: String,
+    child: Child,
+    exited: Option<std::process::ExitStatus>,
+}
+
+/// Every process of a run; on drop, every one still running is stopped (SIGTERM, then SIGKILL)
+/// and reaped.
+struct Supervisor {
+    procs: Vec<Proc>,
+}
+
+fn send(pid: u32, sig: i32) {
+    // SAFETY: kill(2) with a pid we spawned and have not reaped, so it cannot name another process.
+    unsafe {
+        libc::kill(pid as i32, sig);
+    }
+}
+
+impl Supervisor {
+    fn spawn(
+        &mut self,
+        name: &str,
+        bin: &Path,
+        args: &[String],
+        log: &Path,
+    ) -> Result<(), RunError> {
+        let file = std::fs::File::create(log)
+            .map_err(|e| RunError::failed(&format!("creating {}", log.display()), e))?;
+        let err = file
+            .try_clone()
+            .map_err(|e| RunError::failed("log file", e))?;
+        let mut cmd = Command::new(bin);
+        cmd.args(args).stdin(Stdio::null()).stdout(file).stderr(err);
+        // SAFETY: prctl is async-signal-safe; it only sets this child's parent-death signal.
+        unsafe {
+            cmd.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                Ok(())
+            });
+        }
+        let child = cmd
+            .spawn()
+            .map_err(|e| RunError::failed(&format!("starting {} ({})", name, bin.display()), e))?;
+        self.procs.push(Proc {
+            name: name.to_string(),
+            child,
+            exited: None,
+        });
+        Ok(())
+    }
+
+    /// Processes that exited since the last call.
+    fn poll(&mut self) -> Vec<(String, std::process::ExitStatus)> {
+        let mut out = Vec::new();
+        for p in &mut self.procs {
+            if p.exited.is_none()
+                && let Ok(Some(st)) = p.child.try_wait()
+            {
+                p.exited = Some(st);
+                out.push((p.name.clone(), st));
+            }
+        }
+        out
+    }
+
+    /// SIGTERM to every live process (in reverse start order), SIGKILL after `grace`, reap all.
+    fn stop_all(&mut self, grace: Duration) -> Vec<String> {
+        for p in self.procs.iter().rev() {
+            if p.exited.is_none() {
+                send(p.child.id(), libc::SIGTERM);
+            }
+        }
+        let deadline = Instant::now() + grace;
+        let mut killed = Vec::new();
+        loop {
+            self.poll();
+            if self.procs.iter().all(|p| p.exited.is_some()) {
+                break;
+            }
+            if Instant::now() >= deadline {
+                for p in &mut self.procs {
+                    if p.exited.is_none() {
+                        let _ = p.child.kill();
+                        p.exited = p.child.wait().ok();
+                        killed.push(p.name.clone());
+                    }
+                }
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        killed
+    }
+}
+
+impl Drop for Supervisor {
+    fn drop(&mut self) {
+        self.stop_all(Duration::from_secs(3));
+    }
+}
+
+/// What the launcher watches of one vehicle.
+struct Watched {
+    truth: Subscriber<Truth>,
+    status: Subscriber<Status>,
+    reference: Subscriber<Reference>,
+    truths: VecDeque<Truth>,
+    statuses: VecDeque<Status>,
+    references: VecDeque<Reference>,
+}
+
+fn keep<T: Copy>(q: &mut VecDeque<T>, v: T, n: usize) {
+    if q.len() == n {
+        q.pop_front();
+    }
+    q.push_back(v);
+}
+
+fn find<T: Copy>(q: &VecDeque<T>, frame: u64, f: impl Fn(&T) -> u64) -> Option<T> {
+    q.iter().rev().find(|x| f(x) == frame).copied()
+}
+
+fn bin_dir(args: &RunArgs) -> Result<PathBuf, RunError> {
+    if let Some(d) = &args.bin_dir {
+        return Ok(d.clone());
+    }
+    if let Some(d) = std::env::var_os("ECHELON_BIN_DIR") {
+        return Ok(PathBuf::from(d));
+    }
+    let exe = std::env::current_exe().map_err(|e| RunError::failed("finding the launcher", e))?;
+    Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
+}
+
+fn timestamp() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    // UTC, YYYYmmdd-HHMMSS, without a date crate.
+    let days = (secs / 86_400) as i64;
+    let (h, m, s) = ((secs / 3600) % 24, (secs / 60) % 60, secs % 60);
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let mo = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(mo <= 2);
+    format!("{y:04}{mo:02}{d:02}-{h:02}{m:02}{s:02}")
+}
+
+/// Flies a scenario and returns its summary.
+pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
+    let spec = args.scenario.as_deref().unwrap_or(DEFAULT_SCENARIO);
+    let mut scenario =
+        Scenario::load_or_builtin(spec).map_err(|e| RunError::Usage(e.to_string()))?;
+    for w in scenario
+        .validate()
+        .map_err(|e| RunError::Usage(e.to_string()))?
+    {
+        eprintln!("warning: {w}");
+    }
+    if let Some(seed) = args.seed {
+        scenario.seed = seed;
+    }
+    let clock = args.clock.unwrap_or(scenario.clock);
+    let duration = args.duration_s.unwrap_or(scenario.duration_s);
+    if !(duration.is_finite() && duration > 0.0) {
+        return Err(RunError::Usage(format!(
+            "--duration-s must be > 0, got {duration}"
+        )));
+    }
+    let swarm = args
+        .swarm
+        .clone()
+        .unwrap_or_else(|| format!("echelon-{}", std::process::id()));
+    check_name(&swarm).map_err(|m| RunError::Usage(format!("--swarm: {m}")))?;
+    let run_dir = args.run_dir.clone().unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!("{}-{}", scenario.name, timestamp()))
+    });
+    let logs = run_dir.join("logs");
+    std::fs::create_dir_all(&logs)
+        .map_err(|e| RunError::failed(&format!("creating {}", logs.display()), e))?;
+    let scenario_file = run_dir.join("scenario.toml");
+    std::fs::write(&scenario_file, scenario.to_toml())
+        .map_err(|e| RunError::failed(&format!("writing {}", scenario_file.display()), e))?;
+    let bins = bin_dir(args)?;
+    let stop = StopFlag::install().map_err(|e| RunError::failed("signal handlers", e))?;
+    eprintln!(
+        "echelon: flying {:?} ({} vehicles, {}) as swarm {swarm:?} for {duration} s; files in {}",
+        scenario.name,
+        scenario.vehicles.len(),
+        match clock {
+            ClockMode::RealTime => "real time",
+            ClockMode::Lockstep => "lockstep",
+        },
+        run_dir.display()
+    );
+
+    // Watch the bus before anything flies.
+    let bus = Bus::open(&swarm, "launcher").map_err(|e| RunError::failed("opening the bus", e))?;
+    let observer = "launcher";
+    let mut ack: Publisher<Tick> = bus
+        .publisher::<Tick>(observer, TopicKind::Frame)
+        .map_err(|e| RunError::failed("acknowledgement publisher", e))?;
+    let mut tick_sub = bus
+        .subscriber::<Tick>(CLOCK_SOURCE, TopicKind::Frame)
+        .map_err(|e| RunError::failed("clock subscriber", e))?;
+    let mut watched = Vec::new();
+    for v in &scenario.vehicles {
+        let e = |w: &str| format!("{w} subscriber of {}", v.name);
+        watched.push(Watched {
+            truth: bus
+                .subscriber(&v.name, TopicKind::Truth)
+                .map_err(|x| RunError::failed(&e("truth"), x))?,
+            status: bus
+                .subscriber(&v.name, TopicKind::Status)
+                .map_err(|x| RunError::failed(&e("status"), x))?,
+            reference: bus
+                .subscriber(&v.name, TopicKind::Reference)
+                .map_err(|x| RunError::failed(&e("reference"), x))?,
+            truths: VecDeque::with_capacity(128),
+            statuses: VecDeque::with_capacity(16),
+            references: VecDeque::with_capacity(16),
+        });
+    }
+    let mut waiter = Waiter::new().map_err(|e| RunError::failed("wait set", e))?;
+    waiter
+        .attach(&tick_sub)
+        .map_err(|e| RunError::failed("wait set", e))?;
+
+    let common = |extra: &[&str]| -> Vec<String> {
+        let mut a = vec![
+            "--swarm".to_string(),
+            swarm.clone(),
+            "--scenario".into(),
+            scenario_file.display().to_string(),
+            "--clock".into(),
+            match clock {
+                ClockMode::RealTime => "real-time".into(),
+                ClockMode::Lockstep => "lockstep".into(),
+            },
+        ];
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    let mut sup = Supervisor { procs: Vec::new() };
+    let exe = |n: &str| bins.join(n);
+    let mut mocap_args = common(&[]);
+    if clock == ClockMode::Lockstep {
+        mocap_args.extend(["--observers".to_string(), observer.to_string()]);
+    }
+    sup.spawn(
+        "mocap-emulator",
+        &exe("mocap-emulator"),
+        &mocap_args,
+        &logs.join("mocap-emulator.log"),
+    )?;
+    for v in &scenario.vehicles {
+        sup.spawn(
+            &format!("plant-proc:{}", v.name),
+            &exe("plant-proc"),
+            &common(&["--vehicle", &v.name]),
+            &logs.join(format!("plant-{}.log", v.name)),
+        )?;
+    }
+    for v in &scenario.vehicles {
+        let bin = if v.path.is_some() {
+            "leader-proc"
+        } else {
+            "follower-proc"
+        };
+        sup.spawn(
+            &format!("{bin}:{}", v.name),
+            &exe(bin),
+            &common(&["--vehicle", &v.name]),
+            &logs.join(format!("{bin}-{}.log", v.name)),
+        )?;
+    }
+
+    let mut summary = SummaryBuilder::for_scenario(&scenario);
+    let tty = std::io::stderr().is_terminal() && !args.quiet;
+    let mut last_line = Instant::now();
+    let mut last_tick: Option<Tick> = None;
+    let mut processed: Option<u64> = None;
+    let mut failures = Vec::new();
+    let started = Instant::now();
+    let mut done = false;
+    while !done && !stop.is_set() {
+        for (name, st) in sup.poll() {
+            eprintln!(
+                "{}echelon: {name} exited ({st}); see {}",
+                if tty { "\n" } else { "" },
+                logs.display()
+            );
+            failures.push(format!("{name} exited ({st})"));
+        }
+        if last_tick.is_none() && started.elapsed() > Duration::from_secs(30) {
+            return Err(RunError::Failed(format!(
+                "no frame from the mocap emulator after 30 s; see the logs in {}",
+                logs.display()
+            )));
+        }
+        let outcome = waiter
+            .wait(Duration::from_millis(100))
+            .map_err(|e| RunError::failed("waiting", e))?;
+        if matches!(outcome, WaitOutcome::Interrupted) {
+            continue;
+        }
+        let mut ticks = Vec::new();
+        tick_sub.drain(|t| ticks.push(t));
+        for w in &mut watched {
+            let Watched {
+                truth,
+                status,
+                reference,
+                truths,
+                statuses,
+                references,
+            } = w;
+            truth.drain(|t| keep(truths, t, 128));
+            status.drain(|s| keep(statuses, s, 16));
+            reference.drain(|r| keep(references, r, 16));
+        }
+        for tick in ticks {
+            // Frame k - 1 is complete once frame k is out: its statuses and references were
+            // published before the plants moved on to k.
+            if let Some(prev) = last_tick
+                && processed.is_none_or(|p| prev.frame > p)
+            {
+                let k = prev.frame;
+                let samples: Vec<Option<VehicleSample>> = watched
+                    .iter()
+                    .map(|w| {
+                        let s = find(&w.statuses, k, |s| s.frame)?;
+                        let t =
+                            find(&w.truths, k, |t| t.frame).or_else(|| w.truths.back().copied())?;
+                        let r = find(&w.references, k, |r| r.frame);
+                        let state = BrainState::try_from(s.state).unwrap_or(BrainState::Failed);
+                        Some(VehicleSample {
+                            position_m: t.position(),
+                            on_ground: t.has(Truth::ON_GROUND),
+                            virtual_heading_rad: r.filter(|_| s.role == 1).map(|r| r.heading_rad),
+                            tracking_error_m: r.map(|r| {
+                                (t.position() - nalgebra::Vector3::from(r.ref_position_ned_m))
+                                    .norm()
+                            }),
+                            formation_started: s.formation_started == 1,
+                            state: state.as_str(),
+                        })
+                    })
+                    .collect();
+                summary.add_frame(prev.time_s, &samples);
+                processed = Some(k);
+            }
+            last_tick = Some(tick);
+            if tick.time_s >= duration {
+                done = true;
+            }
+        }
+        if let Some(t) = last_tick {
+            ack.publish(&Tick {
+                frame: t.frame,
+                time_s: t.time_s,
+                dt_s: t.dt_s,
+                ..Tick::default()
+            })
+            .map_err(|e| RunError::failed("acknowledging", e))?;
+            if !args.quiet
+                && last_line.elapsed() > Duration::from_millis(if tty { 250 } else { 5000 })
+            {
+                let worst = summary
+                    .last_formation_errors()
+                    .iter()
+                    .flatten()
+                    .fold(0.0_f64, |a, b| a.max(*b));
+                let states: Vec<String> = watched
+                    .iter()
+                    .zip(&scenario.vehicles)
+                    .map(|(w, v)| {
+                        let st = w
+                            .statuses
+                            .back()
+                            .and_then(|s| BrainState::try_from(s.state).ok());
+                        format!("{}:{}", v.name, st.map_or("-", |s| s.as_str()))
+                    })
+                    .collect();
+                let shown = if states.len() > 8 {
+                    let mut counts = std::collections::BTreeMap::new();
+                    for w in &watched {
+                        let st = w
+                            .statuses
+                            .back()
+                            .and_then(|s| BrainState::try_from(s.state).ok());
+                        *counts.entry(st.map_or("-", |s| s.as_str())).or_insert(0) += 1;
+                    }
+                    counts
+                        .iter()
+                        .map(|(k, n)| format!("{n} {k}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                } else {
+                    states.join(" ")
+                };
+                let line = format!(
+                    "t={:7.2} s  frame {:6}  {shown}  worst formation error {worst:.3} m",
+                    t.time_s, t.frame
+                );
+                if tty {
+                    eprint!("\r{line:<100}");
+                    let _ = std::io::stderr().flush();
+                } else {
+                    eprintln!("{line}");
+                }
+                last_line = Instant::now();
+            }
+        }
+    }
+    if tty {
+        eprintln!();
+    }
+    let killed = sup.stop_all(Duration::from_secs(5));
+    for k in &killed {
+        eprintln!("echelon: {k} ignored SIGTERM for 5 s and was killed");
+    }
+    drop(sup);
+    drop(watched);
+    drop(tick_sub);
+    drop(ack);
+    drop(waiter);
+    drop(bus);
+    if let Err(e) = remove_swarm_namespace(&swarm) {
+        eprintln!("echelon: could not remove the swarm's iceoryx2 namespace: {e}");
+    }
+    let result = summary.finish();
+    print!("{}", result.table());
+    if !failures.is_empty() {
+        println!(
+            "processes that stopped during the run: {}",
+            failures.join("; ")
+        );
+    }
+    if let Some(path) = &args.summary {
+        let json = serde_json::to_string_pretty(&result)
+            .map_err(|e| RunError::failed("encoding the summary", e))?;
+        std::fs::write(path, json)
+            .map_err(|e| RunError::failed(&format!("writing {}", path.display()), e))?;
+    }
+    if stop.is_set() {
+        eprintln!("echelon: stopped by signal");
+    }
+    Ok(result)
+}

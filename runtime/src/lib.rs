@@ -1,0 +1,22 @@
+//! # echelon-runtime
+//!
+//! The process loops of an Echelon swarm, one per binary, over the library in `echelon-shared`:
+//! [`plant`] (an airframe), [`mocap`] (the emulated VICON and, in lockstep, the clock master),
+//! [`brain`] (a leader or a follower), and [`launcher`] (`echelon run`). Each binary's `main`
+//! parses its arguments with clap and calls `run` here; [`exit`] maps errors to exit codes in
+//! one place.
+//!
+//! Clock modes (DESIGN.md): in **real time** the mocap ticks at its rate on the wall clock,
+//! plants integrate continuously on the wall clock with the latest command held, and brains react
+//! to each frame. In **lockstep** the mocap publishes frame `k` only when every live plant has
+//! published its truth for `t_k`; each brain answers frame `k` with its command; each plant
+//! integrates `[t_k, t_k+1]` on that command and publishes its truth for `k + 1`. A participant
+//! that stops answering is dropped from the barrier after a wall-clock timeout.
+
+pub mod args;
+pub mod brain;
+pub mod exit;
+pub mod launcher;
+pub mod mocap;
+pub mod plant;
+pub mod signals;

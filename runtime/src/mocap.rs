@@ -1,0 +1,462 @@
+//! `mocap-emulator`: the emulated VICON of one swarm, and in lockstep its clock master.
+//!
+//! It discovers plants by their `truth` topics (plants that start later are picked up), measures
+//! each with the noise, latency and dropouts of [`echelon_shared::mocap`], publishes every rigid
+//! body's pose on `<swarm>/<vehicle>/pose` and then the frame on `<swarm>/mocap/frame`.
+//!
+//! - **Real time**: frames at the rate on the wall clock (absolute deadlines). A plant whose
+//!   truth is older than `--stale-ms` is not tracked: no pose is published for it.
+//! - **Lockstep**: frame `k` is published when every plant of the barrier has published its truth
+//!   for frame `k` (and every observer, e.g. the recorder, has acknowledged frame
+//!   `k - observer_lag`). A plant or observer that does not answer within `--barrier-timeout-ms`
+//!   is dropped from the barrier; a plant that publishes the awaited frame again rejoins it.
+
+use crate::args::{NameList, SwarmArgs, parse_names};
+use crate::exit::RunError;
+use crate::signals::StopFlag;
+use echelon_shared::bus::{
+    Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter,
+};
+use echelon_shared::messages::{Pose, Tick, Truth, monotonic_ns};
+use echelon_shared::mocap::{BodyTracker, MeasurementModel, MocapConfig};
+use echelon_shared::scenario::ClockMode;
+use echelon_shared::wire::{body_truth, pose_of};
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+/// `mocap-emulator`: the motion-capture system of one swarm.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(
+    name = "mocap-emulator",
+    version,
+    about = "The emulated motion-capture system (and lockstep clock) of an Echelon swarm"
+)]
+pub struct MocapArgs {
+    #[command(flatten)]
+    pub swarm: SwarmArgs,
+    /// Frame rate, Hz. Default: the scenario's, else 50 (the paper's VICON).
+    #[arg(long)]
+    pub rate_hz: Option<f64>,
+    /// Seed of the noise streams. Default: the scenario's, else 1.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Measurement model: "pose" (positions and attitudes, Section 4) or "full-state" (the whole
+    /// state, Section 3.3). Default: the scenario's, else pose.
+    #[arg(long)]
+    pub model: Option<String>,
+    /// Position noise, standard deviation, m. Default: the model's (0.5 mm pose, 0.2 m full state).
+    #[arg(long)]
+    pub position_sigma_m: Option<f64>,
+    /// Latency, whole frames. Default: the scenario's, else 0.
+    #[arg(long)]
+    pub latency_frames: Option<u32>,
+    /// Probability that a body is not tracked in a frame, in [0, 1). Default: the scenario's, else 0.
+    #[arg(long)]
+    pub dropout_probability: Option<f64>,
+    /// Lockstep: plants to wait for before frame 0. Default: the scenario's vehicle count, else 1.
+    #[arg(long)]
+    pub expect: Option<usize>,
+    /// Lockstep: observers (recorder, launcher) whose acknowledgement on <swarm>/<name>/frame the
+    /// clock waits for, comma-separated.
+    #[arg(long, value_parser = parse_names)]
+    pub observers: Option<NameList>,
+    /// Lockstep: how many frames the clock may run ahead of an observer's acknowledgement.
+    #[arg(long, default_value_t = 8)]
+    pub observer_lag: u64,
+    /// Lockstep: wall time after which a silent plant or observer is dropped from the barrier, ms.
+    #[arg(long, default_value_t = 1000)]
+    pub barrier_timeout_ms: u64,
+    /// Real time: a plant whose newest truth is older than this is not tracked, ms.
+    #[arg(long, default_value_t = 100)]
+    pub stale_ms: u64,
+    /// Stop after this many frames (default: run until SIGINT/SIGTERM).
+    #[arg(long)]
+    pub frames: Option<u64>,
+}
+
+/// The resolved configuration.
+#[derive(Debug, Clone)]
+pub struct MocapRunConfig {
+    pub swarm: String,
+    pub clock: ClockMode,
+    pub mocap: MocapConfig,
+    pub seed: u64,
+    pub expect: usize,
+    pub observers: Vec<String>,
+    pub observer_lag: u64,
+    pub barrier_timeout: Duration,
+    pub stale: Duration,
+    pub frames: Option<u64>,
+}
+
+impl MocapArgs {
+    /// Resolves the configuration.
+    pub fn config(&self) -> Result<MocapRunConfig, RunError> {
+        self.swarm.validate()?;
+        let scenario = self.swarm.load_scenario()?;
+        let mut mocap = scenario.as_ref().map(|s| s.mocap).unwrap_or_default();
+        if let Some(r) = self.rate_hz {
+            if !(r.is_finite() && r > 0.0 && r <= 1000.0) {
+                return Err(RunError::Usage(format!(
+                    "--rate-hz must be in (0, 1000], got {r}"
+                )));
+            }
+            mocap.rate_hz = r;
+        }
+        if let Some(m) = &self.model {
+            mocap.model = match m.as_str() {
+                "pose" => MeasurementModel::pose(),
+                "full-state" | "full_state" => MeasurementModel::full_state(),
+                other => {
+                    return Err(RunError::Usage(format!(
+                        "--model {other:?}: expected \"pose\" or \"full-state\""
+                    )));
+                }
+            };
+        }
+        if let Some(s) = self.position_sigma_m {
+            if !(s.is_finite() && s >= 0.0) {
+                return Err(RunError::Usage(format!(
+                    "--position-sigma-m must be >= 0, got {s}"
+                )));
+            }
+            match &mut mocap.model {
+                MeasurementModel::Pose {
+                    position_sigma_m, ..
+                }
+                | MeasurementModel::FullState {
+                    position_sigma_m, ..
+                } => *position_sigma_m = s,
+            }
+        }
+        if let Some(l) = self.latency_frames {
+            mocap.latency_frames = l;
+        }
+        if let Some(p) = self.dropout_probability {
+            if !(p.is_finite() && (0.0..1.0).contains(&p)) {
+                return Err(RunError::Usage(format!(
+                    "--dropout-probability must be in [0, 1), got {p}"
+                )));
+            }
+            mocap.dropout_probability = p;
+        }
+        Ok(MocapRunConfig {
+            swarm: self.swarm.swarm.clone(),
+            clock: self.swarm.clock_mode(scenario.as_ref()),
+            mocap,
+            seed: self.seed.or(scenario.as_ref().map(|s| s.seed)).unwrap_or(1),
+            expect: self
+                .expect
+                .or(scenario.as_ref().map(|s| s.vehicles.len()))
+                .unwrap_or(1),
+            observers: self.observers.clone().map(|n| n.0).unwrap_or_default(),
+            observer_lag: self.observer_lag.max(1),
+            barrier_timeout: Duration::from_millis(self.barrier_timeout_ms),
+            stale: Duration::from_millis(self.stale_ms),
+            frames: self.frames,
+        })
+    }
+}
+
+struct Body {
+    truth: Subscriber<Truth>,
+    pose: Publisher<Pose>,
+    tracker: BodyTracker,
+    last: Option<Truth>,
+    in_barrier: bool,
+}
+
+struct Observer {
+    ack: Subscriber<Tick>,
+    acked: Option<u64>,
+    live: bool,
+}
+
+struct Mocap<'a> {
+    config: &'a MocapRunConfig,
+    bus: Bus,
+    bodies: BTreeMap<String, Body>,
+    observers: Vec<Observer>,
+    clock: Publisher<Tick>,
+    waiter: Waiter,
+    attached: usize,
+}
+
+impl<'a> Mocap<'a> {
+    fn open(config: &'a MocapRunConfig) -> Result<Self, RunError> {
+        let bus = Bus::open(&config.swarm, "mocap")
+            .map_err(|e| RunError::failed("opening the bus", e))?;
+        bus.cleanup_dead_nodes();
+        let clock = bus
+            .publisher::<Tick>(CLOCK_SOURCE, TopicKind::Frame)
+            .map_err(|e| RunError::failed("clock publisher", e))?;
+        let mut observers = Vec::new();
+        let mut waiter = Waiter::new().map_err(|e| RunError::failed("wait set", e))?;
+        for name in &config.observers {
+            let ack = bus
+                .subscriber::<Tick>(name, TopicKind::Frame)
+                .map_err(|e| RunError::failed("observer subscriber", e))?;
+            waiter
+                .attach(&ack)
+                .map_err(|e| RunError::failed("wait set", e))?;
+            observers.push(Observer {
+                ack,
+                acked: None,
+                live: true,
+            });
+        }
+        let attached = observers.len();
+        Ok(Self {
+            config,
+            bus,
+            bodies: BTreeMap::new(),
+            observers,
+            clock,
+            waiter,
+            attached,
+        })
+    }
+
+    /// Subscribes to the truth of plants not yet known.
+    fn discover(&mut self) -> Result<(), RunError> {
+        let names = self
+            .bus
+            .discover_vehicles(TopicKind::Truth)
+            .map_err(|e| RunError::failed("discovering plants", e))?;
+        for name in names {
+            if self.bodies.contains_key(&name) {
+                continue;
+            }
+            let truth = self
+                .bus
+                .subscriber::<Truth>(&name, TopicKind::Truth)
+                .map_err(|e| RunError::failed("truth subscriber", e))?;
+            let pose = self
+                .bus
+                .publisher::<Pose>(&name, TopicKind::Pose)
+                .map_err(|e| RunError::failed("pose publisher", e))?;
+            if self.attached < echelon_shared::bus::WAITER_CAPACITY {
+                self.waiter
+                    .attach(&truth)
+                    .map_err(|e| RunError::failed("wait set", e))?;
+                self.attached += 1;
+            }
+            let tracker = BodyTracker::new(self.config.mocap, self.config.seed, &name);
+            self.bodies.insert(
+                name,
+                Body {
+                    truth,
+                    pose,
+                    tracker,
+                    last: None,
+                    in_barrier: false,
+                },
+            );
+        }
+        Ok(())
+    }
+
+    fn drain(&mut self) {
+        for b in self.bodies.values_mut() {
+            let mut newest = None;
+            b.truth.drain(|t| newest = Some(t));
+            if newest.is_some() {
+                b.last = newest;
+            }
+        }
+        for o in &mut self.observers {
+            o.ack.drain(|t| o.acked = Some(t.frame));
+        }
+    }
+
+    fn wait(&mut self, timeout: Duration) -> Result<(), RunError> {
+        if self.attached == 0 {
+            std::thread::sleep(timeout.min(Duration::from_millis(5)));
+            return Ok(());
+        }
+        match self
+            .waiter
+            .wait(timeout)
+            .map_err(|e| RunError::failed("waiting", e))?
+        {
+            WaitOutcome::Interrupted | WaitOutcome::Timeout | WaitOutcome::Fired(_) => Ok(()),
+        }
+    }
+
+    fn publish_frame(
+        &mut self,
+        frame: u64,
+        time_s: f64,
+        tracked: impl Fn(&Body) -> bool,
+    ) -> Result<(), RunError> {
+        for b in self.bodies.values_mut() {
+            if !tracked(b) {
+                continue;
+            }
+            let Some(t) = b.last else { continue };
+            if let Some(m) = b.tracker.measure(frame, time_s, &body_truth(&t)) {
+                b.pose
+                    .publish(&pose_of(&m))
+                    .map_err(|e| RunError::failed("publishing a pose", e))?;
+            }
+        }
+        let tick = Tick {
+            frame,
+            time_s,
+            dt_s: 1.0 / self.config.mocap.rate_hz,
+            lockstep: u8::from(self.config.clock == ClockMode::Lockstep),
+            ..Tick::default()
+        };
+        self.clock
+            .publish(&tick)
+            .map_err(|e| RunError::failed("publishing the frame", e))
+    }
+}
+
+/// Runs the emulator until SIGINT/SIGTERM or `--frames`.
+pub fn run(args: MocapArgs) -> Result<(), RunError> {
+    let config = args.config()?;
+    let stop = StopFlag::install().map_err(|e| RunError::failed("signal handlers", e))?;
+    run_with(&config, &stop)
+}
+
+/// Runs with a given configuration until `stop` is set.
+pub fn run_with(config: &MocapRunConfig, stop: &StopFlag) -> Result<(), RunError> {
+    let mut m = Mocap::open(config)?;
+    match config.clock {
+        ClockMode::Lockstep => lockstep(&mut m, stop),
+        ClockMode::RealTime => real_time(&mut m, stop),
+    }
+}
+
+fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
+    let dt = 1.0 / m.config.mocap.rate_hz;
+    // Start: wait for the expected plants; continue the numbering of plants already flying (a
+    // restarted emulator takes over where its predecessor stopped).
+    let mut last_discover = Instant::now() - Duration::from_secs(1);
+    while !stop.is_set() {
+        if last_discover.elapsed() > Duration::from_millis(100) {
+            m.discover()?;
+            last_discover = Instant::now();
+        }
+        m.drain();
+        if m.bodies.values().filter(|b| b.last.is_some()).count() >= m.config.expect {
+            break;
+        }
+        m.wait(Duration::from_millis(20))?;
+    }
+    let mut frame = m
+        .bodies
+        .values()
+        .filter_map(|b| b.last.map(|t| t.frame))
+        .max()
+        .unwrap_or(0);
+    for b in m.bodies.values_mut() {
+        b.in_barrier = b.last.is_some_and(|t| t.frame == frame);
+    }
+    let timeout = m.config.barrier_timeout;
+    let lag = m.config.observer_lag;
+    let mut last_cleanup = Instant::now();
+    while !stop.is_set() {
+        if m.config.frames.is_some_and(|n| frame >= n) {
+            break;
+        }
+        if frame.is_multiple_of(25) {
+            m.discover()?;
+        }
+        // Barrier: every plant's truth of `frame`, every observer within `lag` frames.
+        let deadline = Instant::now() + timeout;
+        loop {
+            m.drain();
+            for b in m.bodies.values_mut() {
+                if !b.in_barrier && b.last.is_some_and(|t| t.frame == frame) {
+                    b.in_barrier = true; // joined (late start or restart)
+                }
+            }
+            let plants_ready = m
+                .bodies
+                .values()
+                .all(|b| !b.in_barrier || b.last.is_some_and(|t| t.frame >= frame));
+            let observers_ready = m
+                .observers
+                .iter()
+                .all(|o| !o.live || o.acked.is_some_and(|a| a + lag >= frame));
+            if (plants_ready && observers_ready) || stop.is_set() {
+                break;
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                for (name, b) in m.bodies.iter_mut() {
+                    if b.in_barrier && b.last.is_none_or(|t| t.frame < frame) {
+                        eprintln!(
+                            "mocap-emulator: plant {name:?} silent for {timeout:?} at frame {frame}: dropped from the barrier"
+                        );
+                        b.in_barrier = false;
+                    }
+                }
+                for (o, name) in m.observers.iter_mut().zip(&m.config.observers) {
+                    if o.live && o.acked.is_none_or(|a| a + lag < frame) {
+                        eprintln!(
+                            "mocap-emulator: observer {name:?} silent for {timeout:?}: no longer waited for"
+                        );
+                        o.live = false;
+                    }
+                }
+                break;
+            }
+            m.wait((deadline - now).min(Duration::from_millis(50)))?;
+        }
+        for o in &mut m.observers {
+            if !o.live && o.acked.is_some_and(|a| a + lag >= frame) {
+                o.live = true;
+            }
+        }
+        m.publish_frame(frame, frame as f64 * dt, |b| b.in_barrier)?;
+        frame += 1;
+        if last_cleanup.elapsed() > Duration::from_secs(5) {
+            m.bus.cleanup_dead_nodes();
+            last_cleanup = Instant::now();
+        }
+    }
+    Ok(())
+}
+
+fn real_time(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
+    let period = Duration::from_secs_f64(1.0 / m.config.mocap.rate_hz);
+    let dt = period.as_secs_f64();
+    let stale_ns = m.config.stale.as_nanos() as u64;
+    let mut next = Instant::now();
+    let mut frame: u64 = 0;
+    let mut last_cleanup = Instant::now();
+    while !stop.is_set() {
+        if m.config.frames.is_some_and(|n| frame >= n) {
+            break;
+        }
+        if frame.is_multiple_of(25) {
+            m.discover()?;
+        }
+        m.drain();
+        let now_ns = monotonic_ns();
+        m.publish_frame(frame, frame as f64 * dt, |b| {
+            b.last
+                .is_some_and(|t| now_ns.saturating_sub(t.stamp_wall_ns) <= stale_ns)
+        })?;
+        frame += 1;
+        if last_cleanup.elapsed() > Duration::from_secs(5) {
+            m.bus.cleanup_dead_nodes();
+            last_cleanup = Instant::now();
+        }
+        next += period;
+        loop {
+            let now = Instant::now();
+            if next <= now || stop.is_set() {
+                break;
+            }
+            std::thread::sleep((next - now).min(Duration::from_millis(20)));
+        }
+        if Instant::now() > next + period * 10 {
+            next = Instant::now(); // we were suspended: do not burst
+        }
+    }
+    Ok(())
+}

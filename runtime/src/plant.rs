@@ -1,0 +1,369 @@
+//! `plant-proc`: one airframe. It integrates the quadrotor model (36)-(42) behind its firmware
+//! (rate loop, failsafe) and publishes its truth on `<swarm>/<vehicle>/truth`; it takes commands
+//! from `<swarm>/<vehicle>/cmd`.
+//!
+//! In lockstep it answers the clock: for each frame `k` of the mocap it waits for its brain's
+//! command of frame `k` (at most `--barrier-timeout-ms` of wall time; a brain that misses it is
+//! taken as absent until it sends again), integrates `[t_k, t_k+1]` and publishes its truth for
+//! `k + 1`. A plant that starts while the swarm flies joins at the next frame. In real time it
+//! integrates on the wall clock at the plant rate with the latest command held.
+
+use crate::args::{SwarmArgs, parse_vec3, scenario_vehicle};
+use crate::exit::RunError;
+use crate::signals::StopFlag;
+use echelon_shared::bus::{
+    Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter,
+};
+use echelon_shared::firmware::FailsafeConfig;
+use echelon_shared::messages::{Command, Tick, Truth, monotonic_ns};
+use echelon_shared::plant::Plant;
+use echelon_shared::quadrotor::{QuadrotorParams, QuadrotorState};
+use echelon_shared::scenario::ClockMode;
+use echelon_shared::wire::{firmware_command_of, truth_of};
+use nalgebra::Vector3;
+use std::time::{Duration, Instant};
+
+/// `plant-proc`: the airframe of one vehicle.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(
+    name = "plant-proc",
+    version,
+    about = "One quadrotor airframe of an Echelon swarm: rigid-body model, firmware and failsafe"
+)]
+pub struct PlantArgs {
+    #[command(flatten)]
+    pub swarm: SwarmArgs,
+    /// Vehicle name (its topics are <swarm>/<vehicle>/truth and /cmd).
+    #[arg(long)]
+    pub vehicle: String,
+    /// Initial position x,y,z in NED, m; z = 0 is on the floor (heights are negative).
+    /// Default: the scenario's, else 0,0,0.
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub position: Option<[f64; 3]>,
+    /// Initial heading, rad from north towards east. Default: the scenario's, else 0.
+    #[arg(long, allow_hyphen_values = true)]
+    pub yaw_rad: Option<f64>,
+    /// Mass, kg. Default: the scenario's, else 0.1 (Section 3.3).
+    #[arg(long)]
+    pub mass_kg: Option<f64>,
+    /// Integration rate, Hz; a whole multiple of the mocap rate. Default: the scenario's, else 1000.
+    #[arg(long)]
+    pub plant_rate_hz: Option<f64>,
+    /// Motion-capture rate, Hz (the lockstep frame length). Default: the scenario's, else 50.
+    #[arg(long)]
+    pub mocap_rate_hz: Option<f64>,
+    /// Time without a command after which the failsafe levels, descends and lands, s.
+    /// Default: the scenario's, else 0.5.
+    #[arg(long)]
+    pub command_timeout_s: Option<f64>,
+    /// Lockstep: wall time to wait for the brain's command of a frame before taking the brain as
+    /// absent, ms.
+    #[arg(long, default_value_t = 1000)]
+    pub barrier_timeout_ms: u64,
+}
+
+/// Everything the plant needs, resolved from the scenario and the flags.
+#[derive(Debug, Clone)]
+pub struct PlantConfig {
+    pub swarm: String,
+    pub vehicle: String,
+    pub clock: ClockMode,
+    pub params: QuadrotorParams,
+    pub failsafe: FailsafeConfig,
+    pub initial: QuadrotorState,
+    pub plant_rate_hz: f64,
+    pub mocap_rate_hz: f64,
+    pub barrier_timeout: Duration,
+}
+
+impl PlantArgs {
+    /// Resolves the configuration.
+    pub fn config(&self) -> Result<PlantConfig, RunError> {
+        self.swarm.validate()?;
+        echelon_shared::scenario::check_name(&self.vehicle)
+            .map_err(|m| RunError::Usage(format!("--vehicle: {m}")))?;
+        let scenario = self.swarm.load_scenario()?;
+        let mut params = QuadrotorParams::default();
+        let mut failsafe = FailsafeConfig::default();
+        let mut position = [0.0; 3];
+        let mut rpy = [0.0; 3];
+        let (mut plant_rate, mut mocap_rate) = (1000.0, 50.0);
+        if let Some(s) = &scenario {
+            let v = scenario_vehicle(s, &self.vehicle)?;
+            let settings = s.settings_of(v);
+            params = settings.params;
+            failsafe = settings.failsafe;
+            position = v.initial_position_m;
+            rpy = v.initial_attitude_rpy_rad;
+            plant_rate = s.plant_rate_hz;
+            mocap_rate = s.mocap.rate_hz;
+        }
+        if let Some(p) = self.position {
+            position = p;
+        }
+        if let Some(y) = self.yaw_rad {
+            rpy[2] = y;
+        }
+        if let Some(m) = self.mass_kg {
+            params.mass_kg = m;
+            params.max_thrust_n = 4.0 * m * params.gravity_mps2;
+        }
+        if let Some(t) = self.command_timeout_s {
+            failsafe.command_timeout_s = t;
+        }
+        plant_rate = self.plant_rate_hz.unwrap_or(plant_rate);
+        mocap_rate = self.mocap_rate_hz.unwrap_or(mocap_rate);
+        params
+            .validate()
+            .map_err(|e| RunError::Usage(e.to_string()))?;
+        if !(failsafe.command_timeout_s.is_finite() && failsafe.command_timeout_s > 0.0) {
+            return Err(RunError::Usage(format!(
+                "--command-timeout-s must be > 0, got {}",
+                failsafe.command_timeout_s
+            )));
+        }
+        let ratio = plant_rate / mocap_rate;
+        if !(mocap_rate.is_finite()
+            && mocap_rate > 0.0
+            && ratio >= 1.0
+            && (ratio - ratio.round()).abs() < 1e-9)
+        {
+            return Err(RunError::Usage(format!(
+                "--plant-rate-hz {plant_rate} must be a whole multiple of --mocap-rate-hz {mocap_rate}"
+            )));
+        }
+        if position[2] > 0.0 {
+            return Err(RunError::Usage(format!(
+                "--position z = {} is under the floor (NED: heights are negative)",
+                position[2]
+            )));
+        }
+        let p = Vector3::from(position);
+        let initial = if p.z >= 0.0 && rpy[0] == 0.0 && rpy[1] == 0.0 {
+            QuadrotorState::at_rest_on_floor(p, rpy[2])
+        } else {
+            QuadrotorState::in_air(p, rpy[0], rpy[1], rpy[2])
+        };
+        Ok(PlantConfig {
+            swarm: self.swarm.swarm.clone(),
+            vehicle: self.vehicle.clone(),
+            clock: self.swarm.clock_mode(scenario.as_ref()),
+            params,
+            failsafe,
+            initial,
+            plant_rate_hz: plant_rate,
+            mocap_rate_hz: mocap_rate,
+            barrier_timeout: Duration::from_millis(self.barrier_timeout_ms),
+        })
+    }
+}
+
+struct Ports {
+    bus: Bus,
+    truth: Publisher<Truth>,
+    cmd: Subscriber<Command>,
+    tick: Subscriber<Tick>,
+}
+
+fn open(config: &PlantConfig) -> Result<Ports, RunError> {
+    let bus = Bus::open(&config.swarm, &format!("{}-plant", config.vehicle))
+        .map_err(|e| RunError::failed("opening the bus", e))?;
+    bus.cleanup_dead_nodes();
+    let truth = bus
+        .publisher::<Truth>(&config.vehicle, TopicKind::Truth)
+        .map_err(|e| RunError::failed("truth publisher", e))?;
+    let cmd = bus
+        .subscriber::<Command>(&config.vehicle, TopicKind::Cmd)
+        .map_err(|e| RunError::failed("command subscriber", e))?;
+    let tick = bus
+        .subscriber::<Tick>(CLOCK_SOURCE, TopicKind::Frame)
+        .map_err(|e| RunError::failed("clock subscriber", e))?;
+    Ok(Ports {
+        bus,
+        truth,
+        cmd,
+        tick,
+    })
+}
+
+/// Runs the plant until SIGINT/SIGTERM.
+pub fn run(args: PlantArgs) -> Result<(), RunError> {
+    let config = args.config()?;
+    let stop = StopFlag::install().map_err(|e| RunError::failed("signal handlers", e))?;
+    run_with(&config, &stop)
+}
+
+/// Runs the plant with a given configuration until `stop` is set.
+pub fn run_with(config: &PlantConfig, stop: &StopFlag) -> Result<(), RunError> {
+    let mut ports = open(config)?;
+    let mut plant = Plant::new(config.params, config.failsafe, config.initial)
+        .map_err(|e| RunError::Usage(e.to_string()))?;
+    match config.clock {
+        ClockMode::Lockstep => lockstep(config, &mut ports, &mut plant, stop),
+        ClockMode::RealTime => real_time(config, &mut ports, &mut plant, stop),
+    }
+}
+
+/// Applies every command waiting on the port; returns the newest frame seen.
+fn take_commands(ports: &mut Ports, plant: &mut Plant, up_to_frame: Option<u64>) -> Option<u64> {
+    let mut newest = None;
+    let mut apply = None;
+    ports.cmd.drain(|c| {
+        if up_to_frame.is_none_or(|f| c.frame <= f) {
+            newest = Some(c.frame);
+            apply = Some(c);
+        }
+    });
+    if let Some(c) = apply
+        && let Some(fc) = firmware_command_of(&c)
+    {
+        plant.command(fc);
+    }
+    newest
+}
+
+fn lockstep(
+    config: &PlantConfig,
+    ports: &mut Ports,
+    plant: &mut Plant,
+    stop: &StopFlag,
+) -> Result<(), RunError> {
+    let dt = 1.0 / config.mocap_rate_hz;
+    let substeps = (config.plant_rate_hz / config.mocap_rate_hz).round() as u32;
+    let mut waiter = Waiter::new().map_err(|e| RunError::failed("wait set", e))?;
+    let tick_key = waiter
+        .attach(&ports.tick)
+        .map_err(|e| RunError::failed("wait set", e))?;
+    let cmd_key = waiter
+        .attach(&ports.cmd)
+        .map_err(|e| RunError::failed("wait set", e))?;
+    let _ = (tick_key, cmd_key);
+    // Join: after the newest frame already published, or at frame 0.
+    let mut frame = 0;
+    if let Some(t) = ports.tick.latest() {
+        frame = t.frame + 1;
+        plant.time_s = t.time_s + t.dt_s;
+    }
+    let mut last_cmd_frame: Option<u64> = None;
+    let publish = |ports: &mut Ports, plant: &Plant, frame: u64, cmd: Option<u64>| {
+        let t = truth_of(plant, frame, plant.time_s, cmd.unwrap_or(0));
+        ports
+            .truth
+            .publish(&t)
+            .map_err(|e| RunError::failed("publishing truth", e))
+    };
+    publish(ports, plant, frame, last_cmd_frame)?;
+    let mut brain_present = true;
+    let mut last_cleanup = Instant::now();
+    let mut newest_tick: Option<Tick> = None;
+    while !stop.is_set() {
+        // 1. The mocap's frame `frame` (its poses are out).
+        ports.tick.drain(|t| newest_tick = Some(t));
+        let tick = match newest_tick {
+            Some(t) if t.frame >= frame || t.frame + 1 < frame => t,
+            _ => {
+                if let WaitOutcome::Timeout = waiter
+                    .wait(Duration::from_millis(100))
+                    .map_err(|e| RunError::failed("waiting", e))?
+                {
+                    // A subscriber that connected since (the mocap starting after us) receives
+                    // the history sample only once the publisher updates its connections.
+                    ports
+                        .truth
+                        .update_connections()
+                        .map_err(|e| RunError::failed("truth publisher", e))?;
+                }
+                continue;
+            }
+        };
+        if tick.frame != frame {
+            // We fell behind (dropped from the barrier) or the mocap restarted: resynchronise.
+            frame = tick.frame;
+            plant.time_s = tick.time_s;
+        }
+        // 2. The brain's command for this frame.
+        let deadline = Instant::now() + config.barrier_timeout;
+        loop {
+            if let Some(f) = take_commands(ports, plant, Some(frame)) {
+                last_cmd_frame = Some(f);
+                brain_present = true;
+            }
+            if !brain_present || last_cmd_frame == Some(frame) || stop.is_set() {
+                break;
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                brain_present = false;
+                break;
+            }
+            waiter
+                .wait(deadline - now)
+                .map_err(|e| RunError::failed("waiting", e))?;
+            // A newer frame on the clock means the mocap gave up on us: stop waiting.
+            ports.tick.drain(|t| newest_tick = Some(t));
+            if newest_tick.is_some_and(|t| t.frame > frame) {
+                break;
+            }
+        }
+        // 3. Integrate [t_k, t_k+1] and publish the truth of frame k + 1.
+        plant.advance(dt, substeps);
+        frame += 1;
+        publish(ports, plant, frame, last_cmd_frame)?;
+        if last_cleanup.elapsed() > Duration::from_secs(5) {
+            ports.bus.cleanup_dead_nodes();
+            last_cleanup = Instant::now();
+        }
+    }
+    Ok(())
+}
+
+fn real_time(
+    config: &PlantConfig,
+    ports: &mut Ports,
+    plant: &mut Plant,
+    stop: &StopFlag,
+) -> Result<(), RunError> {
+    let h = Duration::from_secs_f64(1.0 / config.plant_rate_hz);
+    let start_ns = monotonic_ns();
+    // Sim time = the clock's time plus the wall time since its tick; before any tick, since start.
+    let mut offset_ns: i128 = start_ns as i128;
+    let mut frame = 0;
+    let mut last_cmd_frame = 0;
+    let mut next = Instant::now();
+    let mut last_cleanup = Instant::now();
+    while !stop.is_set() {
+        if let Some(t) = ports.tick.latest() {
+            frame = t.frame;
+            offset_ns = t.stamp_wall_ns as i128 - (t.time_s * 1e9) as i128;
+        }
+        let now_s = (monotonic_ns() as i128 - offset_ns) as f64 * 1e-9;
+        let elapsed = now_s - plant.time_s;
+        if elapsed > 0.0 && elapsed < 1.0 {
+            let n = (elapsed * config.plant_rate_hz).ceil().max(1.0) as u32;
+            plant.advance(elapsed, n);
+        } else {
+            // First step, or a jump of the clock (mocap restarted): take its time.
+            plant.time_s = now_s;
+        }
+        if let Some(f) = take_commands(ports, plant, None) {
+            last_cmd_frame = f;
+        }
+        let t = truth_of(plant, frame, plant.time_s, last_cmd_frame);
+        ports
+            .truth
+            .publish(&t)
+            .map_err(|e| RunError::failed("publishing truth", e))?;
+        if last_cleanup.elapsed() > Duration::from_secs(5) {
+            ports.bus.cleanup_dead_nodes();
+            last_cleanup = Instant::now();
+        }
+        next += h;
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        } else if now - next > h * 20 {
+            next = now;
+        }
+    }
+    Ok(())
+}
