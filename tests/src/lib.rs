@@ -1,0 +1,270 @@
+//! The harness of Echelon's integration tests: it builds the binaries once, gives every test its
+//! own swarm (and so its own iceoryx2 namespace), starts real processes, and reaps every one of
+//! them when the test ends, also when it fails or panics. A failing test prints each process's
+//! command, status and log.
+
+use echelon_shared::summary::RunSummary;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+/// The folder with the workspace's binaries, built once per test binary (`cargo build --bins`
+/// with the profile the tests were built with).
+pub fn bin_dir() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        // target/<profile>/deps/<test-binary>
+        let exe = std::env::current_exe().expect("test binary path");
+        let dir = exe
+            .parent()
+            .and_then(Path::parent)
+            .expect("target/<profile>")
+            .to_path_buf();
+        let release = dir.file_name().is_some_and(|n| n == "release");
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut cmd = Command::new(cargo);
+        cmd.args(["build", "--workspace", "--bins", "--quiet"]);
+        if release {
+            cmd.arg("--release");
+        }
+        cmd.current_dir(env!("CARGO_MANIFEST_DIR"));
+        let st = cmd.status().expect("running cargo build");
+        assert!(st.success(), "cargo build --bins failed: {st}");
+        dir
+    })
+}
+
+/// A swarm name unique to this test and process: short, as iceoryx2's socket paths are.
+pub fn unique_swarm(tag: &str) -> String {
+    static N: AtomicU32 = AtomicU32::new(0);
+    let n = N.fetch_add(1, Ordering::Relaxed);
+    let tag: String = tag
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric())
+        .take(6)
+        .collect();
+    format!("{tag}{}x{n}", std::process::id())
+}
+
+/// A fresh temporary folder for one test, removed when dropped (kept if the test panicked).
+pub struct TempDir(pub PathBuf);
+
+impl TempDir {
+    pub fn new(tag: &str) -> Self {
+        static N: AtomicU32 = AtomicU32::new(0);
+        let p = std::env::temp_dir().join(format!(
+            "echelon-test-{tag}-{}-{}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::Relaxed)
+        ));
+        std::fs::create_dir_all(&p).expect("temp dir");
+        Self(p)
+    }
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+struct Proc {
+    label: String,
+    command: String,
+    child: Child,
+    log: PathBuf,
+    status: Option<ExitStatus>,
+}
+
+/// Processes started by one test. Dropping it sends SIGTERM to those still running, SIGKILL
+/// after two seconds, reaps them all, removes the swarm's namespace, and, if the test is
+/// panicking, prints every command with its status and log.
+pub struct Swarm {
+    pub name: String,
+    pub dir: TempDir,
+    procs: Vec<Proc>,
+}
+
+fn signal(pid: u32, sig: i32) {
+    // SAFETY: kill(2) on a child we started and have not reaped.
+    unsafe {
+        libc::kill(pid as i32, sig);
+    }
+}
+
+impl Swarm {
+    /// A new swarm for test `tag`.
+    pub fn new(tag: &str) -> Self {
+        bin_dir();
+        Self {
+            name: unique_swarm(tag),
+            dir: TempDir::new(tag),
+            procs: Vec::new(),
+        }
+    }
+
+    /// Starts binary `bin` with `args` (the swarm is passed as `--swarm`); returns its index.
+    pub fn start(&mut self, label: &str, bin: &str, args: &[&str]) -> usize {
+        let log = self.dir.path().join(format!("{label}.log"));
+        let file = std::fs::File::create(&log).expect("log file");
+        let mut cmd = Command::new(bin_dir().join(bin));
+        cmd.arg("--swarm").arg(&self.name).args(args);
+        cmd.stdin(Stdio::null())
+            .stdout(file.try_clone().expect("log"))
+            .stderr(file);
+        let command = format!("{bin} --swarm {} {}", self.name, args.join(" "));
+        let child = cmd
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {command}: {e}"));
+        self.procs.push(Proc {
+            label: label.to_string(),
+            command,
+            child,
+            log,
+            status: None,
+        });
+        self.procs.len() - 1
+    }
+
+    /// The process id of process `i`.
+    pub fn pid(&self, i: usize) -> u32 {
+        self.procs[i].child.id()
+    }
+
+    /// Sends `sig` to process `i`.
+    pub fn signal(&mut self, i: usize, sig: i32) {
+        if self.procs[i].status.is_none() {
+            signal(self.procs[i].child.id(), sig);
+        }
+    }
+
+    /// Waits up to `timeout` for process `i` to exit.
+    pub fn wait(&mut self, i: usize, timeout: Duration) -> Option<ExitStatus> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(s) = self.procs[i].status {
+                return Some(s);
+            }
+            if let Ok(Some(s)) = self.procs[i].child.try_wait() {
+                self.procs[i].status = Some(s);
+                return Some(s);
+            }
+            if Instant::now() > deadline {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// The log of process `i`.
+    pub fn log(&self, i: usize) -> String {
+        std::fs::read_to_string(&self.procs[i].log).unwrap_or_default()
+    }
+
+    fn stop_all(&mut self) {
+        for p in &self.procs {
+            if p.status.is_none() {
+                signal(p.child.id(), libc::SIGTERM);
+            }
+        }
+        let deadline = Instant::now() + Duration::from_secs(2);
+        for p in &mut self.procs {
+            while p.status.is_none() {
+                if let Ok(Some(s)) = p.child.try_wait() {
+                    p.status = Some(s);
+                } else if Instant::now() > deadline {
+                    let _ = p.child.kill();
+                    p.status = p.child.wait().ok();
+                } else {
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+            }
+        }
+    }
+}
+
+impl Drop for Swarm {
+    fn drop(&mut self) {
+        self.stop_all();
+        if std::thread::panicking() {
+            for p in &self.procs {
+                eprintln!(
+                    "--- {} ({}): {:?}\n{}",
+                    p.label,
+                    p.command,
+                    p.status,
+                    std::fs::read_to_string(&p.log).unwrap_or_default()
+                );
+            }
+        }
+        let _ = echelon_shared::bus::remove_swarm_namespace(&self.name);
+    }
+}
+
+/// The result of `echelon run`.
+pub struct Run {
+    pub output: Output,
+    pub summary: RunSummary,
+}
+
+/// Runs `echelon run` to completion in its own swarm and returns its output and summary.
+/// Panics, with the command and its output, if it fails.
+pub fn echelon_run(tag: &str, args: &[&str]) -> Run {
+    let dir = TempDir::new(tag);
+    let swarm = unique_swarm(tag);
+    let summary = dir.path().join("summary.json");
+    let run_dir = dir.path().join("run");
+    let mut cmd = Command::new(bin_dir().join("echelon"));
+    cmd.arg("run")
+        .args(args)
+        .arg("--swarm")
+        .arg(&swarm)
+        .arg("--summary")
+        .arg(&summary)
+        .arg("--run-dir")
+        .arg(&run_dir)
+        .arg("--quiet")
+        .stdin(Stdio::null());
+    let shown = format!("echelon run {} --swarm {swarm}", args.join(" "));
+    let output = cmd.output().unwrap_or_else(|e| panic!("{shown}: {e}"));
+    let logs = || {
+        let mut s = String::new();
+        if let Ok(rd) = std::fs::read_dir(run_dir.join("logs")) {
+            for e in rd.flatten() {
+                s += &format!(
+                    "--- {}\n{}\n",
+                    e.path().display(),
+                    std::fs::read_to_string(e.path()).unwrap_or_default()
+                );
+            }
+        }
+        s
+    };
+    assert!(
+        output.status.success(),
+        "{shown} failed: {}\nstdout:\n{}\nstderr:\n{}\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr),
+        logs()
+    );
+    let text =
+        std::fs::read_to_string(&summary).unwrap_or_else(|e| panic!("{shown}: no summary: {e}"));
+    let summary: RunSummary = serde_json::from_str(&text).expect("summary JSON");
+    let _ = echelon_shared::bus::remove_swarm_namespace(&swarm);
+    Run { output, summary }
+}
+
+/// Writes a scenario (TOML text) into `dir` and returns its path as a string.
+pub fn write_scenario(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, text).expect("writing scenario");
+    p.display().to_string()
+}

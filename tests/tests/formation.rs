@@ -1,0 +1,165 @@
+//! End-to-end flights of the real processes (mocap emulator, plants, brains, launcher), each in
+//! its own swarm. Every test says the scenario and what must hold.
+
+use echelon_shared::scenario::Scenario;
+use echelon_shared::sim::Simulation;
+use echelon_shared::summary::RunSummary;
+use echelon_tests::{TempDir, echelon_run, write_scenario};
+
+fn follower<'a>(s: &'a RunSummary, name: &str) -> &'a echelon_shared::summary::VehicleSummary {
+    s.vehicles
+        .iter()
+        .find(|v| v.name == name)
+        .unwrap_or_else(|| panic!("no vehicle {name} in {s:?}"))
+}
+
+/// Section 4 in lockstep, 60 s: the trigger fires; from 20 s after it both followers fly in
+/// formation: tracking error RMS below 5 cm, formation error (true positions, eq (7), (33)) below
+/// 0.55 m RMS (it carries the paper's 100-tap moving average: ~1 s of delay at 0.5 m/s, 0.48 m
+/// measured), and the followers stay |d_y1 - d_y2| = 0.7 m apart, as Section 2.4 predicts for
+/// equal d_x, to within 5 cm.
+#[test]
+fn section_4_experiment_in_lockstep() {
+    let run = echelon_run(
+        "sec4",
+        &["section-4", "--clock", "lockstep", "--duration-s", "60"],
+    );
+    let s = &run.summary;
+    eprintln!("{}", s.table());
+    assert!(s.trigger_time_s.is_some(), "the trigger (35) never fired");
+    for name in ["f1", "f2"] {
+        let v = follower(s, name);
+        assert_eq!(v.final_state, "formation", "{name}");
+        let f = v.formation_rms_m.expect("formation error");
+        let t = v.tracking_rms_m.expect("tracking error");
+        assert!(f < 0.55, "{name}: formation RMS {f} m");
+        assert!(t < 0.05, "{name}: tracking RMS {t} m");
+    }
+    let sib = &s.siblings[0];
+    let mean = sib.mean_m.unwrap();
+    assert!((sib.predicted_m - 0.7).abs() < 1e-12);
+    assert!((mean - 0.7).abs() < 0.05, "followers {mean} m apart");
+    assert!(sib.max_deviation_m.unwrap() < 0.05, "{sib:?}");
+    assert!(s.min_separation_m.unwrap() > 0.3);
+}
+
+/// The cascade of depth 3 (1 + 2 + 4 + 8 vehicles, 31 processes) in lockstep: every follower, at
+/// every level, ends in formation with a formation error below 5 cm RMS and a tracking error
+/// below 5 cm RMS from 25 s after the trigger.
+#[test]
+fn cascade_of_depth_3_in_lockstep() {
+    let run = echelon_run(
+        "casc",
+        &["cascade-15", "--clock", "lockstep", "--duration-s", "45"],
+    );
+    let s = &run.summary;
+    eprintln!("{}", s.table());
+    let scenario = Scenario::builtin("cascade-15").unwrap();
+    let mut deepest = 0;
+    for v in s.vehicles.iter().filter(|v| v.role == "follower") {
+        deepest = deepest.max(scenario.depth_of(&v.name));
+        assert_eq!(v.final_state, "formation", "{}", v.name);
+        let f = v.formation_rms_m.unwrap();
+        let t = v.tracking_rms_m.unwrap();
+        assert!(
+            f < 0.05 && t < 0.05,
+            "{} (depth {}): formation {f} m, tracking {t} m",
+            v.name,
+            scenario.depth_of(&v.name)
+        );
+    }
+    assert_eq!(deepest, 3);
+}
+
+/// The same scenario and seed run twice in lockstep give identical summaries, to the last bit.
+#[test]
+fn lockstep_is_deterministic() {
+    let args = [
+        "section-4",
+        "--clock",
+        "lockstep",
+        "--duration-s",
+        "30",
+        "--seed",
+        "7",
+    ];
+    let a = echelon_run("det1", &args);
+    let b = echelon_run("det2", &args);
+    assert_eq!(
+        serde_json::to_value(&a.summary).unwrap(),
+        serde_json::to_value(&b.summary).unwrap()
+    );
+}
+
+/// A noise-free lockstep run matches the single-process simulator: the bus changes nothing. The
+/// summaries (formation and tracking errors, separations, trigger time) agree to 1e-9.
+#[test]
+fn noise_free_lockstep_matches_the_single_process_simulator() {
+    let dir = TempDir::new("match");
+    let mut scenario = Scenario::builtin("section-4").unwrap();
+    scenario.mocap.model = scenario.mocap.model.noiseless();
+    scenario.name = "section-4-noiseless".into();
+    let file = write_scenario(dir.path(), "noiseless", &scenario.to_toml());
+    let run = echelon_run(
+        "match",
+        &[&file, "--clock", "lockstep", "--duration-s", "30"],
+    );
+    let mut sim = Simulation::new(&scenario).unwrap();
+    sim.run(30.0, |_| {});
+    let expected = sim.summary().finish();
+    let got = &run.summary;
+    eprintln!(
+        "processes:\n{}\nsimulator:\n{}",
+        got.table(),
+        expected.table()
+    );
+    let close = |a: Option<f64>, b: Option<f64>, what: &str| match (a, b) {
+        (Some(a), Some(b)) => assert!((a - b).abs() <= 1e-9, "{what}: {a} vs {b}"),
+        (a, b) => assert_eq!(a.is_some(), b.is_some(), "{what}: {a:?} vs {b:?}"),
+    };
+    close(got.trigger_time_s, expected.trigger_time_s, "trigger time");
+    for (g, e) in got.vehicles.iter().zip(&expected.vehicles) {
+        assert_eq!(g.name, e.name);
+        close(
+            g.formation_rms_m,
+            e.formation_rms_m,
+            &format!("{} formation RMS", g.name),
+        );
+        close(
+            g.formation_max_m,
+            e.formation_max_m,
+            &format!("{} formation max", g.name),
+        );
+        close(
+            g.tracking_rms_m,
+            e.tracking_rms_m,
+            &format!("{} tracking RMS", g.name),
+        );
+        close(
+            g.min_separation_m,
+            e.min_separation_m,
+            &format!("{} separation", g.name),
+        );
+    }
+}
+
+/// Real time, 10 s: the mocap keeps 50 Hz (frame count within 2 % of 500) and the formation
+/// flies (the trigger fires and both followers are in formation at the end).
+#[test]
+fn real_time_keeps_50_hz_and_flies() {
+    let run = echelon_run(
+        "rt",
+        &["section-4", "--clock", "real-time", "--duration-s", "10"],
+    );
+    let s = &run.summary;
+    eprintln!("{}", s.table());
+    assert!(
+        (490..=510).contains(&s.frames),
+        "{} frames in 10 s",
+        s.frames
+    );
+    assert!(s.trigger_time_s.is_some(), "no trigger in 10 s");
+    for name in ["f1", "f2"] {
+        assert_eq!(follower(s, name).final_state, "formation", "{name}");
+    }
+}
