@@ -1,0 +1,159 @@
+//! Processes started by hand, with flags, as a lab would: no launcher.
+
+use echelon_shared::bus::{Bus, TopicKind};
+use echelon_shared::messages::{BrainState, Status};
+use echelon_tests::{Swarm, bin_dir};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// A plant started late is picked up by the mocap emulator and its vehicle joins. The Section 4
+/// swarm runs in lockstep with f2's plant missing; once the others have flown 200 frames, f2's
+/// plant starts. The emulator must track it, the leader's trigger (35) must wait for f2, and by
+/// the end of 3000 frames (60 s of sim time) f2 must fly in formation.
+#[test]
+fn a_plant_started_late_is_picked_up_and_its_vehicle_joins() {
+    let mut swarm = Swarm::new("late");
+    let common = ["--scenario", "section-4", "--clock", "lockstep"];
+    let with = |extra: &[&'static str]| -> Vec<&'static str> {
+        let mut v = common.to_vec();
+        v.extend_from_slice(extra);
+        v
+    };
+    let mocap = swarm.start(
+        "mocap",
+        "mocap-emulator",
+        &with(&["--expect", "2", "--frames", "3000"]),
+    );
+    swarm.start(
+        "plant-leader",
+        "plant-proc",
+        &with(&["--vehicle", "leader"]),
+    );
+    swarm.start("plant-f1", "plant-proc", &with(&["--vehicle", "f1"]));
+    swarm.start("leader", "leader-proc", &with(&["--vehicle", "leader"]));
+    swarm.start("f1", "follower-proc", &with(&["--vehicle", "f1"]));
+    swarm.start("f2", "follower-proc", &with(&["--vehicle", "f2"]));
+    let bus = Bus::open(&swarm.name, "test-observer").expect("bus");
+    let mut f2 = bus
+        .subscriber::<Status>("f2", TopicKind::Status)
+        .expect("f2 status");
+    let mut f1 = bus
+        .subscriber::<Status>("f1", TopicKind::Status)
+        .expect("f1 status");
+    let mut f1_frame = 0;
+    let mut leader = bus
+        .subscriber::<Status>("leader", TopicKind::Status)
+        .expect("leader status");
+    let start = Instant::now();
+    let mut late_started = false;
+    let (mut f2_state, mut f2_frame, mut trigger_frame) = (None, 0, None);
+    while swarm.wait(mocap, Duration::from_millis(5)).is_none() {
+        f1.drain(|s| f1_frame = s.frame);
+        if !late_started && f1_frame >= 200 {
+            swarm.start("plant-f2", "plant-proc", &with(&["--vehicle", "f2"]));
+            late_started = true;
+        }
+        f2.drain(|s| {
+            f2_state = BrainState::try_from(s.state).ok();
+            f2_frame = s.frame;
+        });
+        leader.drain(|s| {
+            if s.formation_started == 1 && trigger_frame.is_none() {
+                trigger_frame = Some(s.frame);
+            }
+        });
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "the swarm did not finish 3000 frames"
+        );
+    }
+    assert!(late_started);
+    assert_eq!(
+        f2_state,
+        Some(BrainState::Formation),
+        "f2 at frame {f2_frame}"
+    );
+    let t = trigger_frame.expect("the trigger fired");
+    assert!(
+        t > 200,
+        "the trigger fired at frame {t}, before f2's plant existed"
+    );
+}
+
+/// Wrong flags on any binary are a usage error with exit code 2; bad values name the flag.
+#[test]
+fn wrong_flags_are_usage_errors_with_exit_code_2() {
+    let cases: &[(&str, &[&str], &str)] = &[
+        ("plant-proc", &["--no-such-flag"], "unexpected argument"),
+        (
+            "plant-proc",
+            &["--vehicle", "a", "--position", "1,2"],
+            "three",
+        ),
+        (
+            "plant-proc",
+            &["--vehicle", "a", "--position", "0,0,1"],
+            "under the floor",
+        ),
+        ("mocap-emulator", &["--rate-hz", "0"], "--rate-hz"),
+        ("mocap-emulator", &["--model", "sonar"], "--model"),
+        (
+            "leader-proc",
+            &["--vehicle", "l", "--path", "spiral"],
+            "--path",
+        ),
+        (
+            "follower-proc",
+            &["--vehicle", "f", "--leader", "l", "--offset", "0,0.3,0"],
+            "d_x = 0",
+        ),
+        (
+            "follower-proc",
+            &["--vehicle", "f", "--leader", "f", "--offset", "0.3,0.3,0"],
+            "lead itself",
+        ),
+        (
+            "follower-proc",
+            &["--vehicle", "f", "--offset", "0.3,0.3,0"],
+            "--leader",
+        ),
+        ("echelon", &["run", "no-such-scenario"], "no such file"),
+        ("echelon", &["fly"], "unrecognized subcommand"),
+    ];
+    for (bin, args, needle) in cases {
+        let out = Command::new(bin_dir().join(bin))
+            .args(*args)
+            .output()
+            .expect("run");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{bin} {args:?}: {stderr}");
+        assert!(
+            stderr.contains(needle),
+            "{bin} {args:?}: {needle:?} not in {stderr}"
+        );
+    }
+}
+
+/// A scenario with d_x = 0 is refused before anything starts, naming the file, the field and the
+/// value.
+#[test]
+fn a_bad_scenario_is_refused_naming_file_field_and_value() {
+    let swarm = Swarm::new("bad");
+    let text = include_str!("../../scenarios/section-4.toml").replace(
+        "offset_m = [0.35, -0.35, -0.3]",
+        "offset_m = [0.0, -0.35, -0.3]",
+    );
+    let file = echelon_tests::write_scenario(swarm.dir.path(), "bad", &text);
+    let out = Command::new(bin_dir().join("echelon"))
+        .args(["run", &file])
+        .output()
+        .expect("run");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains(&file)
+            && stderr.contains("vehicles[2].offset_m[0]")
+            && stderr.contains("d_x = 0"),
+        "{stderr}"
+    );
+}
