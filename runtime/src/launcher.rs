@@ -50,6 +50,26 @@ pub enum EchelonCommand {
     },
     /// List the built-in scenarios.
     Scenarios,
+    /// Show the live state of a running swarm (every brain's status), e.g. one started by hand.
+    Watch(WatchArgs),
+    /// Remove a stopped swarm's iceoryx2 files (its root folder and its files in /dev/shm).
+    /// Refuses while any of its processes is alive.
+    Clean {
+        /// The swarm.
+        #[arg(long)]
+        swarm: String,
+    },
+}
+
+/// `echelon watch`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct WatchArgs {
+    /// The swarm to watch.
+    #[arg(long, default_value = "echelon")]
+    pub swarm: String,
+    /// Print one table after a second and exit.
+    #[arg(long)]
+    pub once: bool,
 }
 
 /// `echelon run`.
@@ -97,6 +117,13 @@ pub fn run(args: EchelonArgs) -> Result<(), RunError> {
             }
             print!("{}", s.to_toml());
             Ok(())
+        }
+        EchelonCommand::Watch(w) => watch(&w),
+        EchelonCommand::Clean { swarm } => {
+            check_name(&swarm).map_err(|m| RunError::Usage(format!("--swarm: {m}")))?;
+            remove_swarm_namespace(&swarm)
+                .map(|r| eprintln!("echelon: removed swarm {swarm:?}: {r:?}"))
+                .map_err(|e| RunError::failed(&format!("cleaning swarm {swarm:?}"), e))
         }
         EchelonCommand::Scenarios => {
             for (name, _) in echelon_shared::scenario::BUILTIN {
@@ -564,4 +591,75 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         eprintln!("echelon: stopped by signal");
     }
     Ok(result)
+}
+
+/// `echelon watch`: every brain's newest status, refreshed every second.
+pub fn watch(args: &WatchArgs) -> Result<(), RunError> {
+    check_name(&args.swarm).map_err(|m| RunError::Usage(format!("--swarm: {m}")))?;
+    let stop = StopFlag::install().map_err(|e| RunError::failed("signal handlers", e))?;
+    let bus = Bus::open(&args.swarm, &format!("watch-{}", std::process::id()))
+        .map_err(|e| RunError::failed("opening the bus", e))?;
+    let mut subs: std::collections::BTreeMap<
+        String,
+        (Subscriber<Status>, Option<Status>, Instant),
+    > = std::collections::BTreeMap::new();
+    let started = Instant::now();
+    let mut last_print = Instant::now();
+    while !stop.is_set() {
+        for name in bus
+            .discover_vehicles(TopicKind::Status)
+            .map_err(|e| RunError::failed("discovering brains", e))?
+        {
+            if !subs.contains_key(&name) {
+                let sub = bus
+                    .subscriber::<Status>(&name, TopicKind::Status)
+                    .map_err(|e| RunError::failed("status subscriber", e))?;
+                subs.insert(name, (sub, None, Instant::now()));
+            }
+        }
+        for (sub, last, seen) in subs.values_mut() {
+            sub.drain(|s| {
+                *last = Some(s);
+                *seen = Instant::now();
+            });
+        }
+        if last_print.elapsed() >= Duration::from_secs(1) {
+            println!(
+                "{:<10} {:<10} {:>8} {:>9} {:>10} {:>10} {:>9} {:>8} {:>8}",
+                "vehicle",
+                "state",
+                "frame",
+                "time[s]",
+                "track[m]",
+                "form.[m]",
+                "received",
+                "missed",
+                "age[s]"
+            );
+            for (name, (_, last, seen)) in &subs {
+                match last {
+                    Some(s) => println!(
+                        "{:<10} {:<10} {:>8} {:>9.2} {:>10.3} {:>10.3} {:>9} {:>8} {:>8.1}",
+                        name,
+                        BrainState::try_from(s.state).map_or("?", |b| b.as_str()),
+                        s.frame,
+                        s.time_s,
+                        s.tracking_error_m,
+                        s.formation_error_m,
+                        s.frames_received,
+                        s.frames_missed,
+                        seen.elapsed().as_secs_f64()
+                    ),
+                    None => println!("{name:<10} (no status yet)"),
+                }
+            }
+            println!();
+            last_print = Instant::now();
+            if args.once && started.elapsed() >= Duration::from_secs(1) {
+                break;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    Ok(())
 }
