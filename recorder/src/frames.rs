@@ -1,0 +1,141 @@
+//! Per-frame alignment of a recording's topics, shared by the report and the figures.
+
+use std::collections::BTreeMap;
+
+use echelon_shared::messages::{Message, Reference, Status, Truth};
+use nalgebra::Vector3;
+
+use crate::reader::Recording;
+
+/// Messages by frame number (the last one of each frame wins: a real-time plant publishes
+/// several truths per motion-capture frame).
+pub(crate) fn by_frame<T: Message>(msgs: &[T]) -> BTreeMap<u64, T> {
+    msgs.iter().map(|m| (m.frame(), *m)).collect()
+}
+
+/// One vehicle's topics keyed by frame.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Aligned {
+    pub truth: BTreeMap<u64, Truth>,
+    pub reference: BTreeMap<u64, Reference>,
+    pub status: BTreeMap<u64, Status>,
+}
+
+impl Aligned {
+    /// The newest status at or before `frame`.
+    pub fn status_at(&self, frame: u64) -> Option<&Status> {
+        self.status.range(..=frame).next_back().map(|(_, s)| s)
+    }
+
+    /// `‖p_truth - p_ref‖` at `frame`, m.
+    pub fn tracking_error(&self, frame: u64) -> Option<f64> {
+        let t = self.truth.get(&frame)?;
+        let r = self.reference.get(&frame)?;
+        Some((t.position() - r.ref_position()).norm())
+    }
+}
+
+/// Every vehicle of a recording aligned by frame, plus the frame times.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Frames {
+    /// Vehicle names (scenario order first).
+    pub names: Vec<String>,
+    /// Per vehicle, same order as `names`.
+    pub vehicles: Vec<Aligned>,
+    /// Frame -> sim time, s: from the clock, else from truths.
+    pub times: BTreeMap<u64, f64>,
+}
+
+impl Frames {
+    pub fn new(rec: &Recording) -> Self {
+        let names = rec.vehicle_order();
+        let vehicles: Vec<Aligned> = names
+            .iter()
+            .map(|n| {
+                let t = &rec.vehicles[n];
+                // Before its virtual vehicle is initialised (Section 2.6) a follower publishes
+                // an all-zero reference: not a position to plot or to track.
+                let initialised: Vec<Reference> = t
+                    .reference
+                    .iter()
+                    .filter(|r| r.generator_on == 1 || r.position_ned_m != [0.0; 3])
+                    .copied()
+                    .collect();
+                Aligned {
+                    truth: by_frame(&t.truth),
+                    reference: by_frame(&initialised),
+                    status: by_frame(&t.status),
+                }
+            })
+            .collect();
+        let mut times: BTreeMap<u64, f64> = rec.clock.iter().map(|t| (t.frame, t.time_s)).collect();
+        for v in &vehicles {
+            for (k, t) in &v.truth {
+                times.entry(*k).or_insert(t.time_s);
+            }
+        }
+        Self {
+            names,
+            vehicles,
+            times,
+        }
+    }
+
+    pub fn index(&self, name: &str) -> Option<usize> {
+        self.names.iter().position(|n| n == name)
+    }
+
+    /// `(t, ‖p_a - p_b‖)` for every frame where both have a truth.
+    pub fn distance_series(&self, a: usize, b: usize) -> Vec<(f64, f64)> {
+        let (va, vb) = (&self.vehicles[a], &self.vehicles[b]);
+        va.truth
+            .iter()
+            .filter_map(|(k, ta)| {
+                let tb = vb.truth.get(k)?;
+                Some((ta.time_s, (ta.position() - tb.position()).norm()))
+            })
+            .collect()
+    }
+}
+
+/// The pairs whose distance the paper looks at: each follower with its leader, and followers
+/// of the same leader with each other. `(a, b, relation, designed distance)`.
+pub(crate) fn formation_pairs(
+    rec: &Recording,
+    frames: &Frames,
+) -> Vec<(usize, usize, &'static str, Option<f64>)> {
+    let offset = |name: &str| -> Option<Vector3<f64>> {
+        rec.scenario
+            .as_ref()?
+            .vehicle(name)?
+            .offset_m
+            .map(Vector3::from)
+    };
+    let mut pairs = Vec::new();
+    let leaders: Vec<Option<usize>> = frames
+        .names
+        .iter()
+        .map(|n| rec.leader_of(n).and_then(|l| frames.index(&l)))
+        .collect();
+    for (i, l) in leaders.iter().enumerate() {
+        if let Some(l) = *l {
+            pairs.push((
+                l,
+                i,
+                "leader-follower",
+                offset(&frames.names[i]).map(|d| d.norm()),
+            ));
+        }
+    }
+    for i in 0..leaders.len() {
+        for j in i + 1..leaders.len() {
+            if leaders[i].is_some() && leaders[i] == leaders[j] {
+                let design = offset(&frames.names[i])
+                    .zip(offset(&frames.names[j]))
+                    .map(|(a, b)| (a - b).norm());
+                pairs.push((i, j, "followers", design));
+            }
+        }
+    }
+    pairs
+}

@@ -1,0 +1,53 @@
+//! # echelon-recorder
+//!
+//! Records every topic of an Echelon swarm into one MCAP file, and reads, plots, reports and
+//! exports such recordings.
+//!
+//! - [`run_recorder`] (the `echelon-recorder` binary): subscribes to every
+//!   `<swarm>/<vehicle>/<kind>` topic and the clock, discovering late joiners, and writes
+//!   [MCAP](https://mcap.dev) with JSON messages and JSON Schemas (Foxglove opens it), the
+//!   scenario as an attachment; lockstep flow control through an observer acknowledgement.
+//! - [`RecordingWriter`]: the file format, also fed from the single-process simulator
+//!   ([`record_simulation`]).
+//! - [`Recording::open`]: reads a recording back into the bus payload types, also from a file
+//!   whose recorder was killed (up to its last complete chunk).
+//! - [`plot`]: the paper's figures (x-y paths, height, generator errors, tracking errors,
+//!   velocities, distances) as PNG, with an embedded font.
+//! - [`report`]: the summary table and the paper's numbers beside ours.
+//! - [`export_csv`]: one CSV per topic.
+//!
+//! Axis convention (as everywhere in Echelon): NED, x north, y east, z down; heights are -z.
+//!
+//! ```
+//! use echelon_recorder::{Recording, record_simulation, report};
+//! use echelon_shared::scenario::Scenario;
+//!
+//! let scenario = Scenario::builtin("section-4").unwrap();
+//! let path = std::env::temp_dir().join(format!("doc-lib-{}.mcap", std::process::id()));
+//! record_simulation(&scenario, 2.0, "doc", &path)?;
+//! let rec = Recording::open(&path)?;
+//! assert_eq!(rec.clock.len(), 100);
+//! assert_eq!(rec.scenario.as_ref().map(|s| s.name.as_str()), Some("section-4"));
+//! let r = report(&rec)?;
+//! assert!(r.to_string().contains("leader"));
+//! # std::fs::remove_file(&path)?;
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+pub mod codec;
+pub mod error;
+pub mod export;
+mod frames;
+pub mod plot;
+pub mod reader;
+pub mod record;
+pub mod report;
+pub mod writer;
+
+pub use error::RecordingError;
+pub use export::export_csv;
+pub use plot::plot;
+pub use reader::{ChannelInfo, Recording, VehicleTrack};
+pub use record::{RecorderConfig, RecorderStats, StopReason, run_recorder, run_recorder_with};
+pub use report::{PairStat, PaperCheck, Report, report};
+pub use writer::{RecordingInfo, RecordingWriter, WriteStats, record_simulation};

@@ -1,0 +1,97 @@
+//! `echelon-recorder`: records every topic of a swarm into one MCAP file until SIGINT/SIGTERM
+//! (or `--duration-s`). Parses arguments and calls [`echelon_recorder::run_recorder`].
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use clap::Parser;
+use echelon_recorder::{RecorderConfig, run_recorder_with};
+use echelon_shared::scenario::Scenario;
+
+/// Records every topic of an Echelon swarm into one MCAP file (Foxglove-readable).
+#[derive(Debug, Parser)]
+#[command(name = "echelon-recorder", version)]
+struct Args {
+    /// The swarm to record.
+    #[arg(long)]
+    swarm: String,
+    /// The MCAP file to write (overwritten).
+    #[arg(long)]
+    out: PathBuf,
+    /// A scenario file, or a built-in scenario's name, to store in the recording.
+    #[arg(long)]
+    scenario: Option<String>,
+    /// Acknowledge each drained clock frame on <swarm>/<NAME>/frame (lockstep flow control).
+    #[arg(long, value_name = "NAME")]
+    observer_name: Option<String>,
+    /// Stop once the clock reaches this sim time, s (or the clock is silent after it).
+    #[arg(long, value_name = "S")]
+    duration_s: Option<f64>,
+    /// The recorder's iceoryx2 node name.
+    #[arg(long, default_value = "recorder")]
+    node_name: String,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    let scenario = match args.scenario.as_deref().map(Scenario::load_or_builtin) {
+        None => None,
+        Some(Ok(s)) => Some(s),
+        Some(Err(e)) => {
+            eprintln!("echelon-recorder: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if let Some(d) = args.duration_s
+        && !(d.is_finite() && d > 0.0)
+    {
+        eprintln!("echelon-recorder: --duration-s must be a positive number of seconds, got {d}");
+        return ExitCode::from(2);
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        if let Err(e) = signal_hook::flag::register(sig, Arc::clone(&stop)) {
+            eprintln!("echelon-recorder: cannot handle signal {sig}: {e}");
+            return ExitCode::FAILURE;
+        }
+    }
+    let config = RecorderConfig {
+        scenario,
+        observer_name: args.observer_name,
+        duration_s: args.duration_s,
+        node_name: args.node_name,
+        ..RecorderConfig::new(&args.swarm, args.out)
+    };
+    let ready = |topics: usize| {
+        // One line on stdout once subscribed: launchers and tests start their clock after it.
+        println!(
+            "echelon-recorder: recording swarm {} into {} ({topics} topics)",
+            config.swarm,
+            config.out.display()
+        );
+        let _ = std::io::Write::flush(&mut std::io::stdout());
+    };
+    match run_recorder_with(&config, &stop, ready) {
+        Ok(stats) => {
+            eprintln!(
+                "echelon-recorder: {} messages on {} topics into {} ({:?}; last frame {}, {} acknowledgements, {} rejected)",
+                stats.written.messages,
+                stats.topics,
+                config.out.display(),
+                stats.reason,
+                stats
+                    .last_frame
+                    .map_or_else(|| "-".to_string(), |f| f.to_string()),
+                stats.acks,
+                stats.rejected,
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("echelon-recorder: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

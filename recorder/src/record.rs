@@ -1,0 +1,397 @@
+//! The recorder process: every topic of a swarm into one MCAP file ([`run_recorder`]).
+//!
+//! Loop, until stopped:
+//! 1. wait on the clock `<swarm>/mocap/frame` for at most [`RecorderConfig::poll`] (a
+//!    `Waiter`: no busy spinning; a signal interrupts the wait);
+//! 2. drain the clock, then every vehicle subscriber (queues hold 64 samples, so every one is
+//!    drained on every pass), writing each message;
+//! 3. with an observer name: publish a `Tick` on `<swarm>/<observer>/frame` whose `frame` is
+//!    the newest clock frame received before step 2: everything published before that tick
+//!    is now in the file's writer. The lockstep mocap emulator does not run more than a few
+//!    frames ahead of that acknowledgement, so a lockstep recording holds every message;
+//! 4. every [`RecorderConfig::discover_every`], look for new vehicles of every kind (late
+//!    joiners) and subscribe; every [`RecorderConfig::flush_every`], close the current chunk.
+//!
+//! Stops on the `stop` flag (set by SIGINT/SIGTERM in the binary), or with a duration: once
+//! a clock tick at or past the duration has been recorded (plus [`RecorderConfig::grace`] to
+//! take the messages of that frame), or once the duration has passed on the wall clock and the
+//! clock has been silent for [`RecorderConfig::clock_silence`]. The file is then finished
+//! (summary and index). Without a duration the recorder never stops by itself.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use echelon_shared::bus::{Bus, CLOCK_SOURCE, Subscriber, TopicKind, WaitOutcome, Waiter};
+use echelon_shared::messages::{Command, Pose, Reference, Status, Tick, Truth};
+use echelon_shared::scenario::Scenario;
+
+use crate::codec::Payload;
+use crate::error::RecordingError;
+use crate::writer::{RecordingInfo, RecordingWriter, WriteStats};
+
+/// What [`run_recorder`] does.
+#[derive(Debug, Clone)]
+pub struct RecorderConfig {
+    /// The swarm to record.
+    pub swarm: String,
+    /// The MCAP file to write (truncated).
+    pub out: PathBuf,
+    /// The iceoryx2 node name of the recorder.
+    pub node_name: String,
+    /// The scenario being flown (stored in the file).
+    pub scenario: Option<Scenario>,
+    /// Publish acknowledgements on `<swarm>/<observer>/frame` (lockstep flow control).
+    pub observer_name: Option<String>,
+    /// Stop after this much sim time (see the module doc); `None`: only on `stop`.
+    pub duration_s: Option<f64>,
+    /// Longest wait for the clock per pass.
+    pub poll: Duration,
+    /// How often to look for new topics.
+    pub discover_every: Duration,
+    /// How often to close the current chunk.
+    pub flush_every: Duration,
+    /// With a duration: how long the clock must be silent (after the duration on the wall
+    /// clock) to stop.
+    pub clock_silence: Duration,
+    /// With a duration: how long to keep draining after the last frame's tick.
+    pub grace: Duration,
+    /// Uncompressed chunk size, bytes.
+    pub chunk_size: u64,
+}
+
+impl RecorderConfig {
+    /// Defaults: node `recorder`, 10 ms poll, discovery every 0.5 s, flush every 1 s, 2 s of
+    /// clock silence, 0.3 s grace, 256 KiB chunks.
+    pub fn new(swarm: &str, out: impl Into<PathBuf>) -> Self {
+        Self {
+            swarm: swarm.to_string(),
+            out: out.into(),
+            node_name: "recorder".to_string(),
+            scenario: None,
+            observer_name: None,
+            duration_s: None,
+            poll: Duration::from_millis(10),
+            discover_every: Duration::from_millis(500),
+            flush_every: Duration::from_secs(1),
+            clock_silence: Duration::from_secs(2),
+            grace: Duration::from_millis(300),
+            chunk_size: crate::writer::DEFAULT_CHUNK_SIZE,
+        }
+    }
+}
+
+/// Why [`run_recorder`] stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// The `stop` flag (a signal).
+    Stopped,
+    /// The clock reached the duration.
+    DurationReached,
+    /// The duration passed and the clock fell silent.
+    ClockSilent,
+}
+
+/// What [`run_recorder`] did.
+#[derive(Debug, Clone)]
+pub struct RecorderStats {
+    /// What was written.
+    pub written: WriteStats,
+    /// The newest clock frame recorded.
+    pub last_frame: Option<u64>,
+    /// Acknowledgements published.
+    pub acks: u64,
+    /// Samples the subscribers rejected (non-finite, backwards, superseded).
+    pub rejected: u64,
+    /// Topics subscribed to (the clock included).
+    pub topics: usize,
+    /// Why it stopped.
+    pub reason: StopReason,
+}
+
+/// A subscriber of any per-vehicle kind.
+enum AnySubscriber {
+    Truth(Subscriber<Truth>),
+    Pose(Subscriber<Pose>),
+    Cmd(Subscriber<Command>),
+    Reference(Subscriber<Reference>),
+    Status(Subscriber<Status>),
+}
+
+struct Topic {
+    vehicle: String,
+    kind: TopicKind,
+    sub: AnySubscriber,
+}
+
+fn drain_into<T: Payload>(
+    sub: &mut Subscriber<T>,
+    vehicle: &str,
+    writer: &mut RecordingWriter,
+    first_error: &mut Option<RecordingError>,
+) {
+    sub.drain(|m| {
+        if first_error.is_none()
+            && let Err(e) = writer.write(vehicle, &m)
+        {
+            *first_error = Some(e);
+        }
+    });
+}
+
+impl Topic {
+    fn open(bus: &Bus, vehicle: &str, kind: TopicKind) -> Result<Topic, String> {
+        let e = |e: &dyn std::fmt::Display| e.to_string();
+        let sub = match kind {
+            TopicKind::Truth => {
+                AnySubscriber::Truth(bus.subscriber(vehicle, kind).map_err(|x| e(&x))?)
+            }
+            TopicKind::Pose => {
+                AnySubscriber::Pose(bus.subscriber(vehicle, kind).map_err(|x| e(&x))?)
+            }
+            TopicKind::Cmd => AnySubscriber::Cmd(bus.subscriber(vehicle, kind).map_err(|x| e(&x))?),
+            TopicKind::Reference => {
+                AnySubscriber::Reference(bus.subscriber(vehicle, kind).map_err(|x| e(&x))?)
+            }
+            TopicKind::Status => {
+                AnySubscriber::Status(bus.subscriber(vehicle, kind).map_err(|x| e(&x))?)
+            }
+            TopicKind::Frame => return Err("the clock is not a vehicle topic".into()),
+        };
+        Ok(Topic {
+            vehicle: vehicle.to_string(),
+            kind,
+            sub,
+        })
+    }
+
+    fn drain(&mut self, writer: &mut RecordingWriter, first_error: &mut Option<RecordingError>) {
+        let v = self.vehicle.as_str();
+        match &mut self.sub {
+            AnySubscriber::Truth(s) => drain_into(s, v, writer, first_error),
+            AnySubscriber::Pose(s) => drain_into(s, v, writer, first_error),
+            AnySubscriber::Cmd(s) => drain_into(s, v, writer, first_error),
+            AnySubscriber::Reference(s) => drain_into(s, v, writer, first_error),
+            AnySubscriber::Status(s) => drain_into(s, v, writer, first_error),
+        }
+    }
+
+    fn rejected(&self) -> u64 {
+        match &self.sub {
+            AnySubscriber::Truth(s) => s.counters().rejected(),
+            AnySubscriber::Pose(s) => s.counters().rejected(),
+            AnySubscriber::Cmd(s) => s.counters().rejected(),
+            AnySubscriber::Reference(s) => s.counters().rejected(),
+            AnySubscriber::Status(s) => s.counters().rejected(),
+        }
+    }
+}
+
+/// The per-vehicle kinds the recorder looks for.
+pub const RECORDED_KINDS: [TopicKind; 5] = [
+    TopicKind::Truth,
+    TopicKind::Pose,
+    TopicKind::Cmd,
+    TopicKind::Reference,
+    TopicKind::Status,
+];
+
+fn bus_err(what: &str, e: impl std::fmt::Display) -> RecordingError {
+    RecordingError::Internal(format!("bus: {what}: {e}"))
+}
+
+/// Subscribes to every `(vehicle, kind)` topic not yet subscribed to.
+fn discover(bus: &Bus, topics: &mut Vec<Topic>, warned: &mut Vec<String>) {
+    for kind in RECORDED_KINDS {
+        let vehicles = match bus.discover_vehicles(kind) {
+            Ok(v) => v,
+            Err(e) => {
+                eprintln!("echelon-recorder: cannot list {kind} topics: {e}");
+                continue;
+            }
+        };
+        for vehicle in vehicles {
+            if topics
+                .iter()
+                .any(|t| t.kind == kind && t.vehicle == vehicle)
+            {
+                continue;
+            }
+            match Topic::open(bus, &vehicle, kind) {
+                Ok(t) => topics.push(t),
+                Err(e) => {
+                    let key = format!("{vehicle}/{kind}");
+                    if !warned.contains(&key) {
+                        eprintln!("echelon-recorder: cannot subscribe to {key} (will retry): {e}");
+                        warned.push(key);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Records the swarm of `config` until stopped (module doc). `stop` is polled at least every
+/// [`RecorderConfig::poll`]; a handled signal also cuts the current wait short.
+pub fn run_recorder(
+    config: &RecorderConfig,
+    stop: &AtomicBool,
+) -> Result<RecorderStats, RecordingError> {
+    run_recorder_with(config, stop, |_| {})
+}
+
+/// Like [`run_recorder`], calling `on_ready` with the number of topics subscribed to once the
+/// initial subscriptions and the acknowledgement publisher exist (a launcher or test may start
+/// its clock then: nothing published from then on is missed).
+pub fn run_recorder_with(
+    config: &RecorderConfig,
+    stop: &AtomicBool,
+    on_ready: impl FnOnce(usize),
+) -> Result<RecorderStats, RecordingError> {
+    let info = match &config.scenario {
+        Some(s) => RecordingInfo::with_scenario(&config.swarm, s),
+        None => RecordingInfo::new(&config.swarm),
+    };
+    let info = RecordingInfo {
+        chunk_size: config.chunk_size,
+        ..info
+    };
+    // Declared first: dropped last, after every port.
+    let bus = Bus::open(&config.swarm, &config.node_name).map_err(|e| bus_err("open", e))?;
+    let mut writer = RecordingWriter::create(&config.out, &info)?;
+    let mut clock = bus
+        .subscriber::<Tick>(CLOCK_SOURCE, TopicKind::Frame)
+        .map_err(|e| bus_err("clock", e))?;
+    let mut topics: Vec<Topic> = Vec::new();
+    let mut warned = Vec::new();
+    discover(&bus, &mut topics, &mut warned);
+    // The acknowledgement topic exists only once the initial subscriptions do: a flow-
+    // controlled clock can wait for it before its first frame.
+    let mut ack = match &config.observer_name {
+        Some(name) => Some(
+            bus.publisher::<Tick>(name, TopicKind::Frame)
+                .map_err(|e| bus_err("observer acknowledgement", e))?,
+        ),
+        None => None,
+    };
+    let mut waiter = Waiter::new().map_err(|e| bus_err("waiter", e))?;
+    waiter.attach(&clock).map_err(|e| bus_err("waiter", e))?;
+    on_ready(topics.len() + 1);
+
+    let start = Instant::now();
+    let mut last_discover = Instant::now();
+    let mut last_flush = Instant::now();
+    let mut last_clock = Instant::now();
+    let mut discoveries = 0u64;
+    let mut last_frame: Option<u64> = None;
+    let mut acked: Option<u64> = None;
+    let mut acks = 0u64;
+    let mut grace_until: Option<Instant> = None;
+    let mut first_error: Option<RecordingError> = None;
+    let reason = loop {
+        if stop.load(Ordering::Relaxed) {
+            break StopReason::Stopped;
+        }
+        match waiter.wait(config.poll) {
+            Ok(WaitOutcome::Interrupted) => {
+                if stop.load(Ordering::Relaxed) {
+                    break StopReason::Stopped;
+                }
+            }
+            Ok(_) => {}
+            Err(e) => return Err(bus_err("wait", e)),
+        }
+        // The clock first: everything published before these ticks is in the queues now.
+        let mut newest: Option<Tick> = None;
+        clock.drain(|t| {
+            if first_error.is_none()
+                && let Err(e) = writer.write(CLOCK_SOURCE, &t)
+            {
+                first_error = Some(e);
+            }
+            newest = Some(t);
+        });
+        for topic in &mut topics {
+            topic.drain(&mut writer, &mut first_error);
+        }
+        if let Some(e) = first_error.take() {
+            return Err(e);
+        }
+        if let Some(t) = newest {
+            last_clock = Instant::now();
+            last_frame = Some(t.frame);
+            if let Some(ack) = &mut ack
+                && acked != Some(t.frame)
+            {
+                let msg = Tick {
+                    frame: t.frame,
+                    time_s: t.time_s,
+                    dt_s: t.dt_s,
+                    lockstep: t.lockstep,
+                    ..Tick::default()
+                };
+                ack.publish(&msg).map_err(|e| bus_err("acknowledge", e))?;
+                acked = Some(t.frame);
+                acks += 1;
+            }
+            if let Some(d) = config.duration_s
+                && grace_until.is_none()
+                && t.time_s >= d - 1e-9
+            {
+                grace_until = Some(Instant::now() + config.grace);
+            }
+        }
+        let now = Instant::now();
+        if grace_until.is_some_and(|g| now >= g) {
+            break StopReason::DurationReached;
+        }
+        if let Some(d) = config.duration_s
+            && now.duration_since(start).as_secs_f64() >= d
+            && now.duration_since(last_clock) >= config.clock_silence
+        {
+            break StopReason::ClockSilent;
+        }
+        if now.duration_since(last_discover) >= config.discover_every {
+            discover(&bus, &mut topics, &mut warned);
+            discoveries += 1;
+            if discoveries.is_multiple_of(20) {
+                bus.cleanup_dead_nodes();
+            }
+            last_discover = now;
+        }
+        if now.duration_since(last_flush) >= config.flush_every {
+            writer.flush()?;
+            last_flush = now;
+        }
+    };
+    // Whatever arrived since the last pass.
+    clock.drain(|t| {
+        if first_error.is_none()
+            && let Err(e) = writer.write(CLOCK_SOURCE, &t)
+        {
+            first_error = Some(e);
+        }
+    });
+    for topic in &mut topics {
+        topic.drain(&mut writer, &mut first_error);
+    }
+    if let Some(e) = first_error.take() {
+        return Err(e);
+    }
+    let rejected = topics.iter().map(Topic::rejected).sum::<u64>() + clock.counters().rejected();
+    let topic_count = topics.len() + 1;
+    drop(waiter);
+    drop(ack);
+    drop(topics);
+    drop(clock);
+    let written = writer.finish()?;
+    drop(bus);
+    Ok(RecorderStats {
+        written,
+        last_frame,
+        acks,
+        rejected,
+        topics: topic_count,
+        reason,
+    })
+}

@@ -1,0 +1,377 @@
+//! Writing a recording: one MCAP file, one channel per topic `<swarm>/<vehicle>/<kind>`, JSON
+//! messages with a JSON Schema per payload kind, the scenario as an attachment and metadata.
+//!
+//! - `log_time` is the message's sim time `time_s` in ns, `publish_time` its `stamp_wall_ns`
+//!   (`CLOCK_MONOTONIC`).
+//! - Chunks are zstd-compressed and closed at [`RecordingInfo::chunk_size`] bytes of
+//!   uncompressed data or at every [`RecordingWriter::flush`], so a recorder killed with SIGKILL
+//!   leaves a file readable up to its last complete chunk ([`crate::Recording::open`] reads it).
+//! - [`RecordingWriter::finish`] writes the summary section (statistics, chunk, attachment and
+//!   metadata indexes) and the footer. Dropping the writer without it also tries to finish
+//!   (the `mcap` writer's `Drop`), but swallows the error.
+//!
+//! ```
+//! use echelon_recorder::{Recording, RecordingInfo, RecordingWriter};
+//! use echelon_shared::messages::{Tick, Truth};
+//!
+//! let path = std::env::temp_dir().join(format!("doc-writer-{}.mcap", std::process::id()));
+//! let mut w = RecordingWriter::create(&path, &RecordingInfo::new("doc"))?;
+//! w.write("mocap", &Tick { frame: 0, ..Tick::default() })?;
+//! w.write("v1", &Truth { frame: 0, ..Truth::default() })?;
+//! w.finish()?;
+//! let rec = Recording::open(&path)?;
+//! assert!(rec.complete);
+//! assert_eq!(rec.vehicles["v1"].truth.len(), 1);
+//! # std::fs::remove_file(&path)?;
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::{BufWriter, Seek, Write};
+use std::path::{Path, PathBuf};
+
+use echelon_shared::bus::{CLOCK_SOURCE, TopicKind, service_name};
+use echelon_shared::messages::{Tick, monotonic_ns};
+use echelon_shared::scenario::Scenario;
+use echelon_shared::sim::{FrameRecord, Simulation};
+use echelon_shared::wire;
+use mcap::records::MessageHeader;
+
+use crate::codec::{self, Payload};
+use crate::error::RecordingError;
+
+/// Name of the scenario attachment.
+pub const SCENARIO_ATTACHMENT: &str = "scenario.toml";
+/// Name of the metadata record.
+pub const METADATA_NAME: &str = "echelon";
+/// MCAP profile string of Echelon recordings.
+pub const PROFILE: &str = "echelon";
+/// Default uncompressed chunk size, bytes.
+pub const DEFAULT_CHUNK_SIZE: u64 = 256 * 1024;
+
+/// What a recording is of.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordingInfo {
+    /// The swarm (first part of every topic name).
+    pub swarm: String,
+    /// The scenario's name, when known.
+    pub scenario_name: Option<String>,
+    /// The scenario's TOML text, stored as the attachment [`SCENARIO_ATTACHMENT`].
+    pub scenario_toml: Option<String>,
+    /// Uncompressed bytes after which a chunk is closed.
+    pub chunk_size: u64,
+}
+
+impl RecordingInfo {
+    /// A recording of `swarm` without a scenario.
+    pub fn new(swarm: &str) -> Self {
+        Self {
+            swarm: swarm.to_string(),
+            scenario_name: None,
+            scenario_toml: None,
+            chunk_size: DEFAULT_CHUNK_SIZE,
+        }
+    }
+
+    /// A recording of `swarm` flying `scenario` (stored as TOML).
+    pub fn with_scenario(swarm: &str, scenario: &Scenario) -> Self {
+        Self {
+            scenario_name: Some(scenario.name.clone()),
+            scenario_toml: Some(scenario.to_toml()),
+            ..Self::new(swarm)
+        }
+    }
+}
+
+/// Message counts written so far.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct WriteStats {
+    /// Messages per topic name.
+    pub per_topic: BTreeMap<String, u64>,
+    /// All messages.
+    pub messages: u64,
+    /// Chunks closed by [`RecordingWriter::flush`] (size-triggered ones not counted).
+    pub flushes: u64,
+}
+
+/// Writes one recording (see the module doc).
+pub struct RecordingWriter<W: Write + Seek = BufWriter<File>> {
+    mcap: Option<mcap::Writer<W>>,
+    swarm: String,
+    path: PathBuf,
+    schemas: HashMap<TopicKind, u16>,
+    channels: HashMap<(String, TopicKind), u16>,
+    sequences: HashMap<u16, u32>,
+    stats: WriteStats,
+}
+
+impl<W: Write + Seek> std::fmt::Debug for RecordingWriter<W> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RecordingWriter")
+            .field("path", &self.path)
+            .field("swarm", &self.swarm)
+            .field("messages", &self.stats.messages)
+            .finish()
+    }
+}
+
+impl RecordingWriter<BufWriter<File>> {
+    /// Creates (truncates) `path` and writes the header, metadata and scenario attachment.
+    pub fn create(path: &Path, info: &RecordingInfo) -> Result<Self, RecordingError> {
+        let file = File::create(path).map_err(|source| RecordingError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::new(BufWriter::new(file), path, info)
+    }
+}
+
+impl<W: Write + Seek> RecordingWriter<W> {
+    /// Starts a recording on `sink` (`path` is only used in errors).
+    pub fn new(sink: W, path: &Path, info: &RecordingInfo) -> Result<Self, RecordingError> {
+        let mcap_err = |source| RecordingError::Mcap {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mut mcap = mcap::WriteOptions::new()
+            .profile(PROFILE)
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_threads(0)
+            .chunk_size(Some(info.chunk_size.max(1024)))
+            .create(sink)
+            .map_err(mcap_err)?;
+        let mut meta = BTreeMap::new();
+        meta.insert("swarm".to_string(), info.swarm.clone());
+        meta.insert(
+            "scenario".to_string(),
+            info.scenario_name.clone().unwrap_or_default(),
+        );
+        meta.insert(
+            "recorder_version".to_string(),
+            env!("CARGO_PKG_VERSION").to_string(),
+        );
+        meta.insert(
+            "time_base".to_string(),
+            "log_time = sim time_s in ns; publish_time = CLOCK_MONOTONIC stamp_wall_ns".to_string(),
+        );
+        meta.insert(
+            "frame".to_string(),
+            "NED: x north, y east, z down (heights negative)".to_string(),
+        );
+        mcap.write_metadata(&mcap::records::Metadata {
+            name: METADATA_NAME.to_string(),
+            metadata: meta,
+        })
+        .map_err(mcap_err)?;
+        if let Some(toml) = &info.scenario_toml {
+            mcap.attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: SCENARIO_ATTACHMENT.to_string(),
+                media_type: "application/toml".to_string(),
+                data: std::borrow::Cow::Borrowed(toml.as_bytes()),
+            })
+            .map_err(mcap_err)?;
+        }
+        // A chunk now, so the header, metadata and attachment are on disk at once.
+        mcap.flush().map_err(mcap_err)?;
+        Ok(Self {
+            mcap: Some(mcap),
+            swarm: info.swarm.clone(),
+            path: path.to_path_buf(),
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            sequences: HashMap::new(),
+            stats: WriteStats::default(),
+        })
+    }
+
+    fn inner(&mut self) -> Result<&mut mcap::Writer<W>, RecordingError> {
+        self.mcap
+            .as_mut()
+            .ok_or_else(|| RecordingError::Internal("writer already finished".into()))
+    }
+
+    fn mcap_err(&self, source: mcap::McapError) -> RecordingError {
+        RecordingError::Mcap {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    fn channel(&mut self, vehicle: &str, kind: TopicKind) -> Result<u16, RecordingError> {
+        if let Some(id) = self.channels.get(&(vehicle.to_string(), kind)) {
+            return Ok(*id);
+        }
+        let schema = match self.schemas.get(&kind) {
+            Some(id) => *id,
+            None => {
+                let data = serde_json::to_vec(&codec::json_schema(kind)).unwrap_or_default();
+                let id = self
+                    .inner()?
+                    .add_schema(codec::schema_name(kind), codec::SCHEMA_ENCODING, &data)
+                    .map_err(|e| self.mcap_err(e))?;
+                self.schemas.insert(kind, id);
+                id
+            }
+        };
+        let topic = service_name(&self.swarm, vehicle, kind);
+        let mut meta = BTreeMap::new();
+        meta.insert("vehicle".to_string(), vehicle.to_string());
+        meta.insert("kind".to_string(), kind.as_str().to_string());
+        let id = self
+            .inner()?
+            .add_channel(schema, &topic, codec::MESSAGE_ENCODING, &meta)
+            .map_err(|e| self.mcap_err(e))?;
+        self.channels.insert((vehicle.to_string(), kind), id);
+        Ok(id)
+    }
+
+    /// Writes one message of `vehicle`'s topic `T::KIND` (the clock: vehicle [`CLOCK_SOURCE`]).
+    pub fn write<T: Payload>(&mut self, vehicle: &str, msg: &T) -> Result<(), RecordingError> {
+        let channel_id = self.channel(vehicle, T::KIND)?;
+        let seq = self.sequences.entry(channel_id).or_insert(0);
+        let sequence = *seq;
+        *seq = seq.wrapping_add(1);
+        let t = msg.time_s();
+        let log_time = if t.is_finite() && t > 0.0 {
+            (t * 1e9).round() as u64
+        } else {
+            0
+        };
+        let header = MessageHeader {
+            channel_id,
+            sequence,
+            log_time,
+            publish_time: msg.stamp_wall_ns(),
+        };
+        let result = self
+            .inner()?
+            .write_to_known_channel(&header, &msg.to_json());
+        result.map_err(|e| self.mcap_err(e))?;
+        *self
+            .stats
+            .per_topic
+            .entry(service_name(&self.swarm, vehicle, T::KIND))
+            .or_insert(0) += 1;
+        self.stats.messages += 1;
+        Ok(())
+    }
+
+    /// Closes the current chunk and flushes it to the file: everything written so far survives
+    /// a SIGKILL from now on.
+    pub fn flush(&mut self) -> Result<(), RecordingError> {
+        let result = self.inner()?.flush();
+        result.map_err(|e| self.mcap_err(e))?;
+        self.stats.flushes += 1;
+        Ok(())
+    }
+
+    /// What was written so far.
+    pub fn stats(&self) -> &WriteStats {
+        &self.stats
+    }
+
+    /// Writes the summary section and footer, and flushes; returns the counts.
+    pub fn finish(mut self) -> Result<WriteStats, RecordingError> {
+        let mut mcap = self
+            .mcap
+            .take()
+            .ok_or_else(|| RecordingError::Internal("writer already finished".into()))?;
+        mcap.finish().map_err(|e| self.mcap_err(e))?;
+        let stats = std::mem::take(&mut self.stats);
+        let mut sink = mcap.into_inner();
+        sink.flush().map_err(|source| RecordingError::Io {
+            path: self.path.clone(),
+            source,
+        })?;
+        Ok(stats)
+    }
+
+    /// Writes one frame of the single-process simulator as the processes would publish it:
+    /// the clock tick, and per vehicle its truth, pose (when measured), command, reference
+    /// (followers) and status. `names` are the scenario's vehicle names, in its order.
+    pub fn write_frame(
+        &mut self,
+        names: &[String],
+        record: &FrameRecord,
+    ) -> Result<(), RecordingError> {
+        let (k, t) = (record.frame, record.time_s);
+        let stamp = monotonic_ns();
+        for (name, v) in names.iter().zip(&record.vehicles) {
+            let mut truth = echelon_shared::messages::Truth {
+                frame: k,
+                time_s: t,
+                stamp_wall_ns: stamp,
+                command_frame: k.saturating_sub(1),
+                flags: if v.on_ground {
+                    echelon_shared::messages::Truth::ON_GROUND
+                } else {
+                    0
+                },
+                ..Default::default()
+            };
+            truth.set_position(&v.truth.position_m);
+            truth.set_velocity(&v.truth.velocity_mps);
+            truth.set_attitude(&v.truth.attitude);
+            truth.set_angular_velocity(&v.truth.angular_velocity_radps);
+            truth.acceleration_ned_mps2 =
+                echelon_shared::messages::arr3(&v.truth.acceleration_mps2);
+            self.write(name, &truth)?;
+            if let Some(m) = &v.measurement {
+                let mut pose = wire::pose_of(m);
+                pose.stamp_wall_ns = stamp;
+                self.write(name, &pose)?;
+            }
+            let mut cmd = wire::command_of(&v.output.command, k, t);
+            cmd.stamp_wall_ns = stamp;
+            self.write(name, &cmd)?;
+            if let Some(mut r) = wire::reference_of(&v.output, k, t) {
+                r.stamp_wall_ns = stamp;
+                self.write(name, &r)?;
+            }
+            let mut s = wire::status_of(&v.output.status, k, t);
+            s.stamp_wall_ns = stamp;
+            self.write(name, &s)?;
+        }
+        let tick = Tick {
+            frame: k,
+            time_s: t,
+            stamp_wall_ns: stamp,
+            lockstep: 1,
+            ..Tick::default()
+        };
+        self.write(CLOCK_SOURCE, &tick)
+    }
+}
+
+impl<W: Write + Seek> Drop for RecordingWriter<W> {
+    fn drop(&mut self) {
+        if let Some(mut mcap) = self.mcap.take() {
+            // The mcap writer's own Drop would finish the file too; be explicit.
+            let _ = mcap.finish();
+        }
+    }
+}
+
+/// Runs the single-process simulator on `scenario` for `duration_s` of sim time and records
+/// every frame into `path` as swarm `swarm` (for tests and figures without processes).
+pub fn record_simulation(
+    scenario: &Scenario,
+    duration_s: f64,
+    swarm: &str,
+    path: &Path,
+) -> Result<WriteStats, RecordingError> {
+    let mut sim = Simulation::new(scenario).map_err(|e| RecordingError::Scenario(e.to_string()))?;
+    let names: Vec<String> = scenario.vehicles.iter().map(|v| v.name.clone()).collect();
+    let mut writer = RecordingWriter::create(path, &RecordingInfo::with_scenario(swarm, scenario))?;
+    let mut result = Ok(());
+    sim.run(duration_s, |r| {
+        if result.is_ok() {
+            result = writer.write_frame(&names, r);
+        }
+    });
+    result?;
+    writer.finish()
+}
