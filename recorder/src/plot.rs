@@ -131,9 +131,28 @@ fn padded_range(values: impl Iterator<Item = f64>, margin: f64) -> (f64, f64) {
     (mid - half, mid + half)
 }
 
+/// The brush offsets, in pixels, that give a line of `width` pixels: thick lines are drawn as
+/// several 1-pixel polylines, because plotters' wide strokes use miter joins that shoot far
+/// out of the chart on noisy data (sharp reversals every sample).
+fn brush(width: u32) -> Vec<(i32, i32)> {
+    let r = (width.max(1) as i32 - 1) / 2;
+    let mut out = vec![(0, 0)];
+    for d in 1..=r {
+        out.extend([(d, 0), (-d, 0), (0, d), (0, -d)]);
+    }
+    if width >= 2 && width.is_multiple_of(2) {
+        out.extend([(1, 0), (0, 1)]);
+    }
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+/// Draws `lines` on `chart`; `px` is the size of one pixel in data units (x, y).
 fn draw_lines<'a, DB: DrawingBackend + 'a, CT>(
     chart: &mut ChartContext<'a, DB, CT>,
     lines: &[Line],
+    px: (f64, f64),
     path: &Path,
 ) -> Result<(), RecordingError>
 where
@@ -143,23 +162,37 @@ where
         if line.points.is_empty() {
             continue;
         }
-        let style = line.color.stroke_width(line.width);
-        if line.dashed {
-            chart
-                .draw_series(DashedLineSeries::new(
-                    line.points.iter().copied(),
-                    10,
-                    6,
-                    style,
-                ))
-                .map_err(|e| plot_err(path, e))?;
-        } else {
-            chart
-                .draw_series(LineSeries::new(line.points.iter().copied(), style))
-                .map_err(|e| plot_err(path, e))?;
+        let style = line.color.stroke_width(1);
+        for (ox, oy) in brush(line.width) {
+            let (dx, dy) = (f64::from(ox) * px.0, f64::from(oy) * px.1);
+            let pts = line.points.iter().map(move |(x, y)| (x + dx, y + dy));
+            if line.dashed {
+                chart
+                    .draw_series(DashedLineSeries::new(pts, 10, 6, style))
+                    .map_err(|e| plot_err(path, e))?;
+            } else {
+                chart
+                    .draw_series(LineSeries::new(pts, style))
+                    .map_err(|e| plot_err(path, e))?;
+            }
         }
     }
     Ok(())
+}
+
+/// One pixel of `chart`'s plotting area in data units, for the data ranges given.
+fn pixel_size<'a, DB: DrawingBackend + 'a, CT>(
+    chart: &ChartContext<'a, DB, CT>,
+    x: (f64, f64),
+    y: (f64, f64),
+) -> (f64, f64)
+where
+    CT: plotters::coord::CoordTranslate<From = (f64, f64)>,
+{
+    let (xr, yr) = chart.plotting_area().get_pixel_range();
+    let w = f64::from((xr.end - xr.start).max(1));
+    let h = f64::from((yr.end - yr.start).max(1));
+    ((x.1 - x.0) / w, (y.1 - y.0) / h)
 }
 
 /// Legend text size, pixels.
@@ -168,7 +201,7 @@ const LEGEND_FONT: u32 = 18;
 /// Width a legend for `labels` needs, pixels.
 fn legend_width<'a>(labels: impl Iterator<Item = &'a str>) -> u32 {
     let longest = labels.map(|l| l.chars().count()).max().unwrap_or(0) as u32;
-    (longest * LEGEND_FONT * 56 / 100 + 70).clamp(160, 620)
+    (longest * LEGEND_FONT * 45 / 100 + 70).clamp(160, 560)
 }
 
 /// Draws a legend of `lines` (plus `extra` text lines) at the top of `area`, outside the chart.
@@ -290,7 +323,8 @@ fn time_panel<DB: DrawingBackend>(
         .bold_line_style(BLACK.mix(0.15))
         .draw()
         .map_err(|e| plot_err(path, e))?;
-    draw_lines(&mut chart, &panel.lines, path)?;
+    let px = pixel_size(&chart, (0.0, t_end.max(0.1)), (y0, y1));
+    draw_lines(&mut chart, &panel.lines, px, path)?;
     Ok(())
 }
 
@@ -517,7 +551,8 @@ fn xy_figure(cast: &Cast, path: &Path, title: &str) -> Result<(), RecordingError
         .bold_line_style(BLACK.mix(0.15))
         .draw()
         .map_err(|e| plot_err(path, e))?;
-    draw_lines(&mut chart, &lines, path)?;
+    let px = pixel_size(&chart, (xm - hx, xm + hx), (ym - hy, ym + hy));
+    draw_lines(&mut chart, &lines, px, path)?;
     for (start, end, color, dashed) in &ends {
         let style = if *dashed {
             color.mix(0.9).stroke_width(2)

@@ -91,6 +91,28 @@ fn section_4_figures_report_and_csv() {
     assert!(text.contains("distance between followers f1-f2"), "{text}");
     assert_eq!(r.pairs.len(), 3, "{text}");
 
+    // The same numbers as the simulator's own summary (same formation-error inputs).
+    let mut sim = echelon_shared::sim::Simulation::new(&scenario).expect("sim");
+    sim.run(40.0, |_| {});
+    let own = sim.summary().finish();
+    assert_eq!(own.trigger_time_s, r.summary.trigger_time_s);
+    for (a, b) in own.vehicles.iter().zip(&r.summary.vehicles) {
+        assert_eq!(a.name, b.name);
+        let close = |x: Option<f64>, y: Option<f64>| match (x, y) {
+            (Some(x), Some(y)) => (x - y).abs() < 1e-9,
+            (None, None) => true,
+            _ => false,
+        };
+        assert!(
+            close(a.formation_rms_m, b.formation_rms_m),
+            "{a:?} vs {b:?}"
+        );
+        assert!(
+            close(a.min_separation_m, b.min_separation_m),
+            "{a:?} vs {b:?}"
+        );
+    }
+
     let csv_dir = dir.join("csv");
     let files = export_csv(&rec, &csv_dir).expect("csv");
     assert_eq!(files.len(), 1 + 3 * 4 + 2, "{files:?}");
@@ -102,4 +124,26 @@ fn section_4_figures_report_and_csv() {
         "{header}"
     );
     assert_eq!(lines.count(), 2000);
+}
+
+/// The paper's Section 3.3 formation (noisy full-state measurements), its whole 90 s: the
+/// report puts the paper's distance variations (0.1 m leader-follower, 0.15 m between
+/// followers, Fig. 10) beside ours, and the figures are drawn.
+#[test]
+fn section_3_3_report_has_the_papers_numbers() {
+    let dir = out_dir("plots-section-3-3");
+    let scenario = Scenario::builtin("section-3-3").expect("built-in scenario");
+    let file = dir.join("section-3-3.mcap");
+    record_simulation(&scenario, scenario.duration_s, "s33", &file).expect("record");
+    let rec = Recording::open(&file).expect("read back");
+    let r = report(&rec).expect("report");
+    let text = r.to_string();
+    println!("{text}");
+    assert_eq!(r.paper.len(), 2, "{text}");
+    assert!(r.paper.iter().all(|c| c.pass.is_some()), "{text}");
+    assert!(text.contains("varies not more than 0.1 m"), "{text}");
+    let figures = plot(&rec, &dir).expect("plot");
+    assert_eq!(figures.len(), 6);
+    // ~90 MB: keep only the figures.
+    let _ = std::fs::remove_file(&file);
 }
