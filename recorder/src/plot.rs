@@ -343,7 +343,7 @@ impl Cast {
         let frames = Frames::new(rec);
         let (mut followers, mut leaders) = (Vec::new(), Vec::new());
         for (i, n) in frames.names.iter().enumerate() {
-            let has_leader = rec.leader_of(n).is_some() || !rec.vehicles[n].reference.is_empty();
+            let has_leader = rec.leader_of(n).is_some() || rec.vehicles[n].is_follower();
             if has_leader {
                 followers.push(i);
             } else {

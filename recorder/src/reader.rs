@@ -27,10 +27,21 @@ pub struct VehicleTrack {
     pub pose: Vec<Pose>,
     /// `<vehicle>/cmd`.
     pub cmd: Vec<Command>,
-    /// `<vehicle>/reference` (followers).
+    /// `<vehicle>/reference` (every brain; the generator's fields are zero for a leader).
     pub reference: Vec<Reference>,
     /// `<vehicle>/status`.
     pub status: Vec<Status>,
+}
+
+impl VehicleTrack {
+    /// Whether this vehicle is a follower: its status says so (role 1); without statuses, whether
+    /// it published generator references.
+    pub fn is_follower(&self) -> bool {
+        match self.status.first() {
+            Some(s) => s.role == 1,
+            None => self.reference.iter().any(|r| r.generator_on == 1),
+        }
+    }
 }
 
 impl VehicleTrack {
@@ -277,13 +288,13 @@ impl Recording {
             return s.vehicle(vehicle).and_then(|v| v.leader.clone());
         }
         let track = self.vehicles.get(vehicle)?;
-        if track.reference.is_empty() {
+        if !track.is_follower() {
             return None;
         }
         let leaders: Vec<&String> = self
             .vehicles
             .iter()
-            .filter(|(_, t)| t.reference.is_empty())
+            .filter(|(_, t)| !t.is_follower())
             .map(|(n, _)| n)
             .collect();
         (leaders.len() == 1).then(|| leaders[0].clone())

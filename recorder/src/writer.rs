@@ -327,10 +327,9 @@ impl<W: Write + Seek> RecordingWriter<W> {
             let mut cmd = wire::command_of(&v.output.command, k, t);
             cmd.stamp_wall_ns = stamp;
             self.write(name, &cmd)?;
-            if let Some(mut r) = wire::reference_of(&v.output, k, t) {
-                r.stamp_wall_ns = stamp;
-                self.write(name, &r)?;
-            }
+            let mut r = wire::reference_of(&v.output, k, t);
+            r.stamp_wall_ns = stamp;
+            self.write(name, &r)?;
             let mut s = wire::status_of(&v.output.status, k, t);
             s.stamp_wall_ns = stamp;
             self.write(name, &s)?;

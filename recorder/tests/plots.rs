@@ -32,7 +32,7 @@ fn section_4_figures_report_and_csv() {
         assert_eq!(rec.vehicles[v].status.len(), 2000, "{v}");
     }
     assert_eq!(rec.vehicles["f1"].reference.len(), 2000);
-    assert!(rec.vehicles["leader"].reference.is_empty());
+    assert_eq!(rec.vehicles["leader"].reference.len(), 2000);
 
     let figures = plot(&rec, &dir).expect("plot");
     let names: Vec<String> = figures
@@ -115,7 +115,7 @@ fn section_4_figures_report_and_csv() {
 
     let csv_dir = dir.join("csv");
     let files = export_csv(&rec, &csv_dir).expect("csv");
-    assert_eq!(files.len(), 1 + 3 * 4 + 2, "{files:?}");
+    assert_eq!(files.len(), 1 + 3 * 5, "{files:?}");
     let truth = std::fs::read_to_string(csv_dir.join("f1.truth.csv")).expect("f1 truth csv");
     let mut lines = truth.lines();
     let header = lines.next().unwrap_or_default();

@@ -610,11 +610,11 @@ pub fn watch(args: &WatchArgs) -> Result<(), RunError> {
             .discover_vehicles(TopicKind::Status)
             .map_err(|e| RunError::failed("discovering brains", e))?
         {
-            if !subs.contains_key(&name) {
+            if let std::collections::btree_map::Entry::Vacant(slot) = subs.entry(name) {
                 let sub = bus
-                    .subscriber::<Status>(&name, TopicKind::Status)
+                    .subscriber::<Status>(slot.key(), TopicKind::Status)
                     .map_err(|e| RunError::failed("status subscriber", e))?;
-                subs.insert(name, (sub, None, Instant::now()));
+                slot.insert((sub, None, Instant::now()));
             }
         }
         for (sub, last, seen) in subs.values_mut() {
