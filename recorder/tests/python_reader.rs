@@ -17,6 +17,11 @@ fn pypi_mcap_reads_our_recording() {
         .output()
         .is_ok_and(|o| o.status.success());
     if !has_mcap {
+        // CI installs it (.ci/run): there, a missing reader is a failure, not a skip.
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI is set but python3 cannot import mcap: .ci/run must install it"
+        );
         eprintln!(
             "SKIPPED pypi_mcap_reads_our_recording: python3 with the `mcap` package not found \
              (python3 -m pip install mcap)"

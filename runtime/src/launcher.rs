@@ -52,6 +52,29 @@ pub enum EchelonCommand {
     Scenarios,
     /// Show the live state of a running swarm (every brain's status), e.g. one started by hand.
     Watch(WatchArgs),
+    /// Draw a recording's figures (PNG): paths, heights, generator and tracking errors,
+    /// velocities and distances, as in the paper's figures 7-15.
+    Plot {
+        /// The recording (.mcap).
+        recording: PathBuf,
+        /// Folder for the figures. Default: the recording's folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// The summary table of a recording, computed from the recording alone, with the paper's
+    /// figures beside ours for the paper's scenarios.
+    Report {
+        /// The recording (.mcap).
+        recording: PathBuf,
+    },
+    /// Export a recording as one CSV file per topic (for MATLAB and pandas).
+    Export {
+        /// The recording (.mcap).
+        recording: PathBuf,
+        /// Folder for the CSV files.
+        #[arg(long)]
+        csv: PathBuf,
+    },
     /// Remove a stopped swarm's iceoryx2 files (its root folder and its files in /dev/shm).
     /// Refuses while any of its processes is alive.
     Clean {
@@ -102,6 +125,21 @@ pub struct RunArgs {
     /// No live status line.
     #[arg(long)]
     pub quiet: bool,
+    /// Do not record (by default the run is recorded into <run-dir>/recording.mcap).
+    #[arg(long)]
+    pub no_record: bool,
+}
+
+fn open_recording(path: &Path) -> Result<echelon_recorder::Recording, RunError> {
+    let rec = echelon_recorder::Recording::open(path)
+        .map_err(|e| RunError::Usage(format!("{}: {e}", path.display())))?;
+    if !rec.complete {
+        eprintln!(
+            "echelon: {} was not closed properly (recorder killed?); reading what was written",
+            path.display()
+        );
+    }
+    Ok(rec)
 }
 
 /// Runs the launcher.
@@ -119,6 +157,34 @@ pub fn run(args: EchelonArgs) -> Result<(), RunError> {
             Ok(())
         }
         EchelonCommand::Watch(w) => watch(&w),
+        EchelonCommand::Plot { recording, out } => {
+            let rec = open_recording(&recording)?;
+            let dir = out.unwrap_or_else(|| {
+                recording
+                    .parent()
+                    .map(Path::to_path_buf)
+                    .unwrap_or_default()
+            });
+            let files =
+                echelon_recorder::plot(&rec, &dir).map_err(|e| RunError::failed("plotting", e))?;
+            for f in files {
+                println!("{}", f.display());
+            }
+            Ok(())
+        }
+        EchelonCommand::Report { recording } => {
+            let rec = open_recording(&recording)?;
+            let r = echelon_recorder::report(&rec).map_err(|e| RunError::failed("reporting", e))?;
+            print!("{r}");
+            Ok(())
+        }
+        EchelonCommand::Export { recording, csv } => {
+            let rec = open_recording(&recording)?;
+            let files = echelon_recorder::export_csv(&rec, &csv)
+                .map_err(|e| RunError::failed("exporting", e))?;
+            println!("{} CSV files in {}", files.len(), csv.display());
+            Ok(())
+        }
         EchelonCommand::Clean { swarm } => {
             check_name(&swarm).map_err(|m| RunError::Usage(format!("--swarm: {m}")))?;
             remove_swarm_namespace(&swarm)
@@ -186,6 +252,57 @@ impl Supervisor {
             exited: None,
         });
         Ok(())
+    }
+
+    /// Spawns a process that prints one line on stdout once it is ready, and waits for it
+    /// (10 s at most).
+    fn spawn_and_wait_ready(
+        &mut self,
+        name: &str,
+        bin: &Path,
+        args: &[String],
+        log: &Path,
+    ) -> Result<(), RunError> {
+        let file = std::fs::File::create(log)
+            .map_err(|e| RunError::failed(&format!("creating {}", log.display()), e))?;
+        let mut cmd = Command::new(bin);
+        cmd.args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(file);
+        // SAFETY: as in `spawn`.
+        unsafe {
+            cmd.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                Ok(())
+            });
+        }
+        let mut child = cmd
+            .spawn()
+            .map_err(|e| RunError::failed(&format!("starting {} ({})", name, bin.display()), e))?;
+        let stdout = child.stdout.take();
+        self.procs.push(Proc {
+            name: name.to_string(),
+            child,
+            exited: None,
+        });
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            use std::io::BufRead;
+            if let Some(out) = stdout {
+                let mut lines = std::io::BufReader::new(out).lines();
+                let first = lines.next();
+                let _ = tx.send(first);
+                for _ in lines {} // keep the pipe drained
+            }
+        });
+        match rx.recv_timeout(Duration::from_secs(10)) {
+            Ok(Some(Ok(_))) => Ok(()),
+            _ => Err(RunError::Failed(format!(
+                "{name} did not become ready in 10 s; see {}",
+                log.display()
+            ))),
+        }
     }
 
     /// Processes that exited since the last call.
@@ -387,9 +504,31 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     };
     let mut sup = Supervisor { procs: Vec::new() };
     let exe = |n: &str| bins.join(n);
+    let mut observers = vec![observer.to_string()];
+    let recording = run_dir.join("recording.mcap");
+    if !args.no_record {
+        let rec_args = vec![
+            "--swarm".to_string(),
+            swarm.clone(),
+            "--out".into(),
+            recording.display().to_string(),
+            "--scenario".into(),
+            scenario_file.display().to_string(),
+            "--observer-name".into(),
+            "recorder".into(),
+        ];
+        sup.spawn_and_wait_ready(
+            "echelon-recorder",
+            &exe("echelon-recorder"),
+            &rec_args,
+            &logs.join("recorder.log"),
+        )?;
+        observers.push("recorder".into());
+        eprintln!("echelon: recording into {}", recording.display());
+    }
     let mut mocap_args = common(&[]);
     if clock == ClockMode::Lockstep {
-        mocap_args.extend(["--observers".to_string(), observer.to_string()]);
+        mocap_args.extend(["--observers".to_string(), observers.join(",")]);
     }
     sup.spawn(
         "mocap-emulator",
@@ -575,6 +714,12 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     }
     let result = summary.finish();
     print!("{}", result.table());
+    if !args.no_record {
+        println!(
+            "recording: {} (echelon plot / report / export it)",
+            recording.display()
+        );
+    }
     if !failures.is_empty() {
         println!(
             "processes that stopped during the run: {}",

@@ -220,16 +220,22 @@ pub fn echelon_run(tag: &str, args: &[&str]) -> Run {
     let dir = TempDir::new(tag);
     let swarm = unique_swarm(tag);
     let summary = dir.path().join("summary.json");
-    let run_dir = dir.path().join("run");
+    // A caller that wants the run's files (the recording) passes its own --run-dir.
+    let run_dir = args
+        .iter()
+        .position(|a| *a == "--run-dir")
+        .and_then(|i| args.get(i + 1))
+        .map(PathBuf::from)
+        .unwrap_or_else(|| dir.path().join("run"));
     let mut cmd = Command::new(bin_dir().join("echelon"));
-    cmd.arg("run")
-        .args(args)
-        .arg("--swarm")
+    cmd.arg("run").args(args);
+    if !args.contains(&"--run-dir") {
+        cmd.arg("--run-dir").arg(&run_dir);
+    }
+    cmd.arg("--swarm")
         .arg(&swarm)
         .arg("--summary")
         .arg(&summary)
-        .arg("--run-dir")
-        .arg(&run_dir)
         .arg("--quiet")
         .stdin(Stdio::null());
     let shown = format!("echelon run {} --swarm {swarm}", args.join(" "));

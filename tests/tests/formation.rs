@@ -163,3 +163,65 @@ fn real_time_keeps_50_hz_and_flies() {
         assert_eq!(follower(s, name).final_state, "formation", "{name}");
     }
 }
+
+/// A lockstep run's recording holds every message of every topic: 10 s at 50 Hz is 500 frames;
+/// every vehicle's pose, status, reference and command appear once per frame, its truth once per
+/// frame plus its initial state, and decoding gives back consistent values (every status frame
+/// number once, in order).
+#[test]
+fn a_lockstep_recording_holds_every_message() {
+    let dir = TempDir::new("rec");
+    let run_dir = dir.path().join("run");
+    let run = echelon_run(
+        "rec",
+        &[
+            "section-4",
+            "--clock",
+            "lockstep",
+            "--duration-s",
+            "10",
+            "--run-dir",
+            run_dir.to_str().unwrap(),
+        ],
+    );
+    let rec =
+        echelon_recorder::Recording::open(&run_dir.join("recording.mcap")).expect("recording");
+    assert!(rec.complete, "the recorder did not close the file");
+    let frames = rec.clock.len() as u64;
+    assert!(
+        frames >= run.summary.frames,
+        "{frames} clock frames, summary saw {}",
+        run.summary.frames
+    );
+    for name in ["leader", "f1", "f2"] {
+        let v = &rec.vehicles[name];
+        // Frames are 0..frames; brains answer each; plants publish frame 0 and one per answer.
+        for (kind, n) in [
+            ("pose", v.pose.len()),
+            ("status", v.status.len()),
+            ("reference", v.reference.len()),
+            ("cmd", v.cmd.len()),
+        ] {
+            assert!(
+                n as u64 + 1 >= frames && n as u64 <= frames,
+                "{name} {kind}: {n} messages for {frames} frames"
+            );
+        }
+        assert!(
+            v.truth.len() as u64 >= frames,
+            "{name} truth: {} for {frames} frames",
+            v.truth.len()
+        );
+        for (i, s) in v.status.iter().enumerate() {
+            assert_eq!(
+                s.frame, i as u64,
+                "{name}: status {i} has frame {}",
+                s.frame
+            );
+        }
+    }
+    assert_eq!(
+        rec.scenario.as_ref().map(|s| s.name.as_str()),
+        Some("section-4")
+    );
+}
