@@ -320,6 +320,15 @@ pub fn trigger(start_errors_m: impl IntoIterator<Item = f64>, e_max_m: f64) -> b
     start_errors_m.into_iter().all(|e| e < e_max_m)
 }
 
+/// The Lyapunov function `V₃` of (18) with the disturbance `b = 0`:
+/// `V₃ = ‖e₁‖²/(2k₁) + ‖e₂‖²/(2k₂) + k₃‖ξ‖²/(2k₂)`. Theorem 1: along (21)-(23),
+/// `V̇₃ = -e₁ᵀσ(e₁) + e₁ᵀe₂ - ‖e₂‖² ≤ 0` once `‖e₂‖ ≤ (√2/2) K`.
+pub fn lyapunov_v3(errors: &GeneratorErrors, xi: &Vector2<f64>, gains: &GeneratorGains) -> f64 {
+    errors.e1_m.norm_squared() / (2.0 * gains.k1)
+        + errors.e2.norm_squared() / (2.0 * gains.k2)
+        + gains.k3 * xi.norm_squared() / (2.0 * gains.k2)
+}
+
 /// Wraps an angle to (-π, π].
 pub fn wrap_angle(a: f64) -> f64 {
     let two_pi = std::f64::consts::TAU;
