@@ -356,11 +356,22 @@ impl PeerTracker {
     }
 }
 
-/// The pose of frame `k` from a port (older frames are skipped, a missing one is `None`).
-fn pose_for(sub: &mut Subscriber<Pose>, k: u64, last: &mut Option<Pose>) -> Option<Measurement> {
+/// The pose of frame `k` at time `time_s` from a port (older frames are skipped, a missing one is
+/// `None`). A pose stamped for a later frame or a later time than the clock's (a rogue or broken
+/// publisher: the mocap publishes a frame's poses just before the frame) is rejected and counted
+/// in `rejected`.
+fn pose_for(
+    sub: &mut Subscriber<Pose>,
+    k: u64,
+    time_s: f64,
+    last: &mut Option<Pose>,
+    rejected: &mut u64,
+) -> Option<Measurement> {
     sub.drain(|p| {
-        if p.frame <= k {
+        if p.frame <= k && p.time_s <= time_s + 1e-9 {
             *last = Some(p);
+        } else {
+            *rejected += 1;
         }
     });
     last.filter(|p| p.frame == k).map(|p| measurement_of(&p))
@@ -441,7 +452,7 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
     let mut last_leader: Option<Pose> = None;
     let mut last_frame: Option<u64> = None;
     let mut last_time_s: Option<f64> = None;
-    let (mut received, mut missed, mut late) = (0u64, 0u64, 0u64);
+    let (mut received, mut missed, mut late, mut from_future) = (0u64, 0u64, 0u64, 0u64);
     let mut last_cleanup = Instant::now();
     while !stop.is_set() {
         match waiter
@@ -469,13 +480,19 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
             late += ticks.saturating_sub(1);
         }
         let k = tick.frame;
-        let own = pose_for(&mut own_pose, k, &mut last_own);
+        let own = pose_for(
+            &mut own_pose,
+            k,
+            tick.time_s,
+            &mut last_own,
+            &mut from_future,
+        );
         if own.is_some() {
             received += 1;
         }
         let leader = leader_pose
             .as_mut()
-            .and_then(|s| pose_for(s, k, &mut last_leader));
+            .and_then(|s| pose_for(s, k, tick.time_s, &mut last_leader, &mut from_future));
         let leader_peer = leader_status.as_mut().and_then(|t| t.before_frame(k));
         let swarm_ready = peers
             .iter_mut()
@@ -497,9 +514,10 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
         };
         let out = brain.step(&input);
         let mut status = status_of(&out.status, k, tick.time_s);
-        let counters = own_pose.counters();
         status.frames_received = received;
-        status.frames_rejected = counters.rejected();
+        status.frames_rejected = own_pose.counters().rejected()
+            + leader_pose.as_ref().map_or(0, |s| s.counters().rejected())
+            + from_future;
         status.frames_late = late;
         status.frames_missed = missed;
         status_pub

@@ -374,6 +374,26 @@ impl Brain {
         }
     }
 
+    /// Without its own pose the brain can only hold as well as it can: level, no rotation,
+    /// thrust equal to the weight. The plant's failsafe takes over if this brain dies too.
+    fn blind_hover(&self) -> FirmwareCommand {
+        let p = &self.config.params;
+        let thrust_n = p.mass_kg * p.gravity_mps2;
+        match self.last_command {
+            FirmwareCommand::Disarm => FirmwareCommand::Disarm,
+            _ => match self.config.actuation {
+                ActuationMode::Torque => FirmwareCommand::Torque {
+                    thrust_n,
+                    torque_body_nm: Vector3::zeros(),
+                },
+                ActuationMode::BodyRate => FirmwareCommand::BodyRate {
+                    thrust_n,
+                    body_rate_radps: Vector3::zeros(),
+                },
+            },
+        }
+    }
+
     fn command_for(&self, out: &TrackingOutput) -> FirmwareCommand {
         match self.config.actuation {
             ActuationMode::Torque => FirmwareCommand::Torque {
@@ -515,8 +535,19 @@ impl Brain {
                     && let Some(s) = input.leader_status
                     && let Some(p) = s.start_position_m
                 {
-                    generator.initialise(&p, s.start_heading_rad);
-                    *start = Some((generator.vehicle().position_m(), s.start_heading_rad));
+                    if !s.formation_started {
+                        generator.initialise(&p, s.start_heading_rad);
+                        *start = Some((generator.vehicle().position_m(), s.start_heading_rad));
+                    } else if *leader_healthy_frames >= self.config.rejoin_frames
+                        && let Some(l) = last_estimate.as_ref()
+                    {
+                        // A follower that (re)starts while its leader flies: Section 2.6 with
+                        // respect to the leader's current motion, as a rejoin.
+                        let heading = rejoin_at(generator, l, s.heading_rad);
+                        *start = Some((generator.vehicle().position_m(), heading));
+                        *generator_on = true;
+                        self.state = BrainState::Rejoin;
+                    }
                 }
                 if let Some((p0, h0)) = start {
                     status.start_position_m = Some(*p0);
@@ -563,16 +594,9 @@ impl Brain {
                             && leader_started
                             && let Some(l) = last_estimate.as_ref()
                         {
-                            // Section 2.6 again, with respect to the leader's current motion:
-                            // ψ = ψ_L, e₁ = 0, and u = V_L, r = 0 so that e₂ = 0 (12).
-                            let heading = heading_of(&l.velocity_mps)
-                                .or(input.leader_status.map(|s| s.heading_rad))
-                                .unwrap_or(0.0);
-                            generator.initialise(&l.position_m, heading);
-                            let mut vv = *generator.vehicle();
-                            vv.speed_mps = l.velocity_mps.xy().norm();
-                            vv.vz_mps = l.velocity_mps.z;
-                            generator.set_vehicle(vv);
+                            let h = input.leader_status.map_or(0.0, |s| s.heading_rad);
+                            rejoin_at(generator, l, h);
+                            *generator_on = true;
                             self.state = BrainState::Rejoin;
                             self.hold_reference = None;
                         }
@@ -609,6 +633,17 @@ impl Brain {
         }
         if self.own_missing_frames >= self.config.own_lost_frames && self.own_last.is_some() {
             self.state = BrainState::Failed;
+        } else if self.state == BrainState::Failed && own_state.is_some() {
+            // Its own pose is back (its plant restarted, or the mocap came back): a follower holds
+            // where it is and rejoins; a leader goes on with its path.
+            self.state = match &self.role {
+                RoleState::Leader { path_t0_s, .. } if path_t0_s.is_some() => BrainState::Formation,
+                RoleState::Leader { .. } => BrainState::Waiting,
+                RoleState::Follower { .. } => {
+                    self.hold_reference = own_state.map(|s| hover(s.position_m));
+                    BrainState::Hold
+                }
+            };
         }
         let (command, tracking, reference) = match (own_state, reference) {
             (Some(s), Some(r)) if self.state != BrainState::Failed => {
@@ -617,7 +652,11 @@ impl Brain {
                 (self.command_for(&out), Some(out), r)
             }
             (_, r) => (
-                self.last_command,
+                if self.state == BrainState::Failed {
+                    self.blind_hover()
+                } else {
+                    self.last_command
+                },
                 None,
                 r.unwrap_or_else(|| hover(Vector3::zeros())),
             ),
@@ -642,6 +681,27 @@ impl Brain {
             generator: generator_report,
         }
     }
+}
+
+/// Section 2.6 with respect to a leader's current motion `l`: `ψ = ψ_L` (its velocity's heading,
+/// or `fallback_heading_rad` when it hardly moves), `e₁ = 0`, and `u = V_L`, `r = 0` so that
+/// `e₂ = 0` (12). Returns the heading used.
+fn rejoin_at(
+    generator: &mut TrajectoryGenerator,
+    l: &LeaderMotion,
+    fallback_heading_rad: f64,
+) -> f64 {
+    let heading = if l.velocity_mps.xy().norm() > 0.05 {
+        l.velocity_mps.y.atan2(l.velocity_mps.x)
+    } else {
+        fallback_heading_rad
+    };
+    generator.initialise(&l.position_m, heading);
+    let mut vv = *generator.vehicle();
+    vv.speed_mps = l.velocity_mps.xy().norm();
+    vv.vz_mps = l.velocity_mps.z;
+    generator.set_vehicle(vv);
+    heading
 }
 
 /// A leader lost for twice the loss threshold has a stale history: forget it, so that the

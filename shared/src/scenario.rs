@@ -96,7 +96,8 @@ pub struct FormationConfig {
     pub trigger_e_max_m: f64,
     /// Frames without a tracked leader pose after which a follower holds. Default 3.
     pub leader_lost_frames: u32,
-    /// A leader status older than this many frames is stale. Default 5.
+    /// A leader status older than this many frames is stale (a follower holds at the next
+    /// frame, within 3 frames of its leader's last status). Default 2.
     pub status_stale_frames: u32,
     /// Frames of a healthy leader before a holding follower rejoins. Default 10.
     pub rejoin_frames: u32,
@@ -113,7 +114,7 @@ impl Default for FormationConfig {
         Self {
             trigger_e_max_m: 0.1,
             leader_lost_frames: 3,
-            status_stale_frames: 5,
+            status_stale_frames: 2,
             rejoin_frames: 10,
             own_lost_frames: 10,
             min_initial_separation_m: 0.2,

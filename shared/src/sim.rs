@@ -68,11 +68,13 @@ pub struct Simulation {
     summary: SummaryBuilder,
 }
 
-/// Whether a state counts as "near its initial reference" for the trigger (35).
+/// Whether a state counts as "near its initial reference" for the trigger (35). A holding brain
+/// counts too: a leader that restarts re-triggers the formation with its followers where they
+/// hold, and they rejoin it (Section 2.6 with respect to its motion).
 pub fn counts_as_ready(state: BrainState) -> bool {
     matches!(
         state,
-        BrainState::Ready | BrainState::Formation | BrainState::Rejoin
+        BrainState::Ready | BrainState::Formation | BrainState::Rejoin | BrainState::Hold
     )
 }
 

@@ -3,6 +3,8 @@
 //! them when the test ends, also when it fails or panics. A failing test prints each process's
 //! command, status and log.
 
+pub mod faults;
+
 use echelon_shared::summary::RunSummary;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};

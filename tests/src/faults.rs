@@ -1,0 +1,323 @@
+//! The fault-injection harness: a scenario's processes started by hand in lockstep (mocap
+//! emulator, recorder, plants, brains), the test itself an observer of the clock (the mocap never
+//! runs more than a few frames ahead of it, so it sees every status), and verbs to kill a chosen
+//! process with SIGKILL at a chosen frame and to start it again with the same arguments.
+
+use crate::Swarm;
+use echelon_shared::bus::{
+    Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter,
+};
+use echelon_shared::messages::{BrainState, Status, Tick};
+use echelon_shared::scenario::Scenario;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// What the observer saw of one brain.
+#[derive(Debug, Clone, Default)]
+pub struct BrainTrace {
+    /// (frame, state, formation error) of every status seen, in order.
+    pub statuses: Vec<(u64, BrainState, f64)>,
+}
+
+impl BrainTrace {
+    /// The first frame at or after `from` in state `state`.
+    pub fn first_in(&self, state: BrainState, from: u64) -> Option<u64> {
+        self.statuses
+            .iter()
+            .find(|(f, s, _)| *f >= from && *s == state)
+            .map(|(f, ..)| *f)
+    }
+    /// The newest status.
+    pub fn last(&self) -> Option<(u64, BrainState, f64)> {
+        self.statuses.last().copied()
+    }
+}
+
+/// A running swarm under test.
+pub struct FaultSwarm {
+    pub swarm: Swarm,
+    pub scenario: Scenario,
+    pub recording: PathBuf,
+    procs: BTreeMap<String, (usize, &'static str, Vec<String>)>,
+    bus: Bus,
+    ack: Publisher<Tick>,
+    clock: Subscriber<Tick>,
+    waiter: Waiter,
+    statuses: BTreeMap<String, Subscriber<Status>>,
+    pub traces: BTreeMap<String, BrainTrace>,
+    /// The newest clock frame seen.
+    pub frame: u64,
+}
+
+/// The barrier timeout: long enough that a loaded machine (tests run in parallel on 2 cores) does not
+/// drop a live observer, short enough that a killed process costs the test little.
+const TIMEOUT_MS: &str = "2000";
+
+impl FaultSwarm {
+    /// Starts `scenario` (a built-in name) in lockstep with a recorder; the processes are named
+    /// "mocap", "recorder", "plant:<vehicle>" and "brain:<vehicle>".
+    pub fn start(tag: &str, scenario: &str) -> Self {
+        let swarm = Swarm::new(tag);
+        let sc = Scenario::builtin(scenario).expect("built-in scenario");
+        let recording = swarm.dir.path().join("recording.mcap");
+        let bus = Bus::open(&swarm.name, "fault-observer").expect("bus");
+        let ack = bus
+            .publisher::<Tick>("test", TopicKind::Frame)
+            .expect("ack");
+        let clock = bus
+            .subscriber::<Tick>(CLOCK_SOURCE, TopicKind::Frame)
+            .expect("clock");
+        let mut waiter = Waiter::new().expect("waiter");
+        waiter.attach(&clock).expect("attach");
+        let mut statuses = BTreeMap::new();
+        for v in &sc.vehicles {
+            statuses.insert(
+                v.name.clone(),
+                bus.subscriber::<Status>(&v.name, TopicKind::Status)
+                    .expect("status"),
+            );
+        }
+        let mut me = Self {
+            swarm,
+            scenario: sc.clone(),
+            recording: recording.clone(),
+            procs: BTreeMap::new(),
+            bus,
+            ack,
+            clock,
+            waiter,
+            statuses,
+            traces: BTreeMap::new(),
+            frame: 0,
+        };
+        let common = |extra: &[&str]| -> Vec<String> {
+            let mut v: Vec<String> = ["--scenario", scenario, "--clock", "lockstep"]
+                .iter()
+                .map(|s| s.to_string())
+                .collect();
+            v.extend(extra.iter().map(|s| s.to_string()));
+            v
+        };
+        me.launch(
+            "recorder",
+            "echelon-recorder",
+            vec![
+                "--out".into(),
+                recording.display().to_string(),
+                "--scenario".into(),
+                scenario.into(),
+                "--observer-name".into(),
+                "recorder".into(),
+            ],
+        );
+        me.wait_for_log("recorder", "recording swarm", Duration::from_secs(20));
+        me.launch(
+            "mocap",
+            "mocap-emulator",
+            common(&[
+                "--observers",
+                "recorder,test",
+                "--barrier-timeout-ms",
+                TIMEOUT_MS,
+            ]),
+        );
+        for v in &sc.vehicles {
+            me.launch(
+                &format!("plant:{}", v.name),
+                "plant-proc",
+                common(&["--vehicle", &v.name, "--barrier-timeout-ms", TIMEOUT_MS]),
+            );
+        }
+        for v in &sc.vehicles {
+            let bin = if v.path.is_some() {
+                "leader-proc"
+            } else {
+                "follower-proc"
+            };
+            me.launch(
+                &format!("brain:{}", v.name),
+                bin,
+                common(&["--vehicle", &v.name]),
+            );
+        }
+        me
+    }
+
+    fn launch(&mut self, name: &str, bin: &'static str, args: Vec<String>) {
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        let label = format!(
+            "{}-{}",
+            name.replace(':', "-"),
+            self.procs.get(name).map_or(0, |_| 1)
+        );
+        let i = self.swarm.start(&label, bin, &refs);
+        self.procs.insert(name.to_string(), (i, bin, args));
+    }
+
+    fn wait_for_log(&self, name: &str, needle: &str, timeout: Duration) {
+        let i = self.procs[name].0;
+        let deadline = Instant::now() + timeout;
+        while !self.swarm.log(i).contains(needle) {
+            assert!(
+                Instant::now() < deadline,
+                "{name} not ready: {}",
+                self.swarm.log(i)
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Kills process `name` with SIGKILL and reaps it.
+    pub fn kill(&mut self, name: &str) {
+        let i = self.procs[name].0;
+        self.swarm.signal(i, libc::SIGKILL);
+        assert!(
+            self.swarm.wait(i, Duration::from_secs(5)).is_some(),
+            "{name} did not die"
+        );
+    }
+
+    /// Starts process `name` again with the same arguments.
+    pub fn restart(&mut self, name: &str) {
+        let (_, bin, args) = self.procs[name].clone();
+        self.launch(name, bin, args);
+    }
+
+    /// Whether process `name` is still running.
+    pub fn alive(&mut self, name: &str) -> bool {
+        let i = self.procs[name].0;
+        self.swarm.wait(i, Duration::ZERO).is_none()
+    }
+
+    /// The processes that exited on their own (crashed), by name.
+    pub fn crashed(&mut self, except: &[&str]) -> Vec<String> {
+        let names: Vec<String> = self.procs.keys().cloned().collect();
+        names
+            .into_iter()
+            .filter(|n| !except.contains(&n.as_str()) && !self.alive(n))
+            .collect()
+    }
+
+    /// Runs until the clock reaches `frame` (or `wall` passes, which panics).
+    pub fn run_to(&mut self, frame: u64, wall: Duration) {
+        let deadline = Instant::now() + wall;
+        while self.frame < frame {
+            assert!(
+                Instant::now() < deadline,
+                "the swarm stalled at frame {} (waiting for {frame})",
+                self.frame
+            );
+            self.poll();
+        }
+    }
+
+    /// Runs until `pred` holds (or `frames` more frames pass, which returns false).
+    pub fn run_until(&mut self, frames: u64, mut pred: impl FnMut(&Self) -> bool) -> bool {
+        let end = self.frame + frames;
+        let deadline = Instant::now() + Duration::from_secs(120);
+        while self.frame < end {
+            if pred(self) {
+                return true;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "the swarm stalled at frame {}",
+                self.frame
+            );
+            self.poll();
+        }
+        pred(self)
+    }
+
+    fn poll(&mut self) {
+        let _ = self.waiter.wait(Duration::from_millis(20));
+        let mut newest = None;
+        self.clock.drain(|t| newest = Some(t));
+        for (name, sub) in &mut self.statuses {
+            let trace = self.traces.entry(name.clone()).or_default();
+            sub.drain(|s| {
+                let st = BrainState::try_from(s.state).unwrap_or(BrainState::Failed);
+                trace.statuses.push((s.frame, st, s.formation_error_m));
+            });
+        }
+        if let Some(t) = newest {
+            self.frame = t.frame;
+            self.ack
+                .publish(&Tick {
+                    frame: t.frame,
+                    ..Tick::default()
+                })
+                .expect("ack");
+        }
+    }
+
+    /// The newest state of every brain.
+    pub fn states(&self) -> BTreeMap<String, BrainState> {
+        self.traces
+            .iter()
+            .filter_map(|(n, t)| t.last().map(|(_, s, _)| (n.clone(), s)))
+            .collect()
+    }
+
+    /// Every brain, by a status of the last 5 frames, in formation with a generator error below
+    /// `max_error_m`.
+    pub fn all_in_formation(&self, max_error_m: f64) -> bool {
+        self.scenario.vehicles.iter().all(|v| {
+            self.traces
+                .get(&v.name)
+                .and_then(BrainTrace::last)
+                .is_some_and(|(f, s, e)| {
+                    f + 5 >= self.frame && s == BrainState::Formation && e < max_error_m
+                })
+        })
+    }
+
+    /// Stops every process with SIGTERM (the recorder last, so its file is complete) and
+    /// returns the exit statuses of those that were still running.
+    pub fn stop(&mut self) -> BTreeMap<String, Option<i32>> {
+        let mut out = BTreeMap::new();
+        let names: Vec<String> = self
+            .procs
+            .keys()
+            .filter(|n| *n != "recorder")
+            .cloned()
+            .collect();
+        for n in names.iter().chain(std::iter::once(&"recorder".to_string())) {
+            let i = self.procs[n].0;
+            if self.swarm.wait(i, Duration::ZERO).is_none() {
+                self.swarm.signal(i, libc::SIGTERM);
+                let st = self.swarm.wait(i, Duration::from_secs(5));
+                if st.is_none() {
+                    let pid = self.swarm.pid(i);
+                    let status =
+                        std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+                    let wchan =
+                        std::fs::read_to_string(format!("/proc/{pid}/wchan")).unwrap_or_default();
+                    eprintln!(
+                        "{n} (pid {pid}) ignored SIGTERM for 5 s: wchan {wchan}\n{}",
+                        status
+                            .lines()
+                            .filter(|l| l.starts_with("Sig") || l.starts_with("State"))
+                            .collect::<Vec<_>>()
+                            .join("\n")
+                    );
+                }
+                out.insert(n.clone(), st.and_then(|s| s.code()));
+            }
+        }
+        let _ = &self.bus;
+        out
+    }
+
+    /// Waits on the clock only (for verbs that do not need statuses).
+    pub fn idle(&mut self, d: Duration) {
+        let end = Instant::now() + d;
+        while Instant::now() < end {
+            if let Ok(WaitOutcome::Interrupted) = self.waiter.wait(Duration::from_millis(20)) {
+                break;
+            }
+            self.poll();
+        }
+    }
+}
