@@ -51,6 +51,7 @@ fn main() -> ExitCode {
         return ExitCode::from(2);
     }
     let stop = Arc::new(AtomicBool::new(false));
+    echelon_shared::bus::private_files();
     echelon_shared::bus::prepare_signal_handling();
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         if let Err(e) = signal_hook::flag::register(sig, Arc::clone(&stop)) {

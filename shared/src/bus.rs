@@ -697,6 +697,17 @@ impl Bus {
                 node: node_name.to_string(),
                 source,
             })?;
+        // iceoryx2 creates the prefix's management file with mode 0666 whatever the umask: make
+        // it private to this user like every other file of the swarm.
+        if let Ok(files) = shm_files_of(swarm) {
+            for f in files.iter().filter(|f| f.ends_with(".global_mgmt")) {
+                use std::os::unix::fs::PermissionsExt;
+                let _ = std::fs::set_permissions(
+                    Path::new(SHM_DIR).join(f),
+                    std::fs::Permissions::from_mode(0o600),
+                );
+            }
+        }
         Ok(Bus {
             node,
             config,
@@ -928,6 +939,16 @@ impl Bus {
             cleaned: state.cleanups,
             failed: state.failed_cleanups,
         }
+    }
+}
+
+/// Makes every file this process creates from now on private to its user (umask 077): the
+/// swarm's shared-memory segments, sockets and folders must not be readable or writable by other
+/// users. iceoryx2 sets some modes explicitly (measured and documented in the README).
+pub fn private_files() {
+    // SAFETY: umask(2) only changes this process's file-mode creation mask.
+    unsafe {
+        libc::umask(0o077);
     }
 }
 

@@ -18,6 +18,8 @@ use std::time::{Duration, Instant};
 pub struct BrainTrace {
     /// (frame, state, formation error) of every status seen, in order.
     pub statuses: Vec<(u64, BrainState, f64)>,
+    /// `frames_rejected` of the newest status.
+    pub rejected: u64,
 }
 
 impl BrainTrace {
@@ -239,6 +241,7 @@ impl FaultSwarm {
             sub.drain(|s| {
                 let st = BrainState::try_from(s.state).unwrap_or(BrainState::Failed);
                 trace.statuses.push((s.frame, st, s.formation_error_m));
+                trace.rejected = s.frames_rejected;
             });
         }
         if let Some(t) = newest {
@@ -250,6 +253,16 @@ impl FaultSwarm {
                 })
                 .expect("ack");
         }
+    }
+
+    /// The test's own bus node (to play a rogue publisher).
+    pub fn bus(&self) -> &Bus {
+        &self.bus
+    }
+
+    /// Dead nodes that no survivor has cleaned up (runs the clean-up and counts what it did).
+    pub fn stale_nodes(&self) -> u64 {
+        self.bus.cleanup_dead_nodes().cleaned
     }
 
     /// The newest state of every brain.

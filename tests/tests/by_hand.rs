@@ -157,3 +157,77 @@ fn a_bad_scenario_is_refused_naming_file_field_and_value() {
         "{stderr}"
     );
 }
+
+/// The bus's files are not writable (nor readable) by other users: while a swarm flies, every
+/// file of its namespace, in its root folder and in /dev/shm, has no permission bit for group or
+/// others except folder traversal (0750). After a clean stop (SIGTERM), nothing of it is left.
+#[test]
+fn the_bus_files_are_private_and_a_clean_stop_leaves_nothing() {
+    use std::os::unix::fs::PermissionsExt;
+    let mut swarm = Swarm::new("modes");
+    let common = ["--scenario", "section-4", "--clock", "real-time"];
+    let with = |extra: &[&'static str]| -> Vec<&'static str> {
+        let mut v = common.to_vec();
+        v.extend_from_slice(extra);
+        v
+    };
+    let mut ids = vec![swarm.start("mocap", "mocap-emulator", &with(&[]))];
+    for v in ["leader", "f1", "f2"] {
+        ids.push(swarm.start(
+            &format!("plant-{v}"),
+            "plant-proc",
+            &with(&["--vehicle", v]),
+        ));
+    }
+    ids.push(swarm.start("leader", "leader-proc", &with(&["--vehicle", "leader"])));
+    ids.push(swarm.start("f1", "follower-proc", &with(&["--vehicle", "f1"])));
+    ids.push(swarm.start("f2", "follower-proc", &with(&["--vehicle", "f2"])));
+    std::thread::sleep(Duration::from_secs(3));
+    let root = echelon_shared::bus::namespace_root_in(
+        &echelon_shared::bus::root_base_from_env(),
+        &swarm.name,
+    )
+    .unwrap();
+    let mut files: Vec<(std::path::PathBuf, u32)> = Vec::new();
+    let mut stack = vec![root.clone()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let m = e.metadata().unwrap();
+            if m.is_dir() {
+                stack.push(e.path());
+            }
+            files.push((e.path(), m.permissions().mode() & 0o777));
+        }
+    }
+    for f in echelon_shared::bus::shm_files_of(&swarm.name).unwrap() {
+        let p = std::path::Path::new("/dev/shm").join(&f);
+        files.push((
+            p.clone(),
+            std::fs::metadata(&p).unwrap().permissions().mode() & 0o777,
+        ));
+    }
+    assert!(files.len() > 50, "only {} files", files.len());
+    for (p, mode) in &files {
+        let dir = std::fs::metadata(p).map(|m| m.is_dir()).unwrap_or(false);
+        let allowed = if dir { 0o750 } else { 0o700 };
+        assert_eq!(mode & !allowed, 0, "{} has mode {mode:o}", p.display());
+    }
+    for i in ids.iter().rev() {
+        swarm.signal(*i, libc::SIGTERM);
+    }
+    for i in &ids {
+        let st = swarm
+            .wait(*i, Duration::from_secs(5))
+            .expect("exited on SIGTERM");
+        assert_eq!(st.code(), Some(0), "exit status {st}");
+    }
+    let removal = echelon_shared::bus::remove_swarm_namespace(&swarm.name)
+        .expect("namespace removal after a clean stop");
+    assert!(
+        echelon_shared::bus::shm_files_of(&swarm.name)
+            .unwrap()
+            .is_empty(),
+        "{removal:?}"
+    );
+    assert!(!root.exists());
+}

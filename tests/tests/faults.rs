@@ -313,3 +313,113 @@ fn the_launchers_children_stop_when_it_dies() {
     );
     let _ = echelon_shared::bus::remove_swarm_namespace(&swarm);
 }
+
+/// Feed it anything: a rogue process publishes on the leader's topics. Poses with a non-finite
+/// number are rejected and counted by the followers, which fly on in formation. Then the leader's
+/// brain dies and the rogue publishes only non-finite statuses in its name: the followers treat
+/// a leader that sends only bad data as lost and hold within 3 frames of its last good status.
+#[test]
+fn a_rogue_publisher_is_rejected_and_a_leader_sending_only_bad_data_is_lost() {
+    use echelon_shared::bus::TopicKind;
+    use echelon_shared::messages::{Pose, Status};
+    let mut s = FaultSwarm::start("rog", "section-4");
+    s.run_to(KILL_AT, WALL);
+    assert!(s.all_in_formation(0.05), "{:?}", s.states());
+    let before = s.traces["f1"].rejected;
+    let mut rogue_pose = s
+        .bus()
+        .publisher::<Pose>("leader", TopicKind::Pose)
+        .expect("rogue pose");
+    let start = s.frame;
+    while s.frame < start + 100 {
+        let bad = Pose {
+            frame: s.frame,
+            time_s: f64::NAN,
+            position_ned_m: [f64::NAN; 3],
+            tracked: 1,
+            ..Pose::default()
+        };
+        rogue_pose.publish(&bad).expect("publish");
+        s.run_to(s.frame + 1, WALL);
+    }
+    assert!(s.traces["f1"].rejected > before, "f1 counted no rejection");
+    assert!(
+        s.all_in_formation(0.05),
+        "bad poses disturbed the formation: {:?}",
+        s.states()
+    );
+    drop(rogue_pose);
+    let mut rogue_status = s
+        .bus()
+        .publisher::<Status>("leader", TopicKind::Status)
+        .expect("rogue status");
+    s.kill("brain:leader");
+    let end = s.frame + 100;
+    while s.frame < end {
+        let bad = Status {
+            frame: s.frame,
+            time_s: s.frame as f64 * 0.02,
+            start_error_m: f64::NAN,
+            ..Status::default()
+        };
+        rogue_status.publish(&bad).expect("publish");
+        s.run_to(s.frame + 1, WALL);
+    }
+    // The newest good status (the observer, like the followers, rejects the non-finite ones).
+    let last = s.traces["leader"].last().unwrap().0;
+    for f in ["f1", "f2"] {
+        let hold = s.traces[f]
+            .first_in(BrainState::Hold, last)
+            .unwrap_or_else(|| panic!("{f} never held"));
+        assert!(
+            hold <= last + 3,
+            "{f} held at frame {hold}, last good leader status at {last}"
+        );
+    }
+    drop(rogue_status);
+    assert!(s.crashed(&["brain:leader"]).is_empty());
+    s.stop();
+}
+
+/// Twenty times, a random process of a flying swarm (a brain, a plant or the mocap emulator) is
+/// killed with SIGKILL and started again; after each restart the formation is back (every brain
+/// in formation, generator error < 5 cm) within 80 s of sim time. At the end nothing crashed,
+/// everything stops cleanly, and no dead node is left for anyone to clean up.
+#[test]
+fn twenty_random_kills_and_restarts() {
+    let mut s = FaultSwarm::start("rnd", "section-4");
+    s.run_to(KILL_AT, WALL);
+    let victims = [
+        "brain:leader",
+        "brain:f1",
+        "brain:f2",
+        "plant:leader",
+        "plant:f1",
+        "plant:f2",
+        "mocap",
+    ];
+    let mut seed: u64 = 0x9e37_79b9_7f4a_7c15;
+    for round in 0..20 {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        let victim = victims[(seed % victims.len() as u64) as usize];
+        s.kill(victim);
+        if victim == "mocap" {
+            s.idle(Duration::from_millis(300));
+        } else {
+            let f = s.frame;
+            s.run_to(f + 50, WALL);
+        }
+        s.restart(victim);
+        assert!(
+            s.run_until(4000, |s| s.all_in_formation(0.05)),
+            "round {round}: not back in formation after {victim}: {:?}",
+            s.states()
+        );
+    }
+    assert!(s.crashed(&[]).is_empty(), "{:?}", s.crashed(&[]));
+    assert_eq!(s.stale_nodes(), 0, "dead nodes left behind");
+    let codes = s.stop();
+    assert!(codes.values().all(|c| *c == Some(0)), "{codes:?}");
+}
