@@ -454,14 +454,35 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
     let mut last_time_s: Option<f64> = None;
     let (mut received, mut missed, mut late, mut from_future) = (0u64, 0u64, 0u64, 0u64);
     let mut last_cleanup = Instant::now();
+    let mut last_tick_wall = Instant::now();
+    let mut mocap_silent = false;
     while !stop.is_set() {
         match waiter
             .wait(Duration::from_millis(200))
             .map_err(|e| RunError::failed("waiting", e))?
         {
-            WaitOutcome::Interrupted | WaitOutcome::Timeout => continue,
+            WaitOutcome::Interrupted => continue,
+            WaitOutcome::Timeout => {
+                // The mocap is the clock: without frames a brain can do nothing but say so. Its
+                // plant's failsafe lands the vehicle in real time; lockstep simply pauses.
+                if !mocap_silent
+                    && last_frame.is_some()
+                    && last_tick_wall.elapsed() > Duration::from_secs(1)
+                {
+                    eprintln!(
+                        "{name}: no motion-capture frame for 1 s (last frame {last_frame:?}): waiting for the mocap emulator"
+                    );
+                    mocap_silent = true;
+                }
+                continue;
+            }
             WaitOutcome::Fired(_) => {}
         }
+        if mocap_silent {
+            eprintln!("{name}: motion-capture frames are back");
+            mocap_silent = false;
+        }
+        last_tick_wall = Instant::now();
         let mut newest: Option<Tick> = None;
         let mut ticks = 0u64;
         tick_sub.drain(|t| {
