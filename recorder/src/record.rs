@@ -200,16 +200,27 @@ fn bus_err(what: &str, e: impl std::fmt::Display) -> RecordingError {
     RecordingError::Internal(format!("bus: {what}: {e}"))
 }
 
-/// Subscribes to every `(vehicle, kind)` topic not yet subscribed to.
-fn discover(bus: &Bus, topics: &mut Vec<Topic>, warned: &mut Vec<String>) {
+/// Subscribes to every `(vehicle, kind)` topic not yet subscribed to: those discovered on the
+/// bus and, when the scenario is known, every one of its vehicles' topics at once, before they
+/// exist (opening creates the service), so that nothing a late-starting process publishes from
+/// its first frame on is missed.
+fn discover(
+    bus: &Bus,
+    scenario: Option<&Scenario>,
+    topics: &mut Vec<Topic>,
+    warned: &mut Vec<String>,
+) {
     for kind in RECORDED_KINDS {
-        let vehicles = match bus.discover_vehicles(kind) {
+        let mut vehicles = match bus.discover_vehicles(kind) {
             Ok(v) => v,
             Err(e) => {
                 eprintln!("echelon-recorder: cannot list {kind} topics: {e}");
                 continue;
             }
         };
+        if let Some(s) = scenario {
+            vehicles.extend(s.vehicles.iter().map(|v| v.name.clone()));
+        }
         for vehicle in vehicles {
             if topics
                 .iter()
@@ -264,7 +275,7 @@ pub fn run_recorder_with(
         .map_err(|e| bus_err("clock", e))?;
     let mut topics: Vec<Topic> = Vec::new();
     let mut warned = Vec::new();
-    discover(&bus, &mut topics, &mut warned);
+    discover(&bus, config.scenario.as_ref(), &mut topics, &mut warned);
     // The acknowledgement topic exists only once the initial subscriptions do: a flow-
     // controlled clock can wait for it before its first frame.
     let mut ack = match &config.observer_name {
@@ -352,7 +363,7 @@ pub fn run_recorder_with(
             break StopReason::ClockSilent;
         }
         if now.duration_since(last_discover) >= config.discover_every {
-            discover(&bus, &mut topics, &mut warned);
+            discover(&bus, config.scenario.as_ref(), &mut topics, &mut warned);
             discoveries += 1;
             if discoveries.is_multiple_of(20) {
                 bus.cleanup_dead_nodes();
