@@ -63,9 +63,13 @@ pub struct MocapArgs {
     /// Lockstep: how many frames the clock may run ahead of an observer's acknowledgement.
     #[arg(long, default_value_t = 8)]
     pub observer_lag: u64,
-    /// Lockstep: wall time after which a silent plant or observer is dropped from the barrier, ms.
+    /// Lockstep: wall time after which a silent plant is dropped from the barrier, ms.
     #[arg(long, default_value_t = 1000)]
     pub barrier_timeout_ms: u64,
+    /// Lockstep: wall time after which a silent observer is no longer waited for, ms (longer than
+    /// the plants': a recorder starved by a loaded machine should not lose frames).
+    #[arg(long, default_value_t = 10000)]
+    pub observer_timeout_ms: u64,
     /// Real time: a plant whose newest truth is older than this is not tracked, ms.
     #[arg(long, default_value_t = 100)]
     pub stale_ms: u64,
@@ -85,6 +89,7 @@ pub struct MocapRunConfig {
     pub observers: Vec<String>,
     pub observer_lag: u64,
     pub barrier_timeout: Duration,
+    pub observer_timeout: Duration,
     pub stale: Duration,
     pub frames: Option<u64>,
 }
@@ -152,6 +157,7 @@ impl MocapArgs {
             observers: self.observers.clone().map(|n| n.0).unwrap_or_default(),
             observer_lag: self.observer_lag.max(1),
             barrier_timeout: Duration::from_millis(self.barrier_timeout_ms),
+            observer_timeout: Duration::from_millis(self.observer_timeout_ms),
             stale: Duration::from_millis(self.stale_ms),
             frames: self.frames,
         })
@@ -365,7 +371,9 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
             m.discover()?;
         }
         // Barrier: every plant's truth of `frame`, every observer within `lag` frames.
-        let deadline = Instant::now() + timeout;
+        let started = Instant::now();
+        let plant_deadline = started + timeout;
+        let observer_deadline = started + m.config.observer_timeout;
         loop {
             m.drain();
             for b in m.bodies.values_mut() {
@@ -385,7 +393,7 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
                 break;
             }
             let now = Instant::now();
-            if now >= deadline {
+            if !plants_ready && now >= plant_deadline {
                 for (name, b) in m.bodies.iter_mut() {
                     if b.in_barrier && b.last.is_none_or(|t| t.frame < frame) {
                         eprintln!(
@@ -394,17 +402,21 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
                         b.in_barrier = false;
                     }
                 }
+                continue;
+            }
+            if !observers_ready && now >= observer_deadline {
                 for (o, name) in m.observers.iter_mut().zip(&m.config.observers) {
                     if o.live && o.acked.is_none_or(|a| a + lag < frame) {
                         eprintln!(
-                            "mocap-emulator: observer {name:?} silent for {timeout:?}: no longer waited for"
+                            "mocap-emulator: observer {name:?} silent for {:?}: no longer waited for",
+                            m.config.observer_timeout
                         );
                         o.live = false;
                     }
                 }
                 break;
             }
-            m.wait((deadline - now).min(Duration::from_millis(50)))?;
+            m.wait(Duration::from_millis(50))?;
         }
         for o in &mut m.observers {
             if !o.live && o.acked.is_some_and(|a| a + lag >= frame) {

@@ -36,6 +36,10 @@ impl BrainTrace {
     }
 }
 
+/// One fault test at a time: each flies 8 to 31 processes, and on 2 cores several at once starve
+/// each other for seconds (and so trip the barrier's timeouts).
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// A running swarm under test.
 pub struct FaultSwarm {
     pub swarm: Swarm,
@@ -50,6 +54,8 @@ pub struct FaultSwarm {
     pub traces: BTreeMap<String, BrainTrace>,
     /// The newest clock frame seen.
     pub frame: u64,
+    /// Held until every process above is reaped (fields drop in order).
+    _serial: std::sync::MutexGuard<'static, ()>,
 }
 
 /// The barrier timeout: long enough that a loaded machine (tests run in parallel on 2 cores) does not
@@ -60,6 +66,7 @@ impl FaultSwarm {
     /// Starts `scenario` (a built-in name) in lockstep with a recorder; the processes are named
     /// "mocap", "recorder", "plant:<vehicle>" and "brain:<vehicle>".
     pub fn start(tag: &str, scenario: &str) -> Self {
+        let serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
         let swarm = Swarm::new(tag);
         let sc = Scenario::builtin(scenario).expect("built-in scenario");
         let recording = swarm.dir.path().join("recording.mcap");
@@ -81,6 +88,7 @@ impl FaultSwarm {
             );
         }
         let mut me = Self {
+            _serial: serial,
             swarm,
             scenario: sc.clone(),
             recording: recording.clone(),
