@@ -178,6 +178,17 @@ struct Observer {
     live: bool,
 }
 
+impl Observer {
+    /// Whether frame `frame` may be published: the observer acknowledged a frame at most `lag`
+    /// before it. Before its first acknowledgement the clock may run `lag` frames past
+    /// `first_frame`, the first frame this emulator publishes: an observer acknowledges frames it
+    /// received, so it cannot acknowledge before a frame is out.
+    fn keeps_up(&self, frame: u64, lag: u64, first_frame: u64) -> bool {
+        self.acked
+            .map_or(frame < first_frame + lag, |a| a + lag >= frame)
+    }
+}
+
 struct Mocap<'a> {
     config: &'a MocapRunConfig,
     bus: Bus,
@@ -357,6 +368,7 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
         .filter_map(|b| b.last.map(|t| t.frame))
         .max()
         .unwrap_or(0);
+    let first_frame = frame;
     for b in m.bodies.values_mut() {
         b.in_barrier = b.last.is_some_and(|t| t.frame == frame);
     }
@@ -388,7 +400,7 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
             let observers_ready = m
                 .observers
                 .iter()
-                .all(|o| !o.live || o.acked.is_some_and(|a| a + lag >= frame));
+                .all(|o| !o.live || o.keeps_up(frame, lag, first_frame));
             if (plants_ready && observers_ready) || stop.is_set() {
                 break;
             }
@@ -406,7 +418,7 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
             }
             if !observers_ready && now >= observer_deadline {
                 for (o, name) in m.observers.iter_mut().zip(&m.config.observers) {
-                    if o.live && o.acked.is_none_or(|a| a + lag < frame) {
+                    if o.live && !o.keeps_up(frame, lag, first_frame) {
                         eprintln!(
                             "mocap-emulator: observer {name:?} silent for {:?}: no longer waited for",
                             m.config.observer_timeout
@@ -419,7 +431,7 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
             m.wait(Duration::from_millis(50))?;
         }
         for o in &mut m.observers {
-            if !o.live && o.acked.is_some_and(|a| a + lag >= frame) {
+            if !o.live && o.keeps_up(frame, lag, first_frame) {
                 o.live = true;
             }
         }
