@@ -1,0 +1,216 @@
+//! `echelon-bench`: see the crate docs and BENCHMARKS.md.
+
+use clap::{Parser, Subcommand};
+use echelon_bench::hop::{self, Placement, Transport};
+use echelon_bench::report::{self, Results};
+use echelon_bench::swarm::{self, Env};
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "echelon-bench",
+    version,
+    about = "What Echelon costs: one bus hop beside a Unix socket, UDP and a futex floor; mocap frame to command; real-time scale; lockstep speed"
+)]
+struct Cli {
+    /// Folder of the Echelon binaries (plant-proc, mocap-emulator, leader-proc, follower-proc).
+    /// Default: this executable's folder.
+    #[arg(long, global = true)]
+    bin_dir: Option<PathBuf>,
+    /// Folder for each run's scenario and logs (kept only when a run fails).
+    #[arg(long, global = true, default_value = "/tmp/echelon-bench")]
+    work_dir: PathBuf,
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Debug, Subcommand)]
+enum Cmd {
+    /// One hop between two processes: the bus, a Unix socket, UDP, and the futex floor.
+    Hop {
+        /// Timed round trips per transport and placement (after a tenth as many untimed).
+        #[arg(long, default_value_t = 100_000)]
+        messages: usize,
+        /// Placements: "same" (both on vCPU 1), "cross" (vCPUs 0 and 1), or "both".
+        #[arg(long, default_value = "both")]
+        placement: String,
+        /// Transports, comma-separated (default all).
+        #[arg(long, value_enum, value_delimiter = ',')]
+        transports: Option<Vec<Transport>>,
+    },
+    /// The peer of `hop` (started by it).
+    #[command(hide = true)]
+    HopPeer(hop::PeerArgs),
+    /// Mocap frame to the followers' commands, real time, for N vehicles.
+    FrameToCommand {
+        vehicles: usize,
+        /// Measured window, wall seconds (after start-up).
+        #[arg(long, default_value_t = 20.0)]
+        seconds: f64,
+    },
+    /// The largest swarm that holds 50 Hz for the window with zero missed and late frames.
+    Scale {
+        /// Sizes to try, in order (going up stops at the first failure).
+        #[arg(long, value_delimiter = ',', default_value = "256,320,384")]
+        sizes: Vec<usize>,
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+    },
+    /// Lockstep speed: simulated seconds per wall second for N vehicles.
+    Lockstep {
+        vehicles: usize,
+        /// Simulated seconds measured (after start-up).
+        #[arg(long, default_value_t = 60.0)]
+        sim_s: f64,
+    },
+    /// Everything at the sizes: prints the table, writes results.json and the PNG.
+    All {
+        #[arg(long, default_value_t = 100_000)]
+        messages: usize,
+        #[arg(long, value_delimiter = ',', default_value = "1,16,64,256")]
+        sizes: Vec<usize>,
+        /// Window of each frame-to-command run, s.
+        #[arg(long, default_value_t = 20.0)]
+        f2c_seconds: f64,
+        #[arg(long, value_delimiter = ',', default_value = "256,320,384")]
+        scale_sizes: Vec<usize>,
+        #[arg(long, default_value_t = 60.0)]
+        scale_seconds: f64,
+        #[arg(long, default_value_t = 60.0)]
+        lockstep_sim_s: f64,
+        /// Where results.json and bench-scale.png go.
+        #[arg(long, default_value = "target/bench")]
+        out: PathBuf,
+    },
+}
+
+fn placements(s: &str) -> Result<Vec<Placement>, String> {
+    let same = Placement {
+        ping_cpu: 1,
+        peer_cpu: 1,
+    };
+    let cross = Placement {
+        ping_cpu: 0,
+        peer_cpu: 1,
+    };
+    match s {
+        "same" => Ok(vec![same]),
+        "cross" => Ok(vec![cross]),
+        "both" => Ok(vec![same, cross]),
+        o => Err(format!(
+            "--placement {o:?}: expected same, cross or both"
+        )),
+    }
+}
+
+fn run(cli: Cli) -> Result<(), String> {
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let env = Env {
+        bins: echelon_bench::bin_dir(cli.bin_dir.as_deref()),
+        work: cli.work_dir.clone(),
+    };
+    let machine = echelon_bench::machine();
+    match cli.cmd {
+        Cmd::HopPeer(a) => hop::peer(&a),
+        Cmd::Hop {
+            messages,
+            placement,
+            transports,
+        } => {
+            let t = transports.unwrap_or(Transport::ALL.to_vec());
+            let r = hop::run_all(&exe, messages, &placements(&placement)?, &t)?;
+            print!("{}", report::hop_table(&r));
+            Ok(())
+        }
+        Cmd::FrameToCommand { vehicles, seconds } => {
+            let r = swarm::real_time(&env, vehicles, Duration::from_secs_f64(seconds))?;
+            let rs = [r];
+            print!(
+                "{}",
+                report::real_time_table("mocap frame to command, real time, 50 Hz", &rs)
+            );
+            print!("{}", report::cost_table(&rs));
+            Ok(())
+        }
+        Cmd::Scale { sizes, seconds } => {
+            let (best, runs) =
+                swarm::scale(&env, &sizes, Duration::from_secs_f64(seconds), |r| {
+                    eprintln!(
+                        "echelon-bench: {} vehicles: {}",
+                        r.vehicles,
+                        if r.held_rate { "held 50 Hz" } else { "did not hold 50 Hz" }
+                    )
+                })?;
+            print!("{}", report::real_time_table("real-time scale", &runs));
+            print!("{}", report::cost_table(&runs));
+            println!("largest swarm at 50 Hz: {best:?}");
+            Ok(())
+        }
+        Cmd::Lockstep { vehicles, sim_s } => {
+            let r = swarm::lockstep(&env, vehicles, sim_s)?;
+            print!("{}", report::lockstep_table(&[r]));
+            Ok(())
+        }
+        Cmd::All {
+            messages,
+            sizes,
+            f2c_seconds,
+            scale_sizes,
+            scale_seconds,
+            lockstep_sim_s,
+            out,
+        } => {
+            let mut r = Results {
+                machine,
+                command: std::env::args().collect::<Vec<_>>().join(" "),
+                ..Results::default()
+            };
+            eprintln!("echelon-bench: one hop, {messages} round trips per transport and placement");
+            r.hop = hop::run_all(&exe, messages, &placements("both")?, &Transport::ALL)?;
+            eprint!("{}", report::hop_table(&r.hop));
+            for &n in &sizes {
+                eprintln!("echelon-bench: frame to command, {n} vehicles, {f2c_seconds} s");
+                r.frame_to_command.push(swarm::real_time(
+                    &env,
+                    n,
+                    Duration::from_secs_f64(f2c_seconds),
+                )?);
+            }
+            eprintln!("echelon-bench: scale, {scale_sizes:?} vehicles, {scale_seconds} s each");
+            let (best, runs) = swarm::scale(
+                &env,
+                &scale_sizes,
+                Duration::from_secs_f64(scale_seconds),
+                |x| eprintln!("echelon-bench:   {} vehicles: held 50 Hz: {}", x.vehicles, x.held_rate),
+            )?;
+            r.largest_real_time_swarm = best;
+            r.scale = runs;
+            for &n in &sizes {
+                eprintln!("echelon-bench: lockstep, {n} vehicles, {lockstep_sim_s} sim s");
+                r.lockstep.push(swarm::lockstep(&env, n, lockstep_sim_s)?);
+            }
+            print!("{}", report::table(&r));
+            std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
+            let json = serde_json::to_string_pretty(&r).map_err(|e| e.to_string())?;
+            std::fs::write(out.join("results.json"), json).map_err(|e| e.to_string())?;
+            let mut rt = r.frame_to_command.clone();
+            rt.extend(r.scale.iter().cloned());
+            report::plot(&out.join("bench-scale.png"), &rt, &r.lockstep)?;
+            println!(
+                "wrote {} and {}",
+                out.join("results.json").display(),
+                out.join("bench-scale.png").display()
+            );
+            Ok(())
+        }
+    }
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = run(cli) {
+        eprintln!("echelon-bench: {e}");
+        std::process::exit(1);
+    }
+}

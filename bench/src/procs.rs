@@ -1,0 +1,209 @@
+//! Processes a benchmark starts, reaped when the guard drops (also on panic); CPU pinning;
+//! CPU time and memory of a process from `/proc`.
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// One started process.
+pub struct Proc {
+    pub label: String,
+    pub child: Child,
+}
+
+/// Every process one benchmark started. Dropping it sends SIGTERM to those still running,
+/// SIGKILL after a grace period, and reaps them all.
+#[derive(Default)]
+pub struct Procs {
+    procs: Vec<Proc>,
+}
+
+fn signal(pid: u32, sig: i32) {
+    // SAFETY: kill(2) on a child we started and have not reaped yet (reaping happens only in
+    // `stop_all`, after which the child is no longer signalled), so the pid names our child.
+    unsafe {
+        libc::kill(pid as i32, sig);
+    }
+}
+
+impl Procs {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Starts `bin` with `args`; stdout and stderr go to `log` (or nowhere).
+    pub fn spawn(
+        &mut self,
+        label: &str,
+        bin: &Path,
+        args: &[String],
+        log: Option<&Path>,
+    ) -> std::io::Result<u32> {
+        let mut cmd = Command::new(bin);
+        cmd.args(args).stdin(Stdio::null());
+        match log {
+            Some(p) => {
+                let f = std::fs::File::create(p)?;
+                cmd.stdout(f.try_clone()?).stderr(f);
+            }
+            None => {
+                cmd.stdout(Stdio::null()).stderr(Stdio::null());
+            }
+        }
+        let child = cmd.spawn().map_err(|e| {
+            std::io::Error::new(e.kind(), format!("starting {}: {e}", bin.display()))
+        })?;
+        let pid = child.id();
+        self.procs.push(Proc {
+            label: label.to_string(),
+            child,
+        });
+        Ok(pid)
+    }
+
+    /// Adopts a child started elsewhere.
+    pub fn adopt(&mut self, label: &str, child: Child) {
+        self.procs.push(Proc {
+            label: label.to_string(),
+            child,
+        });
+    }
+
+    /// (label, pid) of every process.
+    pub fn pids(&self) -> Vec<(String, u32)> {
+        self.procs
+            .iter()
+            .map(|p| (p.label.clone(), p.child.id()))
+            .collect()
+    }
+
+    /// Labels of the processes that have exited already.
+    pub fn exited(&mut self) -> Vec<String> {
+        self.procs
+            .iter_mut()
+            .filter_map(|p| match p.child.try_wait() {
+                Ok(Some(st)) => Some(format!("{} ({st})", p.label)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// Waits up to `timeout` for every process to exit by itself; true when all did.
+    pub fn wait_all(&mut self, timeout: Duration) -> bool {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if self
+                .procs
+                .iter_mut()
+                .all(|p| matches!(p.child.try_wait(), Ok(Some(_))))
+            {
+                return true;
+            }
+            if Instant::now() >= deadline {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// SIGTERM to every running process, SIGKILL to those left after `grace`, reap all.
+    pub fn stop_all(&mut self, grace: Duration) {
+        for p in &mut self.procs {
+            if matches!(p.child.try_wait(), Ok(None)) {
+                signal(p.child.id(), libc::SIGTERM);
+            }
+        }
+        let deadline = Instant::now() + grace;
+        for p in &mut self.procs {
+            loop {
+                match p.child.try_wait() {
+                    Ok(None) if Instant::now() < deadline => {
+                        std::thread::sleep(Duration::from_millis(5))
+                    }
+                    Ok(None) => {
+                        let _ = p.child.kill();
+                        let _ = p.child.wait();
+                        break;
+                    }
+                    _ => break,
+                }
+            }
+        }
+        self.procs.clear();
+    }
+}
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        self.stop_all(Duration::from_secs(3));
+    }
+}
+
+/// Pins the calling thread (the process, for a single-threaded one) to `cpu`.
+pub fn pin_to(cpu: usize) -> std::io::Result<()> {
+    set_affinity(&[cpu])
+}
+
+/// Lets the calling thread run on every CPU again.
+pub fn unpin() -> std::io::Result<()> {
+    let n = std::thread::available_parallelism().map_or(1, |n| n.get());
+    set_affinity(&(0..n).collect::<Vec<_>>())
+}
+
+fn set_affinity(cpus: &[usize]) -> std::io::Result<()> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes inside it for
+    // cpu < CPU_SETSIZE (checked), and sched_setaffinity reads exactly size_of::<cpu_set_t>().
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for &c in cpus {
+            if c < libc::CPU_SETSIZE as usize {
+                libc::CPU_SET(c, &mut set);
+            }
+        }
+        if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+    }
+    Ok(())
+}
+
+/// CPU time (user + system) of a process so far, s, from `/proc/<pid>/stat` (clock ticks).
+pub fn cpu_seconds(pid: u32) -> Option<f64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // the command name is in parentheses and may hold spaces: split after the last ')'
+    let rest = &s[s.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    // fields 14 (utime) and 15 (stime) of stat(5); `rest` starts at field 3
+    let utime: f64 = f.get(11)?.parse().ok()?;
+    let stime: f64 = f.get(12)?.parse().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    Some((utime + stime) / if hz > 0.0 { hz } else { 100.0 })
+}
+
+/// Memory of a process from `/proc/<pid>/status`, KiB: (VmRSS, RssAnon, RssShmem).
+pub fn memory_kib(pid: u32) -> Option<(u64, u64, u64)> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let field = |name: &str| -> u64 {
+        s.lines()
+            .find(|l| l.starts_with(name))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0)
+    };
+    Some((field("VmRSS:"), field("RssAnon:"), field("RssShmem:")))
+}
+
+/// Busy and total jiffies of the whole machine from `/proc/stat` (for the load of others).
+pub fn machine_jiffies() -> Option<(u64, u64)> {
+    let s = std::fs::read_to_string("/proc/stat").ok()?;
+    let line = s.lines().next()?;
+    let v: Vec<u64> = line
+        .split_whitespace()
+        .skip(1)
+        .filter_map(|x| x.parse().ok())
+        .collect();
+    let total: u64 = v.iter().take(8).sum();
+    let idle = v.get(3).copied().unwrap_or(0) + v.get(4).copied().unwrap_or(0);
+    Some((total - idle, total))
+}

@@ -1,0 +1,345 @@
+//! The table, the JSON and the PNG of cost against swarm size.
+
+use crate::hop::{HopResult, Transport};
+use crate::swarm::{LockstepResult, RealTimeResult};
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::Path;
+use std::sync::Once;
+
+/// The machine of a run.
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct Machine {
+    pub cpu_model: String,
+    pub vcpus: usize,
+    pub mem_gib: f64,
+    pub kernel: String,
+    pub date_utc: String,
+}
+
+/// Everything one `echelon-bench all` measured.
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct Results {
+    pub machine: Machine,
+    pub command: String,
+    pub hop: Vec<HopResult>,
+    pub frame_to_command: Vec<RealTimeResult>,
+    pub scale: Vec<RealTimeResult>,
+    pub largest_real_time_swarm: Option<usize>,
+    pub lockstep: Vec<LockstepResult>,
+}
+
+/// The hop table: one row per transport and placement, with the ratio of each percentile to
+/// the futex floor of the same placement in the same run.
+pub fn hop_table(hops: &[HopResult]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<32} {:<26} {:>9} {:>9} {:>9} {:>7} {:>7} {:>7}",
+        "one hop, 160 B, one way", "placement", "p50 µs", "p99 µs", "p99.9 µs", "p50/fl", "p99/fl",
+        "p999/fl"
+    );
+    for h in hops {
+        let floor = hops
+            .iter()
+            .find(|f| f.transport == Transport::Futex && f.placement == h.placement)
+            .map(|f| f.one_way_us);
+        let ratio = |a: f64, b: Option<f64>| b.map_or(f64::NAN, |b| a / b);
+        let o = h.one_way_us;
+        let _ = writeln!(
+            s,
+            "{:<32} {:<26} {:>9.2} {:>9.2} {:>9.2} {:>7.2} {:>7.2} {:>7.2}",
+            h.transport.name(),
+            h.placement.label(),
+            o.p50,
+            o.p99,
+            o.p999,
+            ratio(o.p50, floor.map(|f| f.p50)),
+            ratio(o.p99, floor.map(|f| f.p99)),
+            ratio(o.p999, floor.map(|f| f.p999)),
+        );
+    }
+    let _ = writeln!(
+        s,
+        "({} timed round trips each, halved; ratios to the futex floor of the same placement)",
+        hops.first().map_or(0, |h| h.one_way_us.n)
+    );
+    s
+}
+
+/// The real-time table.
+pub fn real_time_table(title: &str, runs: &[RealTimeResult]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "{title}");
+    let _ = writeln!(
+        s,
+        "{:>8} {:>6} {:>7} {:>9} {:>9} {:>9} {:>7} {:>7} {:>7} {:>7} {:>8} {:>8} {:>7} {:>8}",
+        "vehicles",
+        "procs",
+        "frames",
+        "f2c p50",
+        "f2c p99",
+        "f2c max",
+        "missing",
+        "late",
+        "mocapL",
+        "brainM",
+        "cpu tot",
+        "cpu/veh",
+        "held",
+        "shm/veh"
+    );
+    let _ = writeln!(
+        s,
+        "{:>8} {:>6} {:>7} {:>9} {:>9} {:>9} {:>7} {:>7} {:>7} {:>7} {:>8} {:>8} {:>7} {:>8}",
+        "", "", "", "µs", "µs", "µs", "cmds", "cmds", "frames", "frames", "% vCPU", "% vCPU", "50 Hz",
+        "KiB"
+    );
+    for r in runs {
+        let f = r.frame_to_command_us;
+        let _ = writeln!(
+            s,
+            "{:>8} {:>6} {:>7} {:>9.0} {:>9.0} {:>9.0} {:>7} {:>7} {:>7} {:>7} {:>8.1} {:>8.2} {:>7} {:>8.0}",
+            r.vehicles,
+            r.cost.processes,
+            r.frames,
+            f.p50,
+            f.p99,
+            f.max,
+            r.missing_commands,
+            r.late_commands,
+            r.late_mocap_frames,
+            r.brain_frames_missed + r.brain_frames_late,
+            r.cost.cpu_total_pct,
+            r.cost.cpu_per_vehicle_pct,
+            if r.held_rate { "yes" } else { "NO" },
+            r.cost.shm_allocated_bytes as f64 / 1024.0 / r.vehicles.max(1) as f64,
+        );
+    }
+    s
+}
+
+/// Per-process cost of real-time runs.
+pub fn cost_table(runs: &[RealTimeResult]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "vehicles",
+        "mocap%",
+        "plant%",
+        "leader%",
+        "follow%",
+        "machine%",
+        "rss mocap",
+        "rss plant",
+        "rss lead",
+        "rss foll",
+        "anon plnt"
+    );
+    for r in runs {
+        let c = &r.cost;
+        let _ = writeln!(
+            s,
+            "{:>8} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>9.1} {:>8}K {:>8}K {:>8}K {:>8}K {:>8}K",
+            r.vehicles,
+            c.cpu_mocap_pct,
+            c.cpu_plant_pct,
+            c.cpu_leader_pct,
+            c.cpu_follower_pct,
+            c.machine_busy_pct,
+            c.rss_kib[0],
+            c.rss_kib[1],
+            c.rss_kib[2],
+            c.rss_kib[3],
+            c.rss_anon_kib[1],
+        );
+    }
+    s
+}
+
+/// The lockstep table.
+pub fn lockstep_table(runs: &[LockstepResult]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:>8} {:>6} {:>8} {:>8} {:>12} {:>14} {:>8}",
+        "vehicles", "procs", "sim s", "wall s", "sim s/wall s", "cpu s/sim s/veh", "drops"
+    );
+    for r in runs {
+        let _ = writeln!(
+            s,
+            "{:>8} {:>6} {:>8.1} {:>8.2} {:>12.1} {:>14.4} {:>8}",
+            r.vehicles,
+            r.cost.processes,
+            r.sim_s,
+            r.wall_s,
+            r.speed,
+            r.cost.cpu_per_vehicle_pct / 100.0,
+            r.barrier_drops
+        );
+    }
+    s
+}
+
+/// The whole table of an `all` run.
+pub fn table(r: &Results) -> String {
+    let mut s = String::new();
+    let m = &r.machine;
+    let _ = writeln!(
+        s,
+        "machine: {}, {} vCPU, {:.1} GiB, Linux {}, {}",
+        m.cpu_model, m.vcpus, m.mem_gib, m.kernel, m.date_utc
+    );
+    if !r.hop.is_empty() {
+        s.push('\n');
+        s.push_str(&hop_table(&r.hop));
+    }
+    if !r.frame_to_command.is_empty() {
+        s.push('\n');
+        s.push_str(&real_time_table(
+            "mocap frame to command, real time, 50 Hz (unpinned)",
+            &r.frame_to_command,
+        ));
+        s.push_str(&cost_table(&r.frame_to_command));
+    }
+    if !r.scale.is_empty() {
+        s.push('\n');
+        s.push_str(&real_time_table(
+            "real-time scale: 50 Hz held with zero missing/late (unpinned)",
+            &r.scale,
+        ));
+        s.push_str(&cost_table(&r.scale));
+        let _ = writeln!(
+            s,
+            "largest swarm at 50 Hz: {}",
+            r.largest_real_time_swarm
+                .map_or("none of the sizes tried".to_string(), |n| format!(
+                    "{n} vehicles"
+                ))
+        );
+    }
+    if !r.lockstep.is_empty() {
+        s.push('\n');
+        s.push_str("lockstep speed (unpinned)\n");
+        s.push_str(&lockstep_table(&r.lockstep));
+    }
+    s
+}
+
+static FONTS: Once = Once::new();
+
+fn register_fonts() {
+    FONTS.call_once(|| {
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
+    });
+}
+
+/// Cost against swarm size: real-time CPU (% of one vCPU, total and per vehicle) and lockstep
+/// speed (simulated s per wall s), against vehicles, log-log.
+pub fn plot(path: &Path, real_time: &[RealTimeResult], lockstep: &[LockstepResult]) -> Result<(), String> {
+    register_fonts();
+    let e = |x: &dyn std::fmt::Display| x.to_string();
+    let root = BitMapBackend::new(path, (1000, 420)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let (left, right) = root.split_horizontally(500);
+    let xmax = real_time
+        .iter()
+        .map(|r| r.vehicles)
+        .chain(lockstep.iter().map(|r| r.vehicles))
+        .max()
+        .unwrap_or(1)
+        .max(2) as f64
+        * 1.5;
+    let mut rt: Vec<(f64, f64, f64)> = real_time
+        .iter()
+        .map(|r| (r.vehicles as f64, r.cost.cpu_total_pct, r.cost.cpu_per_vehicle_pct))
+        .filter(|p| p.1.is_finite() && p.1 > 0.0)
+        .collect();
+    rt.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let ymax = rt.iter().map(|p| p.1).fold(250.0, f64::max) * 1.5;
+    let ymin = rt.iter().map(|p| p.2).fold(1.0, f64::min) * 0.5;
+    let mut c = ChartBuilder::on(&left)
+        .caption("real time, 50 Hz: CPU", ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(52)
+        .build_cartesian_2d((0.8f64..xmax).log_scale(), (ymin..ymax).log_scale())
+        .map_err(|x| e(&x))?;
+    c.configure_mesh()
+        .x_desc("vehicles")
+        .y_desc("% of one vCPU")
+        .label_style(("sans-serif", 12))
+        .draw()
+        .map_err(|x| e(&x))?;
+    c.draw_series(LineSeries::new([(0.8, 200.0), (xmax, 200.0)], BLACK.stroke_width(1)))
+        .map_err(|x| e(&x))?
+        .label("the machine (2 vCPU)")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK));
+    let blue = RGBColor(31, 119, 180);
+    let red = RGBColor(214, 39, 40);
+    c.draw_series(LineSeries::new(rt.iter().map(|p| (p.0, p.1)), blue.stroke_width(1)))
+        .map_err(|x| e(&x))?
+        .label("whole swarm")
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], blue));
+    c.draw_series(rt.iter().map(|p| Circle::new((p.0, p.1), 3, blue.filled())))
+        .map_err(|x| e(&x))?;
+    c.draw_series(LineSeries::new(rt.iter().map(|p| (p.0, p.2)), red.stroke_width(1)))
+        .map_err(|x| e(&x))?
+        .label("per vehicle")
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], red));
+    c.draw_series(rt.iter().map(|p| Circle::new((p.0, p.2), 3, red.filled())))
+        .map_err(|x| e(&x))?;
+    c.configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 12))
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(|x| e(&x))?;
+
+    let mut ls: Vec<(f64, f64)> = lockstep
+        .iter()
+        .map(|r| (r.vehicles as f64, r.speed))
+        .filter(|p| p.1.is_finite() && p.1 > 0.0)
+        .collect();
+    ls.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let smax = ls.iter().map(|p| p.1).fold(300.0, f64::max) * 2.0;
+    let smin = ls.iter().map(|p| p.1).fold(1.0, f64::min) * 0.5;
+    let mut c = ChartBuilder::on(&right)
+        .caption("lockstep: speed", ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(52)
+        .build_cartesian_2d((0.8f64..xmax).log_scale(), (smin..smax).log_scale())
+        .map_err(|x| e(&x))?;
+    c.configure_mesh()
+        .x_desc("vehicles")
+        .y_desc("simulated s per wall s")
+        .label_style(("sans-serif", 12))
+        .draw()
+        .map_err(|x| e(&x))?;
+    let green = RGBColor(44, 160, 44);
+    c.draw_series(LineSeries::new(ls.iter().copied(), green.stroke_width(1)))
+        .map_err(|x| e(&x))?
+        .label("measured")
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], green));
+    c.draw_series(ls.iter().map(|p| Circle::new(*p, 3, green.filled())))
+        .map_err(|x| e(&x))?;
+    let targets = [(1.0, 300.0), (16.0, 25.0), (256.0, 1.0)];
+    c.draw_series(targets.iter().map(|p| Cross::new(*p, 5, BLACK.stroke_width(1))))
+        .map_err(|x| e(&x))?
+        .label("target")
+        .legend(|(x, y)| Cross::new((x + 8, y), 4, BLACK));
+    c.configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 12))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|x| e(&x))?;
+    root.present().map_err(|x| e(&x))?;
+    Ok(())
+}

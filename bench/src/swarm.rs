@@ -1,0 +1,735 @@
+//! Whole swarms of the real binaries, started from a generated scenario: formations of a
+//! leader and two followers (the remainder follow the first leader), one grid cell each.
+//!
+//! The bench process joins the swarm's bus as one more node and only polls (every
+//! [`POLL`]): the clock's ticks, the measured brains' commands and every brain's status. It
+//! never wakes on a notification, so it adds no wake-ups to the swarm; the subscriber queues
+//! (64 samples, 1.28 s at 50 Hz) hold what arrives between polls.
+
+use crate::procs::{Procs, cpu_seconds, machine_jiffies, memory_kib};
+use crate::stats::{Summary, summarize};
+use echelon_shared::bus::{self, Bus, CLOCK_SOURCE, Subscriber, TopicKind};
+use echelon_shared::messages::{Command, Status, Tick};
+use serde::Serialize;
+use std::collections::HashMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+/// How often the bench process drains its subscribers.
+pub const POLL: Duration = Duration::from_millis(50);
+/// The motion-capture rate of every generated scenario, Hz.
+pub const RATE_HZ: f64 = 50.0;
+
+/// One vehicle of a generated swarm.
+#[derive(Debug, Clone)]
+pub struct Vehicle {
+    pub name: String,
+    /// `None` for a leader.
+    pub leader: Option<String>,
+    /// A leader's followers (its `--wait-for`).
+    pub followers: Vec<String>,
+    pub position: [f64; 3],
+    pub offset: [f64; 3],
+    /// A leader's lemniscate centre.
+    pub center: [f64; 2],
+}
+
+/// `n` vehicles: `max(1, n / 3)` formations of a leader and two followers in a grid of 6 m
+/// cells; the remainder (n mod 3) follow the first leader one above the other.
+pub fn layout(n: usize) -> Vec<Vehicle> {
+    let formations = (n / 3).max(1);
+    let cols = (formations as f64).sqrt().ceil() as usize;
+    let mut out: Vec<Vehicle> = Vec::with_capacity(n);
+    for i in 0..formations {
+        let (cx, cy) = ((i % cols) as f64 * 6.0, (i / cols) as f64 * 6.0);
+        let l = format!("l{i}");
+        out.push(Vehicle {
+            name: l.clone(),
+            leader: None,
+            followers: Vec::new(),
+            position: [cx - 1.0, cy + 0.48, 0.0],
+            offset: [0.0; 3],
+            center: [cx, cy],
+        });
+        let li = out.len() - 1;
+        let members: &[(&str, [f64; 3], [f64; 3])] = &[
+            ("a", [cx - 0.57, cy - 0.37, 0.0], [0.35, 0.35, -0.3]),
+            ("b", [cx - 1.26, cy - 0.77, 0.0], [0.35, -0.35, -0.3]),
+        ];
+        for (tag, position, offset) in members {
+            if out.len() >= n {
+                break;
+            }
+            let f = format!("f{i}{tag}");
+            out[li].followers.push(f.clone());
+            out.push(Vehicle {
+                name: f,
+                leader: Some(l.clone()),
+                followers: Vec::new(),
+                position: *position,
+                offset: *offset,
+                center: [cx, cy],
+            });
+        }
+    }
+    let mut j = 0;
+    while out.len() < n {
+        let f = format!("x{j}");
+        out[0].followers.push(f.clone());
+        out.push(Vehicle {
+            name: f,
+            leader: Some("l0".into()),
+            followers: Vec::new(),
+            position: [0.5, 0.5 + 0.5 * j as f64, 0.0],
+            offset: [0.35, 0.0, -0.6 - 0.25 * j as f64],
+            center: [0.0, 0.0],
+        });
+        j += 1;
+    }
+    out
+}
+
+/// The scenario TOML of a generated swarm (Section 4's settings, `clock` "real_time" or
+/// "lockstep").
+pub fn scenario_toml(name: &str, vehicles: &[Vehicle], clock: &str) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "name = \"{name}\"\nseed = 1\nduration_s = 60.0\nclock = \"{clock}\"\nplant_rate_hz = 1000.0\n\n\
+         [mocap]\nrate_hz = {RATE_HZ:.1}\nmodel = {{ kind = \"pose\", position_sigma_m = 0.0005, attitude_sigma_rad = 0.0017 }}\n\n\
+         [formation]\ntrigger_e_max_m = 0.1\nsettle_s = 20.0\n\n\
+         [defaults]\nactuation = \"body_rate\"\nestimator = {{ kind = \"moving_average\", taps = 100 }}\n"
+    );
+    for v in vehicles {
+        let p = v.position;
+        let _ = writeln!(
+            s,
+            "[[vehicles]]\nname = \"{}\"\ninitial_position_m = [{:.3}, {:.3}, {:.3}]",
+            v.name, p[0], p[1], p[2]
+        );
+        match &v.leader {
+            None => {
+                let _ = writeln!(
+                    s,
+                    "path = {{ kind = \"lemniscate73\", height_m = -1.6, rotation_rad = 0.7853981633974483, speed_mps = 0.5, center_m = [{:.3}, {:.3}] }}\n",
+                    v.center[0], v.center[1]
+                );
+            }
+            Some(l) => {
+                let d = v.offset;
+                let _ = writeln!(
+                    s,
+                    "leader = \"{l}\"\noffset_m = [{:.3}, {:.3}, {:.3}]\n",
+                    d[0], d[1], d[2]
+                );
+            }
+        }
+    }
+    s
+}
+
+/// Clock mode of a benchmark run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Clock {
+    RealTime,
+    Lockstep,
+}
+
+impl Clock {
+    fn flag(self) -> &'static str {
+        match self {
+            Self::RealTime => "real-time",
+            Self::Lockstep => "lockstep",
+        }
+    }
+    fn toml(self) -> &'static str {
+        match self {
+            Self::RealTime => "real_time",
+            Self::Lockstep => "lockstep",
+        }
+    }
+}
+
+/// Where the binaries are and where logs go.
+#[derive(Debug, Clone)]
+pub struct Env {
+    pub bins: PathBuf,
+    /// Scenario and logs of every run go into `<work>/<swarm>/` (removed after a clean run).
+    pub work: PathBuf,
+}
+
+/// CPU time and memory of a run's processes.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Cost {
+    /// Processes started (mocap + plants + brains).
+    pub processes: usize,
+    /// CPU of all of them over the window, % of one vCPU (200 % is the whole machine).
+    pub cpu_total_pct: f64,
+    /// `cpu_total_pct` per vehicle.
+    pub cpu_per_vehicle_pct: f64,
+    /// CPU % of one vCPU by kind: mocap, one plant (mean), one leader brain, one follower brain.
+    pub cpu_mocap_pct: f64,
+    pub cpu_plant_pct: f64,
+    pub cpu_leader_pct: f64,
+    pub cpu_follower_pct: f64,
+    /// The whole machine's busy share over the window, % of one vCPU (others' load included).
+    pub machine_busy_pct: f64,
+    /// Mean VmRSS / RssAnon / RssShmem per process kind, KiB: [mocap, plant, leader, follower].
+    pub rss_kib: [u64; 4],
+    pub rss_anon_kib: [u64; 4],
+    pub rss_shmem_kib: [u64; 4],
+    /// The swarm's files in /dev/shm: count, apparent bytes, allocated bytes.
+    pub shm_files: usize,
+    pub shm_bytes: u64,
+    pub shm_allocated_bytes: u64,
+}
+
+/// A real-time run: mocap frame to command, and whether 50 Hz held.
+#[derive(Debug, Clone, Serialize)]
+pub struct RealTimeResult {
+    pub vehicles: usize,
+    pub window_s: f64,
+    /// Clock frames published in the window.
+    pub frames: u64,
+    /// Commands measured (followers; the leader when there is none).
+    pub measured_vehicles: usize,
+    /// Tick stamp (mocap publish) to Command stamp of the same frame, µs.
+    pub frame_to_command_us: Summary,
+    /// Frames of the window without a command from a measured brain.
+    pub missing_commands: u64,
+    /// Commands stamped more than one period (20 ms) after their frame's tick.
+    pub late_commands: u64,
+    /// Frames the mocap published more than half a period behind its schedule.
+    pub late_mocap_frames: u64,
+    /// Worst lateness of a frame against the mocap's schedule, ms.
+    pub worst_mocap_lateness_ms: f64,
+    /// Sum over brains of the window's increase in Status::frames_missed / frames_late.
+    pub brain_frames_missed: u64,
+    pub brain_frames_late: u64,
+    /// True when every count above is zero.
+    pub held_rate: bool,
+    pub cost: Cost,
+}
+
+/// A lockstep run.
+#[derive(Debug, Clone, Serialize)]
+pub struct LockstepResult {
+    pub vehicles: usize,
+    pub sim_s: f64,
+    pub wall_s: f64,
+    /// Simulated seconds per wall second.
+    pub speed: f64,
+    /// Plants the mocap dropped from its barrier (its log's "silent" lines).
+    pub barrier_drops: usize,
+    pub cost: Cost,
+}
+
+static RUN: AtomicU32 = AtomicU32::new(0);
+
+fn unique_swarm(tag: &str) -> String {
+    format!(
+        "{tag}{}x{}",
+        std::process::id(),
+        RUN.fetch_add(1, Ordering::Relaxed)
+    )
+}
+
+/// Removes a swarm's namespace when dropped (after the processes are reaped).
+struct Namespace(String);
+
+impl Drop for Namespace {
+    fn drop(&mut self) {
+        let _ = bus::remove_swarm_namespace(&self.0);
+    }
+}
+
+/// A started swarm: its processes, and the bench's own node on its bus.
+struct Flight {
+    vehicles: Vec<Vehicle>,
+    dir: PathBuf,
+    // Drop order matters: ports, then the bench's node, then the processes, then the namespace.
+    ticks: Subscriber<Tick>,
+    cmds: Vec<(usize, Subscriber<Command>)>,
+    statuses: Vec<Subscriber<Status>>,
+    bus: Bus,
+    procs: Procs,
+    _namespace: Namespace,
+}
+
+fn start(env: &Env, n: usize, clock: Clock) -> Result<Flight, String> {
+    let swarm = unique_swarm("bs");
+    let namespace = Namespace(swarm.clone());
+    let dir = env.work.join(&swarm);
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let vehicles = layout(n);
+    let scenario = dir.join("scenario.toml");
+    std::fs::write(&scenario, scenario_toml(&swarm, &vehicles, clock.toml()))
+        .map_err(|e| e.to_string())?;
+    let bus = Bus::open(&swarm, "bench").map_err(|e| e.to_string())?;
+    let ticks = bus
+        .subscriber::<Tick>(CLOCK_SOURCE, TopicKind::Frame)
+        .map_err(|e| e.to_string())?;
+    let any_follower = vehicles.iter().any(|v| v.leader.is_some());
+    let mut cmds = Vec::new();
+    let mut statuses = Vec::new();
+    for (i, v) in vehicles.iter().enumerate() {
+        if v.leader.is_some() || !any_follower {
+            cmds.push((
+                i,
+                bus.subscriber::<Command>(&v.name, TopicKind::Cmd)
+                    .map_err(|e| e.to_string())?,
+            ));
+        }
+        statuses.push(
+            bus.subscriber::<Status>(&v.name, TopicKind::Status)
+                .map_err(|e| e.to_string())?,
+        );
+    }
+    let mut procs = Procs::new();
+    let common = |extra: &[&str]| -> Vec<String> {
+        let mut a = vec![
+            "--swarm".to_string(),
+            swarm.clone(),
+            "--scenario".into(),
+            scenario.display().to_string(),
+            "--clock".into(),
+            clock.flag().into(),
+        ];
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    let spawn = |procs: &mut Procs, label: &str, bin: &str, args: Vec<String>| {
+        procs
+            .spawn(
+                label,
+                &env.bins.join(bin),
+                &args,
+                Some(&dir.join(format!("{label}.log"))),
+            )
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    };
+    spawn(&mut procs, "mocap", "mocap-emulator", common(&[]))?;
+    for v in &vehicles {
+        spawn(
+            &mut procs,
+            &format!("plant-{}", v.name),
+            "plant-proc",
+            common(&["--vehicle", &v.name]),
+        )?;
+    }
+    for v in &vehicles {
+        match &v.leader {
+            None => {
+                let wait_for = v.followers.join(",");
+                spawn(
+                    &mut procs,
+                    &format!("leader-{}", v.name),
+                    "leader-proc",
+                    common(&["--vehicle", &v.name, "--wait-for", &wait_for]),
+                )?
+            }
+            Some(_) => spawn(
+                &mut procs,
+                &format!("follower-{}", v.name),
+                "follower-proc",
+                common(&["--vehicle", &v.name]),
+            )?,
+        }
+    }
+    Ok(Flight {
+        vehicles,
+        dir,
+        ticks,
+        cmds,
+        statuses,
+        bus,
+        procs,
+        _namespace: namespace,
+    })
+}
+
+impl Flight {
+    /// Waits until every measured brain has sent a command and every brain a status.
+    fn wait_ready(&mut self, timeout: Duration) -> Result<(), String> {
+        let start = Instant::now();
+        let mut cmd_seen = vec![false; self.cmds.len()];
+        let mut status_seen = vec![false; self.statuses.len()];
+        loop {
+            for (k, (_, s)) in self.cmds.iter_mut().enumerate() {
+                if s.latest().is_some() {
+                    cmd_seen[k] = true;
+                }
+            }
+            for (k, s) in self.statuses.iter_mut().enumerate() {
+                if s.latest().is_some() {
+                    status_seen[k] = true;
+                }
+            }
+            let _ = self.ticks.latest();
+            if cmd_seen.iter().all(|x| *x) && status_seen.iter().all(|x| *x) {
+                return Ok(());
+            }
+            let exited = self.procs.exited();
+            if !exited.is_empty() {
+                return Err(format!(
+                    "processes exited during start-up: {} (logs in {})",
+                    exited.join(", "),
+                    self.dir.display()
+                ));
+            }
+            if start.elapsed() > timeout {
+                let waiting = cmd_seen.iter().filter(|x| !**x).count()
+                    + status_seen.iter().filter(|x| !**x).count();
+                return Err(format!(
+                    "{waiting} brains silent after {timeout:?} (logs in {})",
+                    self.dir.display()
+                ));
+            }
+            std::thread::sleep(POLL);
+        }
+    }
+
+    fn cpu_snapshot(&self) -> Vec<(String, f64)> {
+        self.procs
+            .pids()
+            .into_iter()
+            .map(|(l, p)| (l, cpu_seconds(p).unwrap_or(f64::NAN)))
+            .collect()
+    }
+
+    fn statuses_snapshot(&mut self, last: &mut [Option<Status>]) {
+        for (k, s) in self.statuses.iter_mut().enumerate() {
+            if let Some(st) = s.latest() {
+                last[k] = Some(st);
+            }
+        }
+    }
+
+    fn cost(&self, before: &[(String, f64)], window_s: f64, machine0: (u64, u64)) -> Cost {
+        let after = self.cpu_snapshot();
+        let mut by_kind: HashMap<&str, (f64, usize)> = HashMap::new();
+        let mut total = 0.0;
+        for ((label, c0), (_, c1)) in before.iter().zip(&after) {
+            let d = (c1 - c0).max(0.0);
+            if d.is_finite() {
+                total += d;
+            }
+            let e = by_kind.entry(kind_of(label)).or_default();
+            e.0 += d;
+            e.1 += 1;
+        }
+        let pct = |secs: f64| 100.0 * secs / window_s;
+        let mean_pct = |k: &str| {
+            by_kind
+                .get(k)
+                .map_or(f64::NAN, |(s, c)| pct(*s) / (*c).max(1) as f64)
+        };
+        let mut rss = [[0u64; 4]; 3];
+        let mut counts = [0u64; 4];
+        for (label, pid) in self.procs.pids() {
+            let i = match kind_of(&label) {
+                "mocap" => 0,
+                "plant" => 1,
+                "leader" => 2,
+                _ => 3,
+            };
+            if let Some((a, b, c)) = memory_kib(pid) {
+                rss[0][i] += a;
+                rss[1][i] += b;
+                rss[2][i] += c;
+                counts[i] += 1;
+            }
+        }
+        let mean = |r: [u64; 4]| {
+            let mut o = [0u64; 4];
+            for i in 0..4 {
+                o[i] = r[i] / counts[i].max(1);
+            }
+            o
+        };
+        let machine1 = machine_jiffies().unwrap_or((0, 0));
+        let busy = machine1.0.saturating_sub(machine0.0) as f64;
+        let all = machine1.1.saturating_sub(machine0.1).max(1) as f64;
+        let vcpus = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+        let (shm_files, shm_bytes, shm_allocated_bytes) = shm_footprint(self.bus.swarm());
+        Cost {
+            processes: after.len(),
+            cpu_total_pct: pct(total),
+            cpu_per_vehicle_pct: pct(total) / self.vehicles.len().max(1) as f64,
+            cpu_mocap_pct: mean_pct("mocap"),
+            cpu_plant_pct: mean_pct("plant"),
+            cpu_leader_pct: mean_pct("leader"),
+            cpu_follower_pct: mean_pct("follower"),
+            machine_busy_pct: 100.0 * vcpus * busy / all,
+            rss_kib: mean(rss[0]),
+            rss_anon_kib: mean(rss[1]),
+            rss_shmem_kib: mean(rss[2]),
+            shm_files,
+            shm_bytes,
+            shm_allocated_bytes,
+        }
+    }
+
+    /// Stops and reaps every process, then removes the namespace (and the logs, if `clean`).
+    fn finish(self, clean: bool) {
+        let dir = self.dir.clone();
+        let Flight {
+            ticks,
+            cmds,
+            statuses,
+            bus,
+            mut procs,
+            _namespace,
+            ..
+        } = self;
+        drop((ticks, cmds, statuses));
+        drop(bus);
+        procs.stop_all(Duration::from_secs(5));
+        drop(_namespace);
+        if clean {
+            let _ = std::fs::remove_dir_all(dir);
+        }
+    }
+}
+
+fn kind_of(label: &str) -> &str {
+    label.split('-').next().unwrap_or(label)
+}
+
+/// The swarm's files in /dev/shm: (count, apparent bytes, allocated bytes).
+pub fn shm_footprint(swarm: &str) -> (usize, u64, u64) {
+    use std::os::unix::fs::MetadataExt;
+    let names = bus::shm_files_of(swarm).unwrap_or_default();
+    let (mut len, mut alloc) = (0u64, 0u64);
+    for n in &names {
+        if let Ok(m) = std::fs::metadata(Path::new(bus::SHM_DIR).join(n)) {
+            len += m.len();
+            alloc += m.blocks() * 512;
+        }
+    }
+    (names.len(), len, alloc)
+}
+
+fn ready_timeout(n: usize) -> Duration {
+    Duration::from_secs(30) + Duration::from_millis(300 * n as u64)
+}
+
+/// Flies `n` vehicles in real time for `window` (after start-up and a second of settling) and
+/// measures mocap frame to command and the cost.
+pub fn real_time(env: &Env, n: usize, window: Duration) -> Result<RealTimeResult, String> {
+    let mut f = start(env, n, Clock::RealTime)?;
+    let r = measure_real_time(&mut f, window);
+    f.finish(r.is_ok());
+    r
+}
+
+fn measure_real_time(f: &mut Flight, window: Duration) -> Result<RealTimeResult, String> {
+    f.wait_ready(ready_timeout(f.vehicles.len()))?;
+    std::thread::sleep(Duration::from_secs(1));
+    let period_ns = (1e9 / RATE_HZ) as u64;
+    let mut s0 = vec![None; f.statuses.len()];
+    f.statuses_snapshot(&mut s0);
+    for (_, c) in &mut f.cmds {
+        let _ = c.latest();
+    }
+    let _ = f.ticks.latest();
+    let cpu0 = f.cpu_snapshot();
+    let machine0 = machine_jiffies().unwrap_or((0, 0));
+    let t0 = Instant::now();
+    let mut ticks: HashMap<u64, u64> = HashMap::new();
+    let mut cmds: Vec<(usize, u64, u64)> = Vec::new();
+    while t0.elapsed() < window {
+        std::thread::sleep(POLL);
+        f.ticks.drain(|t| {
+            ticks.insert(t.frame, t.stamp_wall_ns);
+        });
+        for (k, (_, c)) in f.cmds.iter_mut().enumerate() {
+            c.drain(|m| cmds.push((k, m.frame, m.stamp_wall_ns)));
+        }
+    }
+    let window_s = t0.elapsed().as_secs_f64();
+    // commands for the last frames may still be on their way
+    std::thread::sleep(POLL);
+    for (k, (_, c)) in f.cmds.iter_mut().enumerate() {
+        c.drain(|m| cmds.push((k, m.frame, m.stamp_wall_ns)));
+    }
+    let cost = f.cost(&cpu0, window_s, machine0);
+    let mut s1 = vec![None; f.statuses.len()];
+    f.statuses_snapshot(&mut s1);
+    let exited = f.procs.exited();
+    if !exited.is_empty() {
+        return Err(format!(
+            "processes exited during the run: {} (logs in {})",
+            exited.join(", "),
+            f.dir.display()
+        ));
+    }
+
+    let (Some(&first), Some(&last)) = (ticks.keys().min(), ticks.keys().max()) else {
+        return Err("no clock frame during the window".into());
+    };
+    // Frames [first, last - 1] must each have a command from every measured brain.
+    let mut got: HashMap<(usize, u64), u64> = HashMap::new();
+    for (k, frame, stamp) in cmds {
+        got.entry((k, frame)).or_insert(stamp);
+    }
+    let mut lat = Vec::new();
+    let (mut missing, mut late) = (0u64, 0u64);
+    for frame in first..last {
+        let Some(&tick) = ticks.get(&frame) else {
+            continue;
+        };
+        for k in 0..f.cmds.len() {
+            match got.get(&(k, frame)) {
+                Some(&stamp) => {
+                    let d = stamp.saturating_sub(tick);
+                    if d > period_ns {
+                        late += 1;
+                    }
+                    lat.push(d as f64 * 1e-3);
+                }
+                None => missing += 1,
+            }
+        }
+    }
+    // The mocap's schedule: stamp_k = s0 + k T at best; lateness against the earliest fit.
+    let base = ticks
+        .iter()
+        .map(|(k, s)| *s as i128 - (*k as i128) * period_ns as i128)
+        .min()
+        .unwrap_or(0);
+    let lateness: Vec<f64> = ticks
+        .iter()
+        .map(|(k, s)| (*s as i128 - (*k as i128) * period_ns as i128 - base) as f64 * 1e-6)
+        .collect();
+    let late_mocap = lateness
+        .iter()
+        .filter(|l| **l > 0.5e-6 * period_ns as f64)
+        .count() as u64;
+    let worst = lateness.iter().copied().fold(0.0, f64::max);
+    let (mut bm, mut bl) = (0u64, 0u64);
+    for (a, b) in s0.iter().zip(&s1) {
+        if let (Some(a), Some(b)) = (a, b) {
+            bm += b.frames_missed.saturating_sub(a.frames_missed);
+            bl += b.frames_late.saturating_sub(a.frames_late);
+        }
+    }
+    Ok(RealTimeResult {
+        vehicles: f.vehicles.len(),
+        window_s,
+        frames: last - first + 1,
+        measured_vehicles: f.cmds.len(),
+        frame_to_command_us: summarize(&mut lat),
+        missing_commands: missing,
+        late_commands: late,
+        late_mocap_frames: late_mocap,
+        worst_mocap_lateness_ms: worst,
+        brain_frames_missed: bm,
+        brain_frames_late: bl,
+        held_rate: missing == 0 && late == 0 && late_mocap == 0 && bm == 0 && bl == 0,
+        cost,
+    })
+}
+
+/// Flies `n` vehicles in lockstep for `sim_s` simulated seconds (after start-up) and measures
+/// simulated seconds per wall second from the clock's own stamps.
+pub fn lockstep(env: &Env, n: usize, sim_s: f64) -> Result<LockstepResult, String> {
+    let mut f = start(env, n, Clock::Lockstep)?;
+    let r = measure_lockstep(&mut f, sim_s);
+    f.finish(r.is_ok());
+    r
+}
+
+fn measure_lockstep(f: &mut Flight, sim_s: f64) -> Result<LockstepResult, String> {
+    f.wait_ready(ready_timeout(f.vehicles.len()))?;
+    let first = loop {
+        std::thread::sleep(POLL);
+        if let Some(t) = f.ticks.latest() {
+            break t;
+        }
+    };
+    let cpu0 = f.cpu_snapshot();
+    let machine0 = machine_jiffies().unwrap_or((0, 0));
+    let w0 = Instant::now();
+    let timeout = Duration::from_secs_f64(60.0 + 10.0 * sim_s);
+    let mut last = first;
+    while last.time_s - first.time_s < sim_s {
+        std::thread::sleep(Duration::from_millis(5));
+        if let Some(t) = f.ticks.latest() {
+            last = t;
+        }
+        if w0.elapsed() > timeout {
+            return Err(format!(
+                "lockstep: only {:.1} of {sim_s} s simulated in {timeout:?}",
+                last.time_s - first.time_s
+            ));
+        }
+    }
+    let wall_s = (last.stamp_wall_ns - first.stamp_wall_ns) as f64 * 1e-9;
+    let sim = last.time_s - first.time_s;
+    let mut cost = f.cost(&cpu0, w0.elapsed().as_secs_f64(), machine0);
+    // in lockstep, CPU is per simulated second: rescale from per wall second
+    let k = w0.elapsed().as_secs_f64() / sim;
+    cost.cpu_total_pct *= k;
+    cost.cpu_per_vehicle_pct *= k;
+    cost.cpu_mocap_pct *= k;
+    cost.cpu_plant_pct *= k;
+    cost.cpu_leader_pct *= k;
+    cost.cpu_follower_pct *= k;
+    let log = std::fs::read_to_string(f.dir.join("mocap.log")).unwrap_or_default();
+    Ok(LockstepResult {
+        vehicles: f.vehicles.len(),
+        sim_s: sim,
+        wall_s,
+        speed: sim / wall_s,
+        barrier_drops: log.matches("silent").count(),
+        cost,
+    })
+}
+
+/// The largest of `sizes` (tried in order, stopping at the first failure after a success, or
+/// going down from a failure) that holds 50 Hz for `window`.
+pub fn scale(
+    env: &Env,
+    sizes: &[usize],
+    window: Duration,
+    mut progress: impl FnMut(&RealTimeResult),
+) -> Result<(Option<usize>, Vec<RealTimeResult>), String> {
+    let mut runs = Vec::new();
+    let mut best = None;
+    for &n in sizes {
+        let r = real_time(env, n, window)?;
+        progress(&r);
+        let held = r.held_rate;
+        runs.push(r);
+        if held {
+            best = Some(best.map_or(n, |b: usize| b.max(n)));
+        } else if best.is_some() {
+            break;
+        }
+    }
+    Ok((best, runs))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layouts() {
+        for n in [1, 2, 3, 4, 5, 16, 64, 256] {
+            let v = layout(n);
+            assert_eq!(v.len(), n);
+            let leaders = v.iter().filter(|x| x.leader.is_none()).count();
+            assert_eq!(leaders, (n / 3).max(1));
+            let s = scenario_toml("t", &v, "real_time");
+            let sc = echelon_shared::scenario::Scenario::parse(&s, None);
+            let checked = sc.as_ref().map(|sc| sc.validate());
+            assert!(matches!(checked, Ok(Ok(_))), "{n}: {checked:?}");
+        }
+    }
+}
