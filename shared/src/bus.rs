@@ -349,15 +349,17 @@ impl Qos {
         max_notifiers: 4,
         max_listeners: 24,
     };
-    /// The swarm-wide clock, read by every brain and plant.
+    /// The swarm-wide clock, read by every brain and plant: 2 per vehicle, plus the mocap, the
+    /// launcher, the recorder and tools. 1024 holds 500 vehicles; the clock's shared memory
+    /// grows with it (measured: see BENCHMARKS.md, /dev/shm per vehicle).
     pub const CLOCK: Qos = Qos {
         history: 1,
         subscriber_buffer: 64,
         max_publishers: 4,
-        max_subscribers: 256,
-        max_nodes: 256,
+        max_subscribers: 1024,
+        max_nodes: 1024,
         max_notifiers: 4,
-        max_listeners: 256,
+        max_listeners: 1024,
     };
 }
 
