@@ -327,7 +327,9 @@ fn udp_ping(sock: &std::net::UdpSocket, total: usize, rtts: &mut Vec<f64>) -> Re
     let mut buf = [0u8; PAYLOAD];
     sock.set_read_timeout(Some(Duration::from_secs(10)))
         .map_err(|e| e.to_string())?;
-    let (_, peer) = sock.recv_from(&mut buf).map_err(|e| format!("udp hello: {e}"))?;
+    let (_, peer) = sock
+        .recv_from(&mut buf)
+        .map_err(|e| format!("udp hello: {e}"))?;
     sock.connect(peer).map_err(|e| e.to_string())?;
     for i in 1..=total as u64 {
         buf[..8].copy_from_slice(&i.to_le_bytes());
@@ -341,7 +343,8 @@ fn udp_ping(sock: &std::net::UdpSocket, total: usize, rtts: &mut Vec<f64>) -> Re
 
 fn udp_peer(port: u16, total: u64) -> Result<(), String> {
     let sock = std::net::UdpSocket::bind("127.0.0.1:0").map_err(|e| e.to_string())?;
-    sock.connect(("127.0.0.1", port)).map_err(|e| e.to_string())?;
+    sock.connect(("127.0.0.1", port))
+        .map_err(|e| e.to_string())?;
     sock.set_read_timeout(Some(Duration::from_secs(10)))
         .map_err(|e| e.to_string())?;
     let mut buf = [0u8; PAYLOAD];

@@ -64,6 +64,17 @@ enum Cmd {
         #[arg(long, default_value_t = 60.0)]
         sim_s: f64,
     },
+    /// Draws the PNG from figures given on the command line ("vehicles:cpu_total_pct" and
+    /// "vehicles:speed" lists), e.g. from separate runs.
+    #[command(hide = true)]
+    PlotPoints {
+        #[arg(long, value_delimiter = ',')]
+        real_time: Vec<String>,
+        #[arg(long, value_delimiter = ',')]
+        lockstep: Vec<String>,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Everything at the sizes: prints the table, writes results.json and the PNG.
     All {
         #[arg(long, default_value_t = 100_000)]
@@ -98,9 +109,7 @@ fn placements(s: &str) -> Result<Vec<Placement>, String> {
         "same" => Ok(vec![same]),
         "cross" => Ok(vec![cross]),
         "both" => Ok(vec![same, cross]),
-        o => Err(format!(
-            "--placement {o:?}: expected same, cross or both"
-        )),
+        o => Err(format!("--placement {o:?}: expected same, cross or both")),
     }
 }
 
@@ -113,6 +122,40 @@ fn run(cli: Cli) -> Result<(), String> {
     let machine = echelon_bench::machine();
     match cli.cmd {
         Cmd::HopPeer(a) => hop::peer(&a),
+        Cmd::PlotPoints {
+            real_time,
+            lockstep,
+            out,
+        } => {
+            let pair = |s: &str| -> Result<(usize, f64), String> {
+                let (a, b) = s.split_once(':').ok_or(format!("{s:?}: expected N:value"))?;
+                Ok((
+                    a.parse().map_err(|_| format!("{s:?}"))?,
+                    b.parse().map_err(|_| format!("{s:?}"))?,
+                ))
+            };
+            let mut rt = Vec::new();
+            for s in &real_time {
+                let (n, c) = pair(s)?;
+                let mut r = swarm::RealTimeResult {
+                    vehicles: n,
+                    ..Default::default()
+                };
+                r.cost.cpu_total_pct = c;
+                r.cost.cpu_per_vehicle_pct = c / n.max(1) as f64;
+                rt.push(r);
+            }
+            let mut ls = Vec::new();
+            for s in &lockstep {
+                let (n, v) = pair(s)?;
+                ls.push(swarm::LockstepResult {
+                    vehicles: n,
+                    speed: v,
+                    ..Default::default()
+                });
+            }
+            report::plot(&out, &rt, &ls)
+        }
         Cmd::Hop {
             messages,
             placement,
@@ -134,14 +177,17 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         Cmd::Scale { sizes, seconds } => {
-            let (best, runs) =
-                swarm::scale(&env, &sizes, Duration::from_secs_f64(seconds), |r| {
-                    eprintln!(
-                        "echelon-bench: {} vehicles: {}",
-                        r.vehicles,
-                        if r.held_rate { "held 50 Hz" } else { "did not hold 50 Hz" }
-                    )
-                })?;
+            let (best, runs) = swarm::scale(&env, &sizes, Duration::from_secs_f64(seconds), |r| {
+                eprintln!(
+                    "echelon-bench: {} vehicles: {}",
+                    r.vehicles,
+                    if r.held_rate {
+                        "held 50 Hz"
+                    } else {
+                        "did not hold 50 Hz"
+                    }
+                )
+            })?;
             print!("{}", report::real_time_table("real-time scale", &runs));
             print!("{}", report::cost_table(&runs));
             println!("largest swarm at 50 Hz: {best:?}");
@@ -171,24 +217,37 @@ fn run(cli: Cli) -> Result<(), String> {
             eprint!("{}", report::hop_table(&r.hop));
             for &n in &sizes {
                 eprintln!("echelon-bench: frame to command, {n} vehicles, {f2c_seconds} s");
-                r.frame_to_command.push(swarm::real_time(
-                    &env,
-                    n,
-                    Duration::from_secs_f64(f2c_seconds),
-                )?);
+                match swarm::real_time(&env, n, Duration::from_secs_f64(f2c_seconds)) {
+                    Ok(x) => r.frame_to_command.push(x),
+                    Err(e) => r
+                        .errors
+                        .push(format!("frame to command, {n} vehicles: {e}")),
+                }
             }
             eprintln!("echelon-bench: scale, {scale_sizes:?} vehicles, {scale_seconds} s each");
-            let (best, runs) = swarm::scale(
+            match swarm::scale(
                 &env,
                 &scale_sizes,
                 Duration::from_secs_f64(scale_seconds),
-                |x| eprintln!("echelon-bench:   {} vehicles: held 50 Hz: {}", x.vehicles, x.held_rate),
-            )?;
-            r.largest_real_time_swarm = best;
-            r.scale = runs;
+                |x| {
+                    eprintln!(
+                        "echelon-bench:   {} vehicles: held 50 Hz: {}",
+                        x.vehicles, x.held_rate
+                    )
+                },
+            ) {
+                Ok((best, runs)) => {
+                    r.largest_real_time_swarm = best;
+                    r.scale = runs;
+                }
+                Err(e) => r.errors.push(format!("scale: {e}")),
+            }
             for &n in &sizes {
                 eprintln!("echelon-bench: lockstep, {n} vehicles, {lockstep_sim_s} sim s");
-                r.lockstep.push(swarm::lockstep(&env, n, lockstep_sim_s)?);
+                match swarm::lockstep(&env, n, lockstep_sim_s) {
+                    Ok(x) => r.lockstep.push(x),
+                    Err(e) => r.errors.push(format!("lockstep, {n} vehicles: {e}")),
+                }
             }
             print!("{}", report::table(&r));
             std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;

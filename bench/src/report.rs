@@ -29,6 +29,8 @@ pub struct Results {
     pub scale: Vec<RealTimeResult>,
     pub largest_real_time_swarm: Option<usize>,
     pub lockstep: Vec<LockstepResult>,
+    /// Runs that failed (the rest still ran), with why.
+    pub errors: Vec<String>,
 }
 
 /// The hop table: one row per transport and placement, with the ratio of each percentile to
@@ -38,7 +40,13 @@ pub fn hop_table(hops: &[HopResult]) -> String {
     let _ = writeln!(
         s,
         "{:<32} {:<26} {:>9} {:>9} {:>9} {:>7} {:>7} {:>7}",
-        "one hop, 160 B, one way", "placement", "p50 µs", "p99 µs", "p99.9 µs", "p50/fl", "p99/fl",
+        "one hop, 160 B, one way",
+        "placement",
+        "p50 µs",
+        "p99 µs",
+        "p99.9 µs",
+        "p50/fl",
+        "p99/fl",
         "p999/fl"
     );
     for h in hops {
@@ -94,7 +102,19 @@ pub fn real_time_table(title: &str, runs: &[RealTimeResult]) -> String {
     let _ = writeln!(
         s,
         "{:>8} {:>6} {:>7} {:>9} {:>9} {:>9} {:>7} {:>7} {:>7} {:>7} {:>8} {:>8} {:>7} {:>8}",
-        "", "", "", "µs", "µs", "µs", "cmds", "cmds", "frames", "frames", "% vCPU", "% vCPU", "50 Hz",
+        "",
+        "",
+        "",
+        "µs",
+        "µs",
+        "µs",
+        "cmds",
+        "cmds",
+        "frames",
+        "frames",
+        "% vCPU",
+        "% vCPU",
+        "50 Hz",
         "KiB"
     );
     for r in runs {
@@ -226,6 +246,9 @@ pub fn table(r: &Results) -> String {
         s.push_str("lockstep speed (unpinned)\n");
         s.push_str(&lockstep_table(&r.lockstep));
     }
+    for e in &r.errors {
+        let _ = writeln!(s, "failed: {e}");
+    }
     s
 }
 
@@ -233,13 +256,21 @@ static FONTS: Once = Once::new();
 
 fn register_fonts() {
     FONTS.call_once(|| {
-        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
     });
 }
 
 /// Cost against swarm size: real-time CPU (% of one vCPU, total and per vehicle) and lockstep
 /// speed (simulated s per wall s), against vehicles, log-log.
-pub fn plot(path: &Path, real_time: &[RealTimeResult], lockstep: &[LockstepResult]) -> Result<(), String> {
+pub fn plot(
+    path: &Path,
+    real_time: &[RealTimeResult],
+    lockstep: &[LockstepResult],
+) -> Result<(), String> {
     register_fonts();
     let e = |x: &dyn std::fmt::Display| x.to_string();
     let root = BitMapBackend::new(path, (1000, 420)).into_drawing_area();
@@ -255,7 +286,13 @@ pub fn plot(path: &Path, real_time: &[RealTimeResult], lockstep: &[LockstepResul
         * 1.5;
     let mut rt: Vec<(f64, f64, f64)> = real_time
         .iter()
-        .map(|r| (r.vehicles as f64, r.cost.cpu_total_pct, r.cost.cpu_per_vehicle_pct))
+        .map(|r| {
+            (
+                r.vehicles as f64,
+                r.cost.cpu_total_pct,
+                r.cost.cpu_per_vehicle_pct,
+            )
+        })
         .filter(|p| p.1.is_finite() && p.1 > 0.0)
         .collect();
     rt.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -274,22 +311,31 @@ pub fn plot(path: &Path, real_time: &[RealTimeResult], lockstep: &[LockstepResul
         .label_style(("sans-serif", 12))
         .draw()
         .map_err(|x| e(&x))?;
-    c.draw_series(LineSeries::new([(0.8, 200.0), (xmax, 200.0)], BLACK.stroke_width(1)))
-        .map_err(|x| e(&x))?
-        .label("the machine (2 vCPU)")
-        .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK));
+    c.draw_series(LineSeries::new(
+        [(0.8, 200.0), (xmax, 200.0)],
+        BLACK.stroke_width(1),
+    ))
+    .map_err(|x| e(&x))?
+    .label("the machine (2 vCPU)")
+    .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK));
     let blue = RGBColor(31, 119, 180);
     let red = RGBColor(214, 39, 40);
-    c.draw_series(LineSeries::new(rt.iter().map(|p| (p.0, p.1)), blue.stroke_width(1)))
-        .map_err(|x| e(&x))?
-        .label("whole swarm")
-        .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], blue));
+    c.draw_series(LineSeries::new(
+        rt.iter().map(|p| (p.0, p.1)),
+        blue.stroke_width(1),
+    ))
+    .map_err(|x| e(&x))?
+    .label("whole swarm")
+    .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], blue));
     c.draw_series(rt.iter().map(|p| Circle::new((p.0, p.1), 3, blue.filled())))
         .map_err(|x| e(&x))?;
-    c.draw_series(LineSeries::new(rt.iter().map(|p| (p.0, p.2)), red.stroke_width(1)))
-        .map_err(|x| e(&x))?
-        .label("per vehicle")
-        .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], red));
+    c.draw_series(LineSeries::new(
+        rt.iter().map(|p| (p.0, p.2)),
+        red.stroke_width(1),
+    ))
+    .map_err(|x| e(&x))?
+    .label("per vehicle")
+    .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], red));
     c.draw_series(rt.iter().map(|p| Circle::new((p.0, p.2), 3, red.filled())))
         .map_err(|x| e(&x))?;
     c.configure_series_labels()
@@ -329,10 +375,14 @@ pub fn plot(path: &Path, real_time: &[RealTimeResult], lockstep: &[LockstepResul
     c.draw_series(ls.iter().map(|p| Circle::new(*p, 3, green.filled())))
         .map_err(|x| e(&x))?;
     let targets = [(1.0, 300.0), (16.0, 25.0), (256.0, 1.0)];
-    c.draw_series(targets.iter().map(|p| Cross::new(*p, 5, BLACK.stroke_width(1))))
-        .map_err(|x| e(&x))?
-        .label("target")
-        .legend(|(x, y)| Cross::new((x + 8, y), 4, BLACK));
+    c.draw_series(
+        targets
+            .iter()
+            .map(|p| Cross::new(*p, 5, BLACK.stroke_width(1))),
+    )
+    .map_err(|x| e(&x))?
+    .label("target")
+    .legend(|(x, y)| Cross::new((x + 8, y), 4, BLACK));
     c.configure_series_labels()
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)

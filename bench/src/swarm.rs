@@ -188,7 +188,7 @@ pub struct Cost {
 }
 
 /// A real-time run: mocap frame to command, and whether 50 Hz held.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Default, Serialize)]
 pub struct RealTimeResult {
     pub vehicles: usize,
     pub window_s: f64,
@@ -215,7 +215,7 @@ pub struct RealTimeResult {
 }
 
 /// A lockstep run.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Default, Serialize)]
 pub struct LockstepResult {
     pub vehicles: usize,
     pub sim_s: f64,
@@ -691,8 +691,8 @@ fn measure_lockstep(f: &mut Flight, sim_s: f64) -> Result<LockstepResult, String
     })
 }
 
-/// The largest of `sizes` (tried in order, stopping at the first failure after a success, or
-/// going down from a failure) that holds 50 Hz for `window`.
+/// The largest of `sizes` that holds 50 Hz for `window`, tried in order: going up, the first
+/// failure after a success ends it; going down, the first success after a failure.
 pub fn scale(
     env: &Env,
     sizes: &[usize],
@@ -708,8 +708,11 @@ pub fn scale(
         runs.push(r);
         if held {
             best = Some(best.map_or(n, |b: usize| b.max(n)));
+            if runs.iter().any(|r: &RealTimeResult| !r.held_rate) {
+                break; // going down from a failure: the first success is the answer
+            }
         } else if best.is_some() {
-            break;
+            break; // going up: the first failure ends it
         }
     }
     Ok((best, runs))

@@ -1,0 +1,120 @@
+//! Smoke runs of every benchmark at a tiny size, so that none of them rots. They assert only
+//! that each produces finite numbers: a benchmark is never a pass/fail test, and these runs
+//! share a 2-vCPU machine with everything else.
+
+use echelon_bench::hop::{self, Placement, Transport};
+use echelon_bench::report::{self, Results};
+use echelon_bench::swarm::{self, Env};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+use std::time::Duration;
+
+/// target/<profile>, with the Echelon binaries and echelon-bench built once.
+fn bins() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let exe = std::env::current_exe().expect("test binary");
+        let dir = exe
+            .parent()
+            .and_then(Path::parent)
+            .expect("target/<profile>")
+            .to_path_buf();
+        let release = dir.file_name().is_some_and(|n| n == "release");
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut cmd = Command::new(cargo);
+        cmd.args(["build", "--quiet", "--bins"]);
+        for p in [
+            "plant-proc",
+            "mocap-emulator",
+            "leader-proc",
+            "follower-proc",
+            "echelon-bench",
+        ] {
+            cmd.args(["-p", p]);
+        }
+        if release {
+            cmd.arg("--release");
+        }
+        let st = cmd.status().expect("cargo build");
+        assert!(st.success(), "cargo build failed: {st}");
+        dir
+    })
+}
+
+fn env() -> Env {
+    Env {
+        bins: bins().to_path_buf(),
+        work: std::env::temp_dir().join("echelon-bench-smoke"),
+    }
+}
+
+#[test]
+fn hop_smoke() {
+    let exe = bins().join("echelon-bench");
+    let placements = [
+        Placement {
+            ping_cpu: 0,
+            peer_cpu: 0,
+        },
+        Placement {
+            ping_cpu: 0,
+            peer_cpu: 1 % std::thread::available_parallelism().map_or(1, |n| n.get()),
+        },
+    ];
+    let r = hop::run_all(&exe, 1000, &placements, &Transport::ALL).expect("hop");
+    assert_eq!(r.len(), 8);
+    for h in &r {
+        let o = h.one_way_us;
+        assert_eq!(o.n, 1000);
+        assert!(
+            o.p50.is_finite() && o.p99.is_finite() && o.p999.is_finite(),
+            "{h:?}"
+        );
+    }
+    assert!(!report::hop_table(&r).is_empty());
+}
+
+#[test]
+fn frame_to_command_smoke() {
+    let r = swarm::real_time(&env(), 3, Duration::from_secs(3)).expect("real time");
+    assert_eq!(r.vehicles, 3);
+    assert!(r.frames > 0);
+    let f = r.frame_to_command_us;
+    assert!(f.n > 0 && f.p50.is_finite() && f.p99.is_finite(), "{r:?}");
+    assert!(
+        r.cost.cpu_total_pct.is_finite() && r.cost.rss_kib[1] > 0,
+        "{r:?}"
+    );
+    assert!(swarm::shm_footprint("nonexistent-swarm").0 == 0);
+}
+
+#[test]
+fn lockstep_smoke() {
+    let r = swarm::lockstep(&env(), 3, 5.0).expect("lockstep");
+    assert!(r.speed.is_finite() && r.speed > 0.0, "{r:?}");
+    assert!(r.sim_s >= 5.0);
+}
+
+#[test]
+fn scale_and_report_smoke() {
+    let (best, runs) = swarm::scale(&env(), &[2], Duration::from_secs(2), |_| {}).expect("scale");
+    assert_eq!(runs.len(), 1);
+    assert!(best.is_none_or(|b| b == 2));
+    let ls = swarm::lockstep(&env(), 1, 2.0).expect("lockstep");
+    let r = Results {
+        machine: echelon_bench::machine(),
+        scale: runs.clone(),
+        frame_to_command: runs,
+        lockstep: vec![ls],
+        ..Results::default()
+    };
+    assert!(report::table(&r).contains("lockstep"));
+    let png = std::env::temp_dir().join(format!("echelon-bench-smoke-{}.png", std::process::id()));
+    report::plot(&png, &r.frame_to_command, &r.lockstep).expect("plot");
+    let bytes = std::fs::read(&png).expect("png");
+    assert!(bytes.starts_with(b"\x89PNG"));
+    let _ = std::fs::remove_file(&png);
+    let json = serde_json::to_string(&r).expect("json");
+    assert!(json.contains("frame_to_command_us"));
+}
