@@ -128,7 +128,9 @@ fn run(cli: Cli) -> Result<(), String> {
             out,
         } => {
             let pair = |s: &str| -> Result<(usize, f64), String> {
-                let (a, b) = s.split_once(':').ok_or(format!("{s:?}: expected N:value"))?;
+                let (a, b) = s
+                    .split_once(':')
+                    .ok_or(format!("{s:?}: expected N:value"))?;
                 Ok((
                     a.parse().map_err(|_| format!("{s:?}"))?,
                     b.parse().map_err(|_| format!("{s:?}"))?,
