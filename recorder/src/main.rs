@@ -17,7 +17,9 @@ struct Args {
     /// The swarm to record.
     #[arg(long)]
     swarm: String,
-    /// The MCAP file to write (overwritten).
+    /// The MCAP file to write. An existing file is never overwritten: the recording then goes to
+    /// the first free `<name>-N.mcap` beside it (a recorder restarted with the same arguments
+    /// keeps its predecessor's file).
     #[arg(long)]
     out: PathBuf,
     /// A scenario file, or a built-in scenario's name, to store in the recording.
@@ -64,7 +66,7 @@ fn main() -> ExitCode {
         observer_name: args.observer_name,
         duration_s: args.duration_s,
         node_name: args.node_name,
-        ..RecorderConfig::new(&args.swarm, args.out)
+        ..RecorderConfig::new(&args.swarm, free_path(&args.out))
     };
     let ready = |topics: usize| {
         // One line on stdout once subscribed: launchers and tests start their clock after it.
@@ -96,4 +98,20 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// `path` if it does not exist, else the first free `<stem>-N.<ext>` beside it.
+fn free_path(path: &std::path::Path) -> PathBuf {
+    if !path.exists() {
+        return path.to_path_buf();
+    }
+    let stem = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("recording");
+    let ext = path.extension().and_then(|s| s.to_str()).unwrap_or("mcap");
+    (1..)
+        .map(|n| path.with_file_name(format!("{stem}-{n}.{ext}")))
+        .find(|p| !p.exists())
+        .expect("a free name")
 }

@@ -171,7 +171,8 @@ fn the_mocap_emulator_killed_and_restarted() {
 
 /// The recorder dies: the clock stops waiting for it after its timeout and the swarm flies on;
 /// the killed recorder's file reads back, frames contiguous from 0, up to its last complete
-/// chunk (chunks close every second of wall time).
+/// chunk (chunks close every second of wall time). Started again with the same arguments, the
+/// recorder keeps that file and records into `recording-1.mcap`, which is complete at the end.
 #[test]
 fn the_recorder_killed() {
     let mut s = FaultSwarm::start("kre", "section-4");
@@ -180,6 +181,8 @@ fn the_recorder_killed() {
     s.kill("recorder");
     let at = s.frame;
     s.run_to(at + 200, WALL);
+    s.restart("recorder");
+    s.run_to(at + 400, WALL);
     assert!(s.all_in_formation(0.05), "{:?}", s.states());
     assert!(
         s.crashed(&["recorder"]).is_empty(),
