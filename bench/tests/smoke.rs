@@ -5,41 +5,12 @@
 use echelon_bench::hop::{self, Placement, Transport};
 use echelon_bench::report::{self, Results};
 use echelon_bench::swarm::{self, Env};
-use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::sync::OnceLock;
+use std::path::Path;
 use std::time::Duration;
 
-/// target/<profile>, with the Echelon binaries and echelon-bench built once.
+/// target/<profile>, with every workspace binary built once (the integration tests' harness).
 fn bins() -> &'static Path {
-    static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let exe = std::env::current_exe().expect("test binary");
-        let dir = exe
-            .parent()
-            .and_then(Path::parent)
-            .expect("target/<profile>")
-            .to_path_buf();
-        let release = dir.file_name().is_some_and(|n| n == "release");
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let mut cmd = Command::new(cargo);
-        cmd.args(["build", "--quiet", "--bins"]);
-        for p in [
-            "plant-proc",
-            "mocap-emulator",
-            "leader-proc",
-            "follower-proc",
-            "echelon-bench",
-        ] {
-            cmd.args(["-p", p]);
-        }
-        if release {
-            cmd.arg("--release");
-        }
-        let st = cmd.status().expect("cargo build");
-        assert!(st.success(), "cargo build failed: {st}");
-        dir
-    })
+    echelon_tests::bin_dir()
 }
 
 fn env() -> Env {
