@@ -42,19 +42,21 @@ static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// A running swarm under test.
 pub struct FaultSwarm {
-    pub swarm: Swarm,
     pub scenario: Scenario,
     pub recording: PathBuf,
     procs: BTreeMap<String, (usize, &'static str, Vec<String>)>,
-    bus: Bus,
     ack: Publisher<Tick>,
     clock: Subscriber<Tick>,
     waiter: Waiter,
     statuses: BTreeMap<String, Subscriber<Status>>,
+    bus: Bus,
     pub traces: BTreeMap<String, BrainTrace>,
     /// The newest clock frame seen.
     pub frame: u64,
-    /// Held until every process above is reaped (fields drop in order).
+    /// The processes: dropped after the test's own ports and node (fields drop in order), so
+    /// that the swarm's namespace can be removed once they are reaped.
+    pub swarm: Swarm,
+    /// Held until every process above is reaped.
     _serial: std::sync::MutexGuard<'static, ()>,
 }
 
