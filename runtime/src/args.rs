@@ -76,6 +76,22 @@ pub fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
     Ok(out)
 }
 
+/// Parses the measurement model named by `flag`: "pose" (Section 4) or "full-state"
+/// (Section 3.3), each with its default noise.
+pub fn parse_measurement_model(
+    flag: &str,
+    value: &str,
+) -> Result<echelon_shared::mocap::MeasurementModel, RunError> {
+    use echelon_shared::mocap::MeasurementModel;
+    match value {
+        "pose" => Ok(MeasurementModel::pose()),
+        "full-state" | "full_state" => Ok(MeasurementModel::full_state()),
+        other => Err(RunError::Usage(format!(
+            "{flag} {other:?}: expected \"pose\" or \"full-state\""
+        ))),
+    }
+}
+
 /// A comma-separated list of vehicle names, as one argument.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct NameList(pub Vec<String>);

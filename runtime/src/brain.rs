@@ -177,15 +177,7 @@ fn common_config(
         config.trigger_e_max_m = e;
     }
     if let Some(m) = &c.mocap_model {
-        config.measurement = match m.as_str() {
-            "pose" => MeasurementModel::pose(),
-            "full-state" | "full_state" => MeasurementModel::full_state(),
-            other => {
-                return Err(RunError::Usage(format!(
-                    "--mocap-model {other:?}: expected \"pose\" or \"full-state\""
-                )));
-            }
-        };
+        config.measurement = crate::args::parse_measurement_model("--mocap-model", m)?;
     }
     let rate = c
         .mocap_rate_hz

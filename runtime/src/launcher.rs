@@ -221,6 +221,21 @@ fn send(pid: u32, sig: i32) {
     }
 }
 
+/// A command for a supervised child: no stdin, and SIGTERM from the kernel when the launcher
+/// dies (`PR_SET_PDEATHSIG`), so that children never fly on without it.
+fn supervised(bin: &Path, args: &[String]) -> Command {
+    let mut cmd = Command::new(bin);
+    cmd.args(args).stdin(Stdio::null());
+    // SAFETY: prctl is async-signal-safe; it only sets this child's parent-death signal.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            Ok(())
+        });
+    }
+    cmd
+}
+
 impl Supervisor {
     fn spawn(
         &mut self,
@@ -234,15 +249,8 @@ impl Supervisor {
         let err = file
             .try_clone()
             .map_err(|e| RunError::failed("log file", e))?;
-        let mut cmd = Command::new(bin);
-        cmd.args(args).stdin(Stdio::null()).stdout(file).stderr(err);
-        // SAFETY: prctl is async-signal-safe; it only sets this child's parent-death signal.
-        unsafe {
-            cmd.pre_exec(|| {
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
-                Ok(())
-            });
-        }
+        let mut cmd = supervised(bin, args);
+        cmd.stdout(file).stderr(err);
         let child = cmd
             .spawn()
             .map_err(|e| RunError::failed(&format!("starting {} ({})", name, bin.display()), e))?;
@@ -265,18 +273,8 @@ impl Supervisor {
     ) -> Result<(), RunError> {
         let file = std::fs::File::create(log)
             .map_err(|e| RunError::failed(&format!("creating {}", log.display()), e))?;
-        let mut cmd = Command::new(bin);
-        cmd.args(args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(file);
-        // SAFETY: as in `spawn`.
-        unsafe {
-            cmd.pre_exec(|| {
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
-                Ok(())
-            });
-        }
+        let mut cmd = supervised(bin, args);
+        cmd.stdout(Stdio::piped()).stderr(file);
         let mut child = cmd
             .spawn()
             .map_err(|e| RunError::failed(&format!("starting {} ({})", name, bin.display()), e))?;

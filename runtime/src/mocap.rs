@@ -109,15 +109,7 @@ impl MocapArgs {
             mocap.rate_hz = r;
         }
         if let Some(m) = &self.model {
-            mocap.model = match m.as_str() {
-                "pose" => MeasurementModel::pose(),
-                "full-state" | "full_state" => MeasurementModel::full_state(),
-                other => {
-                    return Err(RunError::Usage(format!(
-                        "--model {other:?}: expected \"pose\" or \"full-state\""
-                    )));
-                }
-            };
+            mocap.model = crate::args::parse_measurement_model("--model", m)?;
         }
         if let Some(s) = self.position_sigma_m {
             if !(s.is_finite() && s >= 0.0) {

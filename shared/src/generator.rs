@@ -564,7 +564,8 @@ impl TrajectoryGenerator {
     /// the unknown input rates `Ṫ` and `p⃛_Fz` (they need the leader's jerk, which no follower
     /// observes) taken as zero; its snap as zero. The neglected terms are bounded by the rate of
     /// change of the control law (20), small for the smooth formations of the paper (the
-    /// single-process tests track within 5 mm). A backward difference of the inputs was tried
+    /// single-process tests track within 2 cm: worst 1.6 cm in
+    /// `section_4_experiment_converges_and_holds_the_formation`, 1.8 cm in the cascade). A backward difference of the inputs was tried
     /// and rejected: with a noisy leader it amplifies the noise by the frame rate (measured:
     /// followers 0.9 m behind at 500 Hz with the Section 3.3 noise).
     pub fn reference(&self) -> crate::paths::PathSample {

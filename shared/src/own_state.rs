@@ -8,8 +8,10 @@
 //! and, with the full-state measurement model of Section 3.3, by the measured velocity, each with
 //! the noise the motion-capture model states. With the paper's 0.1 m/s velocity noise fed straight
 //! to the controller, the `(T_d/m) δ` term of (66) turns it into rad/s of attitude jitter and the
-//! formation of Section 3.3 breaks its 0.1 m bound (measured: 0.22 m); through this filter it
-//! holds it (test `section_3_3_formation_holds_its_distances_under_the_papers_noise`).
+//! formation of Section 3.3 breaks its 0.1 m bound (measured at 50 Hz: ±0.22 m). Through this
+//! filter it improves to ±0.12-0.15 m at 50 Hz, still outside the bound; with the paper's noise
+//! sampled at 500 Hz, as the Section 3.3 scenario does, it holds it (±0.03 m, test
+//! `section_3_3_formation_holds_its_distances_under_the_papers_noise`).
 
 use nalgebra::{Matrix2, Vector2, Vector3};
 use serde::{Deserialize, Serialize};

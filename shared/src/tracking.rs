@@ -50,8 +50,8 @@
 //! reference is the virtual vehicle of [`crate::generator`]: its jerk omits the unknown rates of
 //! the generator's inputs and its snap is taken as zero (see
 //! [`crate::generator::TrajectoryGenerator::reference`]); the neglected snap enters `ω̇_d` as
-//! `Rᵀ S(r₃d) Π⊥ p_d⁽⁴⁾ / ‖f‖`, about `|p_d⁽⁴⁾| / g` rad/s², 1e-3 rad/s² for the paper's
-//! formations.
+//! `Rᵀ S(r₃d) Π⊥ p_d⁽⁴⁾ / ‖f‖`, at most `|p_d⁽⁴⁾| / (g - ‖p̈_d - u*‖)` rad/s² by (51) (a bound,
+//! not a measurement; the virtual vehicle's snap itself is not computed).
 //!
 //! **Body-rate variant (Section 4).** The Blade mQX takes thrust and angular velocity, and its
 //! firmware tracks the rates; the paper calls its controller "an adaptation" of Section 3.2
