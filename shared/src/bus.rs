@@ -19,7 +19,7 @@
 //!   [`Waiter::wait`] returns [`WaitOutcome::Interrupted`] when a handled signal arrives.
 //!
 //! ```
-//! use std::time::Duration;
+//! use Duration;
 //! use echelon_shared::bus::{self, Bus, TopicKind, WaitOutcome, Waiter};
 //! use echelon_shared::messages::Pose;
 //!
@@ -57,7 +57,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::config::Config;
 use iceoryx2::node::{NodeCreationFailure, NodeListFailure};
-use iceoryx2::port::listener::{Listener, ListenerCreateError, ListenerWaitError};
+use iceoryx2::port::listener::{Listener, ListenerCreateError};
 use iceoryx2::port::notifier::{Notifier, NotifierCreateError, NotifierNotifyError};
 use iceoryx2::port::publisher::PublisherCreateError;
 use iceoryx2::port::subscriber::SubscriberCreateError;
@@ -65,17 +65,21 @@ use iceoryx2::port::update_connections::{ConnectionFailure, UpdateConnections};
 use iceoryx2::port::{LoanError, SendError};
 use iceoryx2::prelude::{
     CallbackProgression, FileName, Node, NodeBuilder, NodeName, NodeState, SemanticString,
-    ServiceName, SignalHandlingMode, WaitSet, WaitSetAttachmentId, WaitSetBuilder, ipc,
+    ServiceName, SignalHandlingMode, ipc,
 };
 use iceoryx2::service::Service as _;
 use iceoryx2::service::ServiceListError;
 use iceoryx2::service::builder::event::EventOpenOrCreateError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
-use iceoryx2::waitset::{
-    WaitSetAttachmentError, WaitSetCreateError, WaitSetRunError, WaitSetRunResult,
-};
 
 pub use crate::messages::{Message, monotonic_ns};
+
+mod housekeeping;
+mod waiter;
+pub use housekeeping::{Housekeeping, HousekeepingConfig, HousekeepingUpdate};
+pub use waiter::{
+    AttachError, Fired, WAITER_CAPACITY, WaitError, WaitKey, WaitOutcome, Waiter, WaiterCreateError,
+};
 
 /// Environment variable naming the folder under which every swarm's root folder is made.
 pub const ROOT_ENV: &str = "ECHELON_IOX_ROOT";
@@ -765,13 +769,32 @@ impl Bus {
         iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
         EventOpenOrCreateError,
     > {
-        self.node
-            .service_builder(name)
-            .event()
-            .max_notifiers(qos.max_notifiers)
-            .max_listeners(qos.max_listeners)
-            .max_nodes(qos.max_nodes)
-            .open_or_create()
+        retry_transient(
+            || {
+                self.node
+                    .service_builder(name)
+                    .event()
+                    .max_notifiers(qos.max_notifiers)
+                    .max_listeners(qos.max_listeners)
+                    .max_nodes(qos.max_nodes)
+                    .open_or_create()
+            },
+            |e| {
+                use iceoryx2::service::builder::event::{
+                    EventCreateError as C, EventOpenError as O,
+                };
+                matches!(
+                    e,
+                    EventOpenOrCreateError::SystemInFlux
+                        | EventOpenOrCreateError::EventOpenError(
+                            O::DoesNotExist | O::HangsInCreation | O::Interrupt
+                        )
+                        | EventOpenOrCreateError::EventCreateError(
+                            C::AlreadyExists | C::IsBeingCreatedByAnotherInstance | C::Interrupt
+                        )
+                )
+            },
+        )
     }
 
     fn open_pubsub<T: Message>(
@@ -782,16 +805,38 @@ impl Bus {
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
         PublishSubscribeOpenOrCreateError,
     > {
-        self.node
-            .service_builder(name)
-            .publish_subscribe::<T>()
-            .history_size(qos.history)
-            .subscriber_max_buffer_size(qos.subscriber_buffer)
-            .max_publishers(qos.max_publishers)
-            .max_subscribers(qos.max_subscribers)
-            .max_nodes(qos.max_nodes)
-            .enable_safe_overflow(true)
-            .open_or_create()
+        retry_transient(
+            || {
+                self.node
+                    .service_builder(name)
+                    .publish_subscribe::<T>()
+                    .history_size(qos.history)
+                    .subscriber_max_buffer_size(qos.subscriber_buffer)
+                    .max_publishers(qos.max_publishers)
+                    .max_subscribers(qos.max_subscribers)
+                    .max_nodes(qos.max_nodes)
+                    .enable_safe_overflow(true)
+                    .open_or_create()
+            },
+            |e| {
+                use iceoryx2::service::builder::publish_subscribe::{
+                    PublishSubscribeCreateError as C, PublishSubscribeOpenError as O,
+                };
+                matches!(
+                    e,
+                    PublishSubscribeOpenOrCreateError::SystemInFlux
+                        | PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                            O::DoesNotExist | O::HangsInCreation | O::Interrupt
+                        )
+                        | PublishSubscribeOpenOrCreateError::PublishSubscribeCreateError(
+                            C::AlreadyExists
+                                | C::IsBeingCreatedByAnotherInstance
+                                | C::HangsInCreation
+                                | C::Interrupt
+                        )
+                )
+            },
+        )
     }
 
     /// A publisher of `T` on `<swarm>/<vehicle>/<kind>` (opened or created with [`Qos`]).
@@ -895,6 +940,7 @@ impl Bus {
                 })?;
         Ok(Subscriber {
             port,
+            service_factory: pubsub,
             listener: Rc::new(listener),
             service,
             counters: RxCounters::default(),
@@ -909,27 +955,19 @@ impl Bus {
     /// process's topics until its node is cleaned up: a listed vehicle is not necessarily alive;
     /// judge that by the age of its data. For [`TopicKind::Frame`] this lists [`CLOCK_SOURCE`].
     pub fn discover_vehicles(&self, kind: TopicKind) -> Result<Vec<String>, DiscoverError> {
-        let head = format!("{}/", self.swarm);
-        let tail = format!("/{}", kind.as_str());
-        let mut found: Vec<String> = Vec::new();
-        ipc::Service::list(&self.config, |details| {
-            let name = details.static_details.name().as_str();
-            if let Some(vehicle) = name
-                .strip_prefix(head.as_str())
-                .and_then(|rest| rest.strip_suffix(tail.as_str()))
-                && validate_name(vehicle).is_ok()
-            {
-                found.push(vehicle.to_string());
-            }
-            CallbackProgression::Continue
-        })
-        .map_err(|source| DiscoverError::List {
-            swarm: self.swarm.clone(),
-            source,
-        })?;
-        found.sort();
-        found.dedup();
-        Ok(found)
+        Ok(list_topics(&self.config, &self.swarm, &[kind])?
+            .into_iter()
+            .map(|(_, vehicle)| vehicle)
+            .collect())
+    }
+
+    /// The `(kind, vehicle)` pairs of every topic of the given kinds in this swarm, sorted: one
+    /// listing of the services for all kinds (see [`Bus::discover_vehicles`]).
+    pub fn discover_topics(
+        &self,
+        kinds: &[TopicKind],
+    ) -> Result<Vec<(TopicKind, String)>, DiscoverError> {
+        list_topics(&self.config, &self.swarm, kinds)
     }
 
     /// Removes the stale resources of the swarm's dead nodes (processes killed without clean-up)
@@ -942,6 +980,64 @@ impl Bus {
             failed: state.failed_cleanups,
         }
     }
+}
+
+/// How long opening a service keeps retrying a race with other processes.
+const OPEN_RETRY_FOR: Duration = Duration::from_secs(10);
+
+/// Calls `open` until it succeeds, fails for good, or [`OPEN_RETRY_FOR`] passes.
+///
+/// iceoryx2's `open_or_create` tries to open, then to create, and gives up after about a second
+/// when another process keeps creating or removing the same service at the same moment. With
+/// hundreds of processes starting at once that happens (measured: a 256-vehicle swarm's mocap
+/// exited with `DoesNotExist`); these races end when the other process finishes, so they are
+/// retried with a growing pause (1 ms to 50 ms).
+fn retry_transient<T, E>(
+    mut open: impl FnMut() -> Result<T, E>,
+    transient: impl Fn(&E) -> bool,
+) -> Result<T, E> {
+    let deadline = Instant::now() + OPEN_RETRY_FOR;
+    let mut pause = Duration::from_millis(1);
+    loop {
+        match open() {
+            Err(e) if transient(&e) && Instant::now() < deadline => {
+                std::thread::sleep(pause);
+                pause = (pause * 2).min(Duration::from_millis(50));
+            }
+            result => return result,
+        }
+    }
+}
+
+/// One listing of the services in the namespace of `config`: the `(kind, vehicle)` pairs of
+/// `swarm`'s topics of the given kinds, sorted and without duplicates.
+fn list_topics(
+    config: &Config,
+    swarm: &str,
+    kinds: &[TopicKind],
+) -> Result<Vec<(TopicKind, String)>, DiscoverError> {
+    let mut found: Vec<(TopicKind, String)> = Vec::new();
+    ipc::Service::list(config, |details| {
+        let name = details.static_details.name().as_str();
+        if let Some((vehicle, kind)) = name
+            .strip_prefix(swarm)
+            .and_then(|rest| rest.strip_prefix('/'))
+            .and_then(|rest| rest.rsplit_once('/'))
+            && let Ok(kind) = kind.parse::<TopicKind>()
+            && kinds.contains(&kind)
+            && validate_name(vehicle).is_ok()
+        {
+            found.push((kind, vehicle.to_string()));
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|source| DiscoverError::List {
+        swarm: swarm.to_string(),
+        source,
+    })?;
+    found.sort();
+    found.dedup();
+    Ok(found)
 }
 
 /// Makes every file this process creates from now on private to its user (umask 077): the
@@ -1213,6 +1309,8 @@ impl FrameFilter {
 /// (safe overflow): the newest matters.
 pub struct Subscriber<T: Message> {
     port: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    service_factory:
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
     listener: Rc<Listener<ipc::Service>>,
     service: String,
     counters: RxCounters,
@@ -1282,6 +1380,13 @@ impl<T: Message> Subscriber<T> {
         }
     }
 
+    /// How many publishers the topic has now, dead processes' included until they are cleaned
+    /// up (a shared-memory read, no system call).
+    pub fn publishers(&self) -> usize {
+        use iceoryx2::service::port_factory::PortFactory as _;
+        self.service_factory.dynamic_config().number_of_publishers()
+    }
+
     /// What this subscriber received and rejected so far.
     pub fn counters(&self) -> RxCounters {
         self.counters
@@ -1290,255 +1395,6 @@ impl<T: Message> Subscriber<T> {
     /// The service name `<swarm>/<vehicle>/<kind>`.
     pub fn service_name(&self) -> &str {
         &self.service
-    }
-}
-
-// ---------------------------------------------------------------------------------------------
-// Waiter
-// ---------------------------------------------------------------------------------------------
-
-/// Most subscribers one [`Waiter`] can watch.
-pub const WAITER_CAPACITY: usize = 64;
-
-/// Identifies a subscriber attached to a [`Waiter`] (returned by [`Waiter::attach`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub struct WaitKey(u8);
-
-impl WaitKey {
-    /// The attachment's index, in attachment order from 0.
-    pub fn index(self) -> usize {
-        usize::from(self.0)
-    }
-}
-
-/// The set of attachments that fired in one [`Waiter::wait`] (no heap).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct Fired(u64);
-
-impl Fired {
-    /// True when `key` fired.
-    pub fn contains(&self, key: WaitKey) -> bool {
-        self.0 & (1u64 << key.0) != 0
-    }
-    /// True when nothing fired.
-    pub fn is_empty(&self) -> bool {
-        self.0 == 0
-    }
-    /// How many fired.
-    pub fn len(&self) -> usize {
-        self.0.count_ones() as usize
-    }
-    /// The keys that fired, in attachment order.
-    pub fn iter(&self) -> impl Iterator<Item = WaitKey> + '_ {
-        (0..WAITER_CAPACITY as u8)
-            .map(WaitKey)
-            .filter(|k| self.contains(*k))
-    }
-}
-
-/// How a [`Waiter::wait`] ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum WaitOutcome {
-    /// These subscribers were notified (their data may have been taken already).
-    Fired(Fired),
-    /// The timeout passed with no notification.
-    Timeout,
-    /// A signal interrupted the wait (check your signal-hook flags).
-    Interrupted,
-}
-
-/// Why [`Waiter::new`] failed.
-#[derive(Debug)]
-pub enum WaiterCreateError {
-    /// iceoryx2 could not create the wait set.
-    WaitSet(WaitSetCreateError),
-}
-
-impl fmt::Display for WaiterCreateError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::WaitSet(e) => write!(f, "cannot create a wait set: {e:?}"),
-        }
-    }
-}
-
-impl std::error::Error for WaiterCreateError {}
-
-/// Why [`Waiter::attach`] failed.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum AttachError {
-    /// The waiter already watches [`WAITER_CAPACITY`] subscribers.
-    Full {
-        /// The service that did not fit.
-        service: String,
-    },
-}
-
-impl fmt::Display for AttachError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Full { service } => write!(
-                f,
-                "cannot attach {service:?}: the waiter already watches {WAITER_CAPACITY} subscribers"
-            ),
-        }
-    }
-}
-
-impl std::error::Error for AttachError {}
-
-/// Why [`Waiter::wait`] failed.
-#[derive(Debug)]
-pub enum WaitError {
-    /// Nothing is attached: the wait would never end.
-    NoAttachments,
-    /// A listener could not be attached to the wait set.
-    Attach {
-        /// Index of the attachment.
-        index: usize,
-        /// What iceoryx2 said.
-        source: WaitSetAttachmentError,
-    },
-    /// The wait itself failed.
-    Run(WaitSetRunError),
-    /// A fired listener could not be drained.
-    Drain {
-        /// Index of the attachment.
-        index: usize,
-        /// What iceoryx2 said.
-        source: ListenerWaitError,
-    },
-}
-
-impl fmt::Display for WaitError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::NoAttachments => write!(f, "cannot wait: nothing attached to the waiter"),
-            Self::Attach { index, source } => {
-                write!(
-                    f,
-                    "cannot attach listener {index} to the wait set: {source:?}"
-                )
-            }
-            Self::Run(e) => write!(f, "wait failed: {e:?}"),
-            Self::Drain { index, source } => {
-                write!(f, "cannot drain listener {index}: {source:?}")
-            }
-        }
-    }
-}
-
-impl std::error::Error for WaitError {}
-
-/// Blocks until one of several subscribers is notified, a timeout passes, or a signal arrives.
-///
-/// Wraps an iceoryx2 `WaitSet` (epoll; built with `SignalHandlingMode::Disabled`) and shares
-/// each attached subscriber's listener. On every wait the listeners are attached, waited on
-/// and detached again (two `epoll_ctl` per listener), which keeps the borrow of the subscribers
-/// short: they stay usable (`&mut`) between waits. Fired listeners are drained, so a wait does
-/// not spin on a notification whose data the caller already took; data left in a subscriber's
-/// queue does not wake the next wait, so take it with [`Subscriber::latest`] or
-/// [`Subscriber::drain`] after each wake. Timeouts round up to whole milliseconds.
-pub struct Waiter {
-    waitset: WaitSet<ipc::Service>,
-    listeners: Vec<Rc<Listener<ipc::Service>>>,
-}
-
-impl fmt::Debug for Waiter {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.debug_struct("Waiter")
-            .field("attached", &self.listeners.len())
-            .finish()
-    }
-}
-
-impl Waiter {
-    /// An empty waiter.
-    pub fn new() -> Result<Waiter, WaiterCreateError> {
-        let waitset = WaitSetBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .map_err(WaiterCreateError::WaitSet)?;
-        Ok(Waiter {
-            waitset,
-            listeners: Vec::new(),
-        })
-    }
-
-    /// Watches `subscriber`'s notifications from now on.
-    pub fn attach<T: Message>(
-        &mut self,
-        subscriber: &Subscriber<T>,
-    ) -> Result<WaitKey, AttachError> {
-        let index = self.listeners.len();
-        if index >= WAITER_CAPACITY {
-            return Err(AttachError::Full {
-                service: subscriber.service.clone(),
-            });
-        }
-        self.listeners.push(Rc::clone(&subscriber.listener));
-        Ok(WaitKey(index as u8))
-    }
-
-    /// How many subscribers are attached.
-    pub fn len(&self) -> usize {
-        self.listeners.len()
-    }
-
-    /// True when nothing is attached.
-    pub fn is_empty(&self) -> bool {
-        self.listeners.is_empty()
-    }
-
-    /// Waits until the absolute `deadline` at most (see [`Waiter::wait`]).
-    pub fn wait_until(&mut self, deadline: Instant) -> Result<WaitOutcome, WaitError> {
-        self.wait(deadline.saturating_duration_since(Instant::now()))
-    }
-
-    /// Waits at most `timeout` for a notification on any attached subscriber.
-    pub fn wait(&mut self, timeout: Duration) -> Result<WaitOutcome, WaitError> {
-        if self.listeners.is_empty() {
-            return Err(WaitError::NoAttachments);
-        }
-        let mut guards = Vec::with_capacity(self.listeners.len());
-        let mut ids: Vec<WaitSetAttachmentId<ipc::Service>> =
-            Vec::with_capacity(self.listeners.len());
-        for (index, listener) in self.listeners.iter().enumerate() {
-            let guard = self
-                .waitset
-                .attach_notification(listener.as_ref())
-                .map_err(|source| WaitError::Attach { index, source })?;
-            ids.push(WaitSetAttachmentId::from_guard(&guard));
-            guards.push(guard);
-        }
-        let mut fired = 0u64;
-        let result = self.waitset.wait_and_process_once_with_timeout(
-            |id| {
-                if let Some(index) = ids.iter().position(|i| *i == id) {
-                    fired |= 1u64 << index;
-                }
-                CallbackProgression::Continue
-            },
-            timeout,
-        );
-        drop(guards);
-        let result = result.map_err(WaitError::Run)?;
-        let fired = Fired(fired);
-        for key in fired.iter() {
-            let index = key.index();
-            if let Some(listener) = self.listeners.get(index) {
-                listener
-                    .try_wait(|_| {})
-                    .map_err(|source| WaitError::Drain { index, source })?;
-            }
-        }
-        Ok(match result {
-            WaitSetRunResult::Interrupt | WaitSetRunResult::TerminationRequest => {
-                WaitOutcome::Interrupted
-            }
-            _ if fired.is_empty() => WaitOutcome::Timeout,
-            _ => WaitOutcome::Fired(fired),
-        })
     }
 }
 
@@ -1764,16 +1620,5 @@ mod tests {
         // the old port's leftovers are rejected
         assert_eq!(f.check(1, 100), Verdict::Superseded);
         assert_eq!(f.check(2, 2), Verdict::Accept);
-    }
-
-    #[test]
-    fn fired_set() {
-        let fired = Fired(0b101);
-        assert!(fired.contains(WaitKey(0)) && !fired.contains(WaitKey(1)));
-        assert_eq!(
-            fired.iter().map(WaitKey::index).collect::<Vec<_>>(),
-            vec![0, 2]
-        );
-        assert_eq!(fired.len(), 2);
     }
 }

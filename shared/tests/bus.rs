@@ -347,6 +347,49 @@ fn waiter_wakes_on_publish_and_times_out() -> TestResult {
     Ok(())
 }
 
+/// One waiter watches hundreds of subscribers (a mocap emulator watching every plant of a
+/// 256-vehicle swarm) and names exactly the ones that fired.
+#[test]
+fn waiter_watches_hundreds_of_subscribers() -> TestResult {
+    let swarm = swarm_name("waiter-many");
+    let _ns = Namespace(swarm.clone());
+    let a = Bus::open_in(&base(), &swarm, "pub")?;
+    let b = Bus::open_in(&base(), &swarm, "sub")?;
+    const N: usize = 300;
+    let mut txs = Vec::new();
+    let mut rxs = Vec::new();
+    let mut waiter = Waiter::new()?;
+    let mut keys = Vec::new();
+    for i in 0..N {
+        let name = format!("v{i}");
+        txs.push(a.publisher::<Truth>(&name, TopicKind::Truth)?);
+        let rx = b.subscriber::<Truth>(&name, TopicKind::Truth)?;
+        keys.push(waiter.attach(&rx)?);
+        rxs.push(rx);
+    }
+    assert_eq!(waiter.len(), N);
+    for i in [7usize, 64, 299] {
+        txs[i].publish(&Truth {
+            frame: i as u64,
+            ..Truth::default()
+        })?;
+    }
+    let deadline = Instant::now() + WAIT;
+    let mut seen = std::collections::BTreeSet::new();
+    while seen.len() < 3 && Instant::now() < deadline {
+        if let WaitOutcome::Fired(fired) = waiter.wait_until(deadline)? {
+            seen.extend(fired.iter().map(|k| k.index()));
+        }
+    }
+    assert_eq!(seen.into_iter().collect::<Vec<_>>(), vec![7, 64, 299]);
+    assert_eq!(rxs[64].latest().map(|t| t.frame), Some(64));
+    assert_eq!(
+        waiter.wait(Duration::from_millis(20))?,
+        WaitOutcome::Timeout
+    );
+    Ok(())
+}
+
 #[test]
 fn rejections_are_counted() -> TestResult {
     let swarm = swarm_name("reject");

@@ -1,0 +1,174 @@
+//! [`Housekeeping`]: discovery of new vehicles and clean-up of dead nodes on a thread of their
+//! own, off a process's frame loop.
+//!
+//! Both walk iceoryx2's file-system registry (every service's or node's static file, parsed),
+//! which costs milliseconds per call at a few hundred vehicles and grows with the swarm. Run
+//! inside a 50 Hz loop, that cost delayed frames (`BENCHMARKS.md`, "Why"); here the loop only
+//! polls a channel, which does not allocate or make a system call when nothing is new.
+//!
+//! The thread only reads the registry and removes dead nodes' resources (iceoryx2's
+//! inter-process clean-up, safe beside live ports); it opens no ports, so everything the frame
+//! loop uses stays on the frame loop's thread.
+
+use std::collections::BTreeSet;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use iceoryx2::config::Config;
+use iceoryx2::prelude::{CallbackProgression, Node, NodeState, ipc};
+
+use super::{Bus, CleanupReport, DiscoverError, TopicKind, list_topics};
+
+/// What a [`Housekeeping`] thread does, and how often.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct HousekeepingConfig {
+    /// Topic kinds whose vehicles to report as they appear (empty: no discovery).
+    pub discover: Vec<TopicKind>,
+    /// Time between two listings of the swarm's services.
+    pub discover_every: Duration,
+    /// Time between two clean-ups of dead nodes (`None`: never).
+    pub cleanup_every: Option<Duration>,
+}
+
+/// One finding of the [`Housekeeping`] thread.
+#[derive(Debug)]
+pub enum HousekeepingUpdate {
+    /// A vehicle with a topic of this kind, not reported before.
+    Discovered {
+        /// The topic kind.
+        kind: TopicKind,
+        /// The vehicle's name.
+        vehicle: String,
+    },
+    /// A listing failed (reported once per failure; the thread tries again).
+    DiscoverFailed(DiscoverError),
+    /// A clean-up removed (or failed to remove) dead nodes' resources; not sent when there was
+    /// nothing to do.
+    Cleaned(CleanupReport),
+}
+
+/// A thread that discovers vehicles and cleans up dead nodes for one process (see the module
+/// doc). Dropping it stops and joins the thread (promptly: it sleeps parked).
+#[derive(Debug)]
+pub struct Housekeeping {
+    updates: Receiver<HousekeepingUpdate>,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Housekeeping {
+    /// Starts the thread for `bus`'s swarm.
+    pub fn start(bus: &Bus, config: HousekeepingConfig) -> std::io::Result<Housekeeping> {
+        let (tx, updates) = mpsc::channel();
+        let stop = Arc::new(AtomicBool::new(false));
+        let iox = bus.iceoryx2_config().clone();
+        let swarm = bus.swarm().to_string();
+        let thread = std::thread::Builder::new()
+            .name("echelon-housekeeping".into())
+            .spawn({
+                let stop = Arc::clone(&stop);
+                move || run(&iox, &swarm, &config, &stop, &tx)
+            })?;
+        Ok(Housekeeping {
+            updates,
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    /// Calls `f` with every finding since the last poll (oldest first); returns at once.
+    pub fn poll(&self, mut f: impl FnMut(HousekeepingUpdate)) {
+        loop {
+            match self.updates.try_recv() {
+                Ok(u) => f(u),
+                Err(TryRecvError::Empty | TryRecvError::Disconnected) => return,
+            }
+        }
+    }
+}
+
+impl Drop for Housekeeping {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            t.thread().unpark();
+            let _ = t.join();
+        }
+    }
+}
+
+fn run(
+    iox: &Config,
+    swarm: &str,
+    config: &HousekeepingConfig,
+    stop: &AtomicBool,
+    tx: &Sender<HousekeepingUpdate>,
+) {
+    let mut seen: BTreeSet<(TopicKind, String)> = BTreeSet::new();
+    let now = Instant::now();
+    let mut next_discover = now;
+    let mut next_cleanup = config.cleanup_every.map(|p| now + p);
+    while !stop.load(Ordering::Relaxed) {
+        let now = Instant::now();
+        if !config.discover.is_empty() && now >= next_discover {
+            match list_topics(iox, swarm, &config.discover) {
+                Ok(found) => {
+                    for topic in found {
+                        if !seen.contains(&topic) {
+                            seen.insert(topic.clone());
+                            let (kind, vehicle) = topic;
+                            if tx
+                                .send(HousekeepingUpdate::Discovered { kind, vehicle })
+                                .is_err()
+                            {
+                                return;
+                            }
+                        }
+                    }
+                }
+                Err(e) => {
+                    if tx.send(HousekeepingUpdate::DiscoverFailed(e)).is_err() {
+                        return;
+                    }
+                }
+            }
+            next_discover = Instant::now() + config.discover_every;
+        }
+        if let Some(at) = next_cleanup
+            && now >= at
+        {
+            let report = cleanup_dead_nodes(iox);
+            if report != CleanupReport::default()
+                && tx.send(HousekeepingUpdate::Cleaned(report)).is_err()
+            {
+                return;
+            }
+            next_cleanup = config.cleanup_every.map(|p| Instant::now() + p);
+        }
+        let wake = match (config.discover.is_empty(), next_cleanup) {
+            (false, Some(c)) => next_discover.min(c),
+            (false, None) => next_discover,
+            (true, Some(c)) => c,
+            (true, None) => return,
+        };
+        std::thread::park_timeout(wake.saturating_duration_since(Instant::now()));
+    }
+}
+
+/// Removes the stale resources of every dead node in the namespace of `iox`.
+pub(super) fn cleanup_dead_nodes(iox: &Config) -> CleanupReport {
+    let mut report = CleanupReport::default();
+    let _ = Node::<ipc::Service>::list(iox, |state| {
+        if let NodeState::Dead(dead) = state {
+            match dead.try_remove_stale_resources() {
+                Ok(_) => report.cleaned += 1,
+                Err(_) => report.failed += 1,
+            }
+        }
+        CallbackProgression::Continue
+    });
+    report
+}
