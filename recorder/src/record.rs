@@ -210,14 +210,20 @@ fn discover(
     topics: &mut Vec<Topic>,
     warned: &mut Vec<String>,
 ) {
+    // One listing of the swarm's services for every kind.
+    let listed = match bus.discover_topics(&RECORDED_KINDS) {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("echelon-recorder: cannot list the swarm's topics: {e}");
+            Vec::new()
+        }
+    };
     for kind in RECORDED_KINDS {
-        let mut vehicles = match bus.discover_vehicles(kind) {
-            Ok(v) => v,
-            Err(e) => {
-                eprintln!("echelon-recorder: cannot list {kind} topics: {e}");
-                continue;
-            }
-        };
+        let mut vehicles: Vec<String> = listed
+            .iter()
+            .filter(|(k, _)| *k == kind)
+            .map(|(_, v)| v.clone())
+            .collect();
         if let Some(s) = scenario {
             vehicles.extend(s.vehicles.iter().map(|v| v.name.clone()));
         }

@@ -445,7 +445,6 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
     let mut last_frame: Option<u64> = None;
     let mut last_time_s: Option<f64> = None;
     let (mut received, mut missed, mut late, mut from_future) = (0u64, 0u64, 0u64, 0u64);
-    let mut last_cleanup = Instant::now();
     let mut last_tick_wall = Instant::now();
     let mut mocap_silent = false;
     while !stop.is_set() {
@@ -465,6 +464,8 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
                         "{name}: no motion-capture frame for 1 s (last frame {last_frame:?}): waiting for the mocap emulator"
                     );
                     mocap_silent = true;
+                    // Off the frame path (there are no frames): remove what dead processes left.
+                    bus.cleanup_dead_nodes();
                 }
                 continue;
             }
@@ -544,10 +545,6 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
             .map_err(|e| RunError::failed("publishing command", e))?;
         last_frame = Some(k);
         last_time_s = Some(tick.time_s);
-        if last_cleanup.elapsed() > Duration::from_secs(5) {
-            bus.cleanup_dead_nodes();
-            last_cleanup = Instant::now();
-        }
     }
     Ok(())
 }

@@ -535,14 +535,6 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         &logs.join("mocap-emulator.log"),
     )?;
     for v in &scenario.vehicles {
-        sup.spawn(
-            &format!("plant-proc:{}", v.name),
-            &exe("plant-proc"),
-            &common(&["--vehicle", &v.name]),
-            &logs.join(format!("plant-{}.log", v.name)),
-        )?;
-    }
-    for v in &scenario.vehicles {
         let bin = if v.path.is_some() {
             "leader-proc"
         } else {
@@ -553,6 +545,15 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
             &exe(bin),
             &common(&["--vehicle", &v.name]),
             &logs.join(format!("{bin}-{}.log", v.name)),
+        )?;
+    }
+    // Plants last: in lockstep their first truths start the clock, so every brain is up by then.
+    for v in &scenario.vehicles {
+        sup.spawn(
+            &format!("plant-proc:{}", v.name),
+            &exe("plant-proc"),
+            &common(&["--vehicle", &v.name]),
+            &logs.join(format!("plant-{}.log", v.name)),
         )?;
     }
 

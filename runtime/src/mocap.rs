@@ -15,7 +15,8 @@ use crate::args::{NameList, SwarmArgs, parse_names};
 use crate::exit::RunError;
 use crate::signals::StopFlag;
 use echelon_shared::bus::{
-    Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter,
+    Bus, CLOCK_SOURCE, Housekeeping, HousekeepingConfig, HousekeepingUpdate, Publisher, Subscriber,
+    TopicKind, WaitOutcome, Waiter,
 };
 use echelon_shared::messages::{Pose, Tick, Truth, monotonic_ns};
 use echelon_shared::mocap::{BodyTracker, MeasurementModel, MocapConfig};
@@ -189,7 +190,14 @@ struct Mocap<'a> {
     clock: Publisher<Tick>,
     waiter: Waiter,
     attached: usize,
+    housekeeping: Housekeeping,
+    discovered: Vec<String>,
 }
+
+/// How often the housekeeping thread lists the swarm's plants.
+const DISCOVER_EVERY: Duration = Duration::from_millis(100);
+/// How often it removes dead processes' bus resources.
+const CLEANUP_EVERY: Duration = Duration::from_secs(5);
 
 impl<'a> Mocap<'a> {
     fn open(config: &'a MocapRunConfig) -> Result<Self, RunError> {
@@ -215,6 +223,15 @@ impl<'a> Mocap<'a> {
             });
         }
         let attached = observers.len();
+        let housekeeping = Housekeeping::start(
+            &bus,
+            HousekeepingConfig {
+                discover: vec![TopicKind::Truth],
+                discover_every: DISCOVER_EVERY,
+                cleanup_every: Some(CLEANUP_EVERY),
+            },
+        )
+        .map_err(|e| RunError::failed("starting the housekeeping thread", e))?;
         Ok(Self {
             config,
             bus,
@@ -223,15 +240,28 @@ impl<'a> Mocap<'a> {
             clock,
             waiter,
             attached,
+            housekeeping,
+            discovered: Vec::new(),
         })
     }
 
-    /// Subscribes to the truth of plants not yet known.
+    /// Subscribes to the truth of plants the housekeeping thread found since the last call
+    /// (returns at once when there are none: no allocation, no system call).
     fn discover(&mut self) -> Result<(), RunError> {
-        let names = self
-            .bus
-            .discover_vehicles(TopicKind::Truth)
-            .map_err(|e| RunError::failed("discovering plants", e))?;
+        let mut failure = None;
+        let discovered = &mut self.discovered;
+        self.housekeeping.poll(|u| match u {
+            HousekeepingUpdate::Discovered { vehicle, .. } => discovered.push(vehicle),
+            HousekeepingUpdate::DiscoverFailed(e) => failure = Some(e),
+            HousekeepingUpdate::Cleaned(_) => {}
+        });
+        if let Some(e) = failure {
+            eprintln!("mocap-emulator: cannot list the swarm's plants (will retry): {e}");
+        }
+        if self.discovered.is_empty() {
+            return Ok(());
+        }
+        let names = std::mem::take(&mut self.discovered);
         for name in names {
             if self.bodies.contains_key(&name) {
                 continue;
@@ -342,12 +372,8 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
     let dt = 1.0 / m.config.mocap.rate_hz;
     // Start: wait for the expected plants; continue the numbering of plants already flying (a
     // restarted emulator takes over where its predecessor stopped).
-    let mut last_discover = Instant::now() - Duration::from_secs(1);
     while !stop.is_set() {
-        if last_discover.elapsed() > Duration::from_millis(100) {
-            m.discover()?;
-            last_discover = Instant::now();
-        }
+        m.discover()?;
         m.drain();
         if m.bodies.values().filter(|b| b.last.is_some()).count() >= m.config.expect {
             break;
@@ -366,14 +392,11 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
     }
     let timeout = m.config.barrier_timeout;
     let lag = m.config.observer_lag;
-    let mut last_cleanup = Instant::now();
     while !stop.is_set() {
         if m.config.frames.is_some_and(|n| frame >= n) {
             break;
         }
-        if frame.is_multiple_of(25) {
-            m.discover()?;
-        }
+        m.discover()?;
         // Barrier: every plant's truth of `frame`, every observer within `lag` frames.
         let started = Instant::now();
         let plant_deadline = started + timeout;
@@ -429,10 +452,6 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
         }
         m.publish_frame(frame, frame as f64 * dt, |b| b.in_barrier)?;
         frame += 1;
-        if last_cleanup.elapsed() > Duration::from_secs(5) {
-            m.bus.cleanup_dead_nodes();
-            last_cleanup = Instant::now();
-        }
     }
     Ok(())
 }
@@ -443,14 +462,11 @@ fn real_time(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
     let stale_ns = m.config.stale.as_nanos() as u64;
     let mut next = Instant::now();
     let mut frame: u64 = 0;
-    let mut last_cleanup = Instant::now();
     while !stop.is_set() {
         if m.config.frames.is_some_and(|n| frame >= n) {
             break;
         }
-        if frame.is_multiple_of(25) {
-            m.discover()?;
-        }
+        m.discover()?;
         m.drain();
         let now_ns = monotonic_ns();
         m.publish_frame(frame, frame as f64 * dt, |b| {
@@ -458,10 +474,6 @@ fn real_time(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
                 .is_some_and(|t| now_ns.saturating_sub(t.stamp_wall_ns) <= stale_ns)
         })?;
         frame += 1;
-        if last_cleanup.elapsed() > Duration::from_secs(5) {
-            m.bus.cleanup_dead_nodes();
-            last_cleanup = Instant::now();
-        }
         next += period;
         loop {
             let now = Instant::now();

@@ -6,7 +6,8 @@
 //! command of frame `k` (at most `--barrier-timeout-ms` of wall time; a brain that misses it is
 //! taken as absent until it sends again), integrates `[t_k, t_k+1]` and publishes its truth for
 //! `k + 1`. A plant that starts while the swarm flies joins at the next frame. In real time it
-//! integrates on the wall clock at the plant rate with the latest command held.
+//! integrates on the wall clock with the latest command held, waking on each command and just
+//! before each motion-capture frame (see [`real_time`]'s doc).
 
 use crate::args::{SwarmArgs, parse_vec3, scenario_vehicle};
 use crate::exit::RunError;
@@ -159,7 +160,8 @@ impl PlantArgs {
 }
 
 struct Ports {
-    bus: Bus,
+    /// The node the ports belong to, kept for as long as they live.
+    _bus: Bus,
     truth: Publisher<Truth>,
     cmd: Subscriber<Command>,
     tick: Subscriber<Tick>,
@@ -179,7 +181,7 @@ fn open(config: &PlantConfig) -> Result<Ports, RunError> {
         .subscriber::<Tick>(CLOCK_SOURCE, TopicKind::Frame)
         .map_err(|e| RunError::failed("clock subscriber", e))?;
     Ok(Ports {
-        bus,
+        _bus: bus,
         truth,
         cmd,
         tick,
@@ -244,6 +246,13 @@ fn lockstep(
         frame = t.frame + 1;
         plant.time_s = t.time_s + t.dt_s;
     }
+    // Before the first truth (which lets the clock start): give the brain up to the barrier
+    // timeout to open its command topic, so that a brain that starts after its plant still
+    // answers frame 0 and the run does not depend on which process the scheduler ran first.
+    let brain_deadline = Instant::now() + config.barrier_timeout;
+    while ports.cmd.publishers() == 0 && Instant::now() < brain_deadline && !stop.is_set() {
+        std::thread::sleep(Duration::from_millis(2));
+    }
     let mut last_cmd_frame: Option<u64> = None;
     let publish = |ports: &mut Ports, plant: &Plant, frame: u64, cmd: Option<u64>| {
         let t = truth_of(plant, frame, plant.time_s, cmd.unwrap_or(0));
@@ -254,7 +263,6 @@ fn lockstep(
     };
     publish(ports, plant, frame, last_cmd_frame)?;
     let mut brain_present = true;
-    let mut last_cleanup = Instant::now();
     let mut newest_tick: Option<Tick> = None;
     while !stop.is_set() {
         // 1. The mocap's frame `frame` (its poses are out).
@@ -309,61 +317,96 @@ fn lockstep(
         plant.advance(dt, substeps);
         frame += 1;
         publish(ports, plant, frame, last_cmd_frame)?;
-        if last_cleanup.elapsed() > Duration::from_secs(5) {
-            ports.bus.cleanup_dead_nodes();
-            last_cleanup = Instant::now();
-        }
     }
     Ok(())
 }
 
+/// How long before a motion-capture frame is due the plant wakes to publish its truth for it.
+const TRUTH_LEAD: Duration = Duration::from_millis(2);
+/// A change of the clock's schedule larger than this is a jump (the mocap restarted, or caught
+/// up after a suspension), not jitter.
+const SCHEDULE_JUMP_NS: i128 = 5_000_000;
+
+/// Real time: the plant integrates on the wall clock with the latest command held, exactly up to
+/// each event, but sleeps between events instead of ticking at the plant rate. It wakes
+/// 1. on a command: integrate up to now, apply it;
+/// 2. [`TRUTH_LEAD`] before each motion-capture frame is due: integrate up to the frame's
+///    instant and publish the truth for it (the mocap samples what the plant published last).
+///
+/// The frame schedule comes from the clock: frame `k` is due at `time_s(k)` on the mocap's
+/// timeline, which the newest ticks place on the wall clock (the earliest stamp seen, so that
+/// publishing jitter does not delay it). Before any tick the plant keeps its own 50 Hz
+/// timeline. That is about 100 wake-ups a second instead of the plant rate's 1000 (1.7 % of a
+/// vCPU per plant at 1 kHz, most of it context switches: `BENCHMARKS.md`); the physics is
+/// the same, integrated in steps of at most 1 / plant rate.
 fn real_time(
     config: &PlantConfig,
     ports: &mut Ports,
     plant: &mut Plant,
     stop: &StopFlag,
 ) -> Result<(), RunError> {
-    let h = Duration::from_secs_f64(1.0 / config.plant_rate_hz);
-    let start_ns = monotonic_ns();
-    // Sim time = the clock's time plus the wall time since its tick; before any tick, since start.
-    let mut offset_ns: i128 = start_ns as i128;
+    let mut waiter = Waiter::new().map_err(|e| RunError::failed("wait set", e))?;
+    waiter
+        .attach(&ports.cmd)
+        .map_err(|e| RunError::failed("wait set", e))?;
+    let rate = config.mocap_rate_hz;
+    // Sim time = wall time minus `offset_ns`; before any tick, time since start.
+    let mut offset_ns: i128 = monotonic_ns() as i128;
+    let mut have_tick = false;
+    let sim_now = |offset_ns: i128| (monotonic_ns() as i128 - offset_ns) as f64 * 1e-9;
+    let next_frame_after = |t_s: f64| ((t_s * rate + 1e-6).floor() + 1.0) / rate;
+    plant.time_s = sim_now(offset_ns);
+    let mut due_s = next_frame_after(plant.time_s);
     let mut frame = 0;
     let mut last_cmd_frame = 0;
-    let mut next = Instant::now();
-    let mut last_cleanup = Instant::now();
     while !stop.is_set() {
+        let wake_ns = offset_ns + (due_s * 1e9) as i128 - TRUTH_LEAD.as_nanos() as i128;
+        let timeout_ns = (wake_ns - monotonic_ns() as i128).max(0) as u64;
+        let outcome = waiter
+            .wait(Duration::from_nanos(timeout_ns))
+            .map_err(|e| RunError::failed("waiting", e))?;
+        if let WaitOutcome::Interrupted = outcome {
+            continue;
+        }
+        // The clock's schedule.
         if let Some(t) = ports.tick.latest() {
             frame = t.frame;
-            offset_ns = t.stamp_wall_ns as i128 - (t.time_s * 1e9) as i128;
+            let candidate = t.stamp_wall_ns as i128 - (t.time_s * 1e9) as i128;
+            if !have_tick || candidate < offset_ns || candidate - offset_ns > SCHEDULE_JUMP_NS {
+                offset_ns = candidate;
+            }
+            have_tick = true;
         }
-        let now_s = (monotonic_ns() as i128 - offset_ns) as f64 * 1e-9;
-        let elapsed = now_s - plant.time_s;
-        if elapsed > 0.0 && elapsed < 1.0 {
-            let n = (elapsed * config.plant_rate_hz).ceil().max(1.0) as u32;
-            plant.advance(elapsed, n);
-        } else {
-            // First step, or a jump of the clock (mocap restarted): take its time.
+        let now_s = sim_now(offset_ns);
+        if !(now_s - plant.time_s).is_finite() || (now_s - plant.time_s).abs() > 1.0 {
+            // A jump of the clock (mocap restarted): take its time.
             plant.time_s = now_s;
+            due_s = next_frame_after(now_s);
         }
+        advance_to(plant, now_s, config.plant_rate_hz);
         if let Some(f) = take_commands(ports, plant, None) {
             last_cmd_frame = f;
         }
-        let t = truth_of(plant, frame, plant.time_s, last_cmd_frame);
-        ports
-            .truth
-            .publish(&t)
-            .map_err(|e| RunError::failed("publishing truth", e))?;
-        if last_cleanup.elapsed() > Duration::from_secs(5) {
-            ports.bus.cleanup_dead_nodes();
-            last_cleanup = Instant::now();
-        }
-        next += h;
-        let now = Instant::now();
-        if next > now {
-            std::thread::sleep(next - now);
-        } else if now - next > h * 20 {
-            next = now;
+        if now_s + TRUTH_LEAD.as_secs_f64() >= due_s {
+            // The frame is due: the truth at its instant (or now, when we woke late).
+            advance_to(plant, due_s, config.plant_rate_hz);
+            let t = truth_of(plant, frame, plant.time_s, last_cmd_frame);
+            ports
+                .truth
+                .publish(&t)
+                .map_err(|e| RunError::failed("publishing truth", e))?;
+            due_s = next_frame_after(plant.time_s.max(now_s));
         }
     }
     Ok(())
+}
+
+/// Integrates from the plant's time to `t_s` in steps of at most `1 / plant_rate_hz`; nothing
+/// when `t_s` is not ahead.
+fn advance_to(plant: &mut Plant, t_s: f64, plant_rate_hz: f64) {
+    let elapsed = t_s - plant.time_s;
+    if elapsed > 0.0 {
+        let n = (elapsed * plant_rate_hz).ceil().max(1.0) as u32;
+        plant.advance(elapsed, n);
+    }
 }
