@@ -777,6 +777,7 @@ impl Bus {
                     .max_notifiers(qos.max_notifiers)
                     .max_listeners(qos.max_listeners)
                     .max_nodes(qos.max_nodes)
+                    .event_id_max_value(EVENT_ID_MAX)
                     .open_or_create()
             },
             |e| {
@@ -981,6 +982,11 @@ impl Bus {
         }
     }
 }
+
+/// The largest event id on the swarm's event services: every notification is id 0 ("new
+/// sample"). iceoryx2's default, 255, makes every listener drain visit 256 atomic counters:
+/// measured, a third of the receiving process's time in a bus hop (`perf`, `echelon-bench hop`).
+const EVENT_ID_MAX: usize = 0;
 
 /// How long opening a service keeps retrying a race with other processes.
 const OPEN_RETRY_FOR: Duration = Duration::from_secs(10);

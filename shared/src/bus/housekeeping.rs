@@ -11,6 +11,7 @@
 //! loop uses stays on the frame loop's thread.
 
 use std::collections::BTreeSet;
+use std::os::unix::ffi::OsStrExt;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
@@ -18,9 +19,12 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use iceoryx2::config::Config;
-use iceoryx2::prelude::{CallbackProgression, Node, NodeState, ipc};
+use iceoryx2::prelude::{CallbackProgression, Node, NodeState, SemanticString, ipc};
 
 use super::{Bus, CleanupReport, DiscoverError, TopicKind, list_topics};
+
+/// Longest time between two full listings while the service folder looks unchanged.
+const RELIST_EVERY: Duration = Duration::from_secs(2);
 
 /// What a [`Housekeeping`] thread does, and how often.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -108,13 +112,35 @@ fn run(
     tx: &Sender<HousekeepingUpdate>,
 ) {
     let mut seen: BTreeSet<(TopicKind, String)> = BTreeSet::new();
+    let service_dir = std::path::PathBuf::from(std::ffi::OsStr::from_bytes(
+        iox.global.service_dir().as_bytes(),
+    ));
+    let mut listed: Option<u64> = None;
+    let mut listed_at = Instant::now();
     let now = Instant::now();
     let mut next_discover = now;
     let mut next_cleanup = config.cleanup_every.map(|p| now + p);
     while !stop.load(Ordering::Relaxed) {
         let now = Instant::now();
         if !config.discover.is_empty() && now >= next_discover {
-            match list_topics(iox, swarm, &config.discover) {
+            // Listing parses every service's static file; a directory read tells whether any
+            // service came or went since the last listing.
+            let fingerprint = dir_fingerprint(&service_dir);
+            // (and now and then regardless, for a service whose file was complete only after
+            // it was first seen).
+            let changed = fingerprint.is_none()
+                || fingerprint != listed
+                || now.duration_since(listed_at) >= RELIST_EVERY;
+            let result = if changed {
+                list_topics(iox, swarm, &config.discover)
+            } else {
+                Ok(Vec::new())
+            };
+            if changed && result.is_ok() {
+                listed = fingerprint;
+                listed_at = now;
+            }
+            match result {
                 Ok(found) => {
                     for topic in found {
                         if !seen.contains(&topic) {
@@ -156,6 +182,19 @@ fn run(
         };
         std::thread::park_timeout(wake.saturating_duration_since(Instant::now()));
     }
+}
+
+/// An order-independent hash of the names in `dir` (`None` when it cannot be read).
+fn dir_fingerprint(dir: &std::path::Path) -> Option<u64> {
+    use std::hash::{Hash, Hasher};
+    let mut fingerprint = 0u64;
+    for entry in std::fs::read_dir(dir).ok()? {
+        let entry = entry.ok()?;
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        entry.file_name().hash(&mut h);
+        fingerprint = fingerprint.wrapping_add(h.finish());
+    }
+    Some(fingerprint)
 }
 
 /// Removes the stale resources of every dead node in the namespace of `iox`.
