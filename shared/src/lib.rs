@@ -16,6 +16,8 @@ pub mod bus;
 pub mod estimator;
 pub mod firmware;
 pub mod generator;
+pub mod handover;
+pub mod hold;
 pub mod messages;
 pub mod mocap;
 pub mod own_state;
