@@ -292,7 +292,7 @@ payload! {
         start_position_ned_m: [f64; 3] => "m", "start of its reference, NED (has_start only)";
         start_heading_rad: f64 => "rad", "heading of that start reference";
         heading_rad: f64 => "rad", "heading of its reference now";
-        state: u8 => "", "0 waiting, 1 ready, 2 formation, 3 hold, 4 rejoin, 5 landing, 6 failed";
+        state: u8 => "", "0 waiting, 1 ready, 2 formation, 3 hold, 4 rejoin, 5 landing, 6 failed, 7 leading (a successor after a hand-over)";
         role: u8 => "", "0 leader, 1 follower";
         formation_started: u8 => "", "1 once the trigger (eq. 35) has fired";
         has_start: u8 => "", "1 when start_position_ned_m is valid";

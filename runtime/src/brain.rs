@@ -14,6 +14,7 @@ use echelon_shared::bus::{Bus, CLOCK_SOURCE, Subscriber, TopicKind, WaitOutcome,
 use echelon_shared::estimator::EstimatorConfig;
 use echelon_shared::firmware::ActuationMode;
 use echelon_shared::generator::FormationOffset;
+use echelon_shared::handover::Handover;
 use echelon_shared::messages::{Command, Pose, Reference, Status, Tick, Truth};
 use echelon_shared::mocap::{Measurement, MeasurementModel};
 use echelon_shared::paths::PathConfig;
@@ -91,6 +92,15 @@ pub struct FollowerArgs {
     /// '{ kind = "moving_average", taps = 50 }'. Default: the scenario's, else kalman.
     #[arg(long)]
     pub estimator: Option<String>,
+    /// The successor of its leader (echelon_shared::handover): this vehicle's own name makes it
+    /// lead the others when its leader is lost; another name makes it follow that vehicle then.
+    /// Default: the scenario's (its leader's `successor`), else none (it holds and waits).
+    #[arg(long)]
+    pub successor: Option<String>,
+    /// d = dx,dy[,dz] to the successor after a hand-over, m. Default: the scenario's `handover`,
+    /// else d - d_S (echelon_shared::handover::handover_offset; needs the scenario).
+    #[arg(long, value_parser = crate::handover::parse_offset_2_or_3, allow_hyphen_values = true)]
+    pub handover_offset: Option<[Option<f64>; 3]>,
 }
 
 fn parse_inline<T: serde::de::DeserializeOwned>(flag: &str, spec: &str) -> Result<T, RunError> {
@@ -154,6 +164,7 @@ fn common_config(
                 status_stale_frames: f.status_stale_frames,
                 rejoin_frames: f.rejoin_frames,
                 own_lost_frames: f.own_lost_frames,
+                hold: f.hold,
             }
         }
     };
@@ -250,7 +261,7 @@ impl FollowerArgs {
         let name = self.common.vehicle.clone();
         let (leader, offset) = (self.leader.clone(), self.offset);
         let defaults = VehicleDefaults::default();
-        let (brain, _, rate) = common_config(
+        let (mut brain, scenario, rate) = common_config(
             &self.common,
             |s| {
                 let v = s.vehicle(&name).expect("checked");
@@ -270,6 +281,7 @@ impl FollowerArgs {
                     },
                     generator: settings.generator,
                     estimator: estimator.clone().unwrap_or(settings.estimator),
+                    handover: s.handover_of(&name),
                 })
             },
             || {
@@ -288,6 +300,7 @@ impl FollowerArgs {
                     },
                     generator: defaults.generator,
                     estimator: estimator.clone().unwrap_or(defaults.estimator.clone()),
+                    handover: None,
                 })
             },
         )?;
@@ -304,6 +317,15 @@ impl FollowerArgs {
                         .into(),
                 ));
             }
+        }
+        if let Role::Follower {
+            leader,
+            offset,
+            handover,
+            ..
+        } = &mut brain.role
+        {
+            *handover = self.handover(&name, leader, offset, scenario.as_ref(), handover.take())?;
         }
         Ok(BrainRunConfig {
             swarm: self.common.swarm.swarm.clone(),
@@ -426,6 +448,24 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
         ),
         Role::Leader { .. } => (None, None),
     };
+    // A hand-over's new leader, watched from the start so that the switch costs no frame.
+    let (mut successor_pose, mut successor_status) = match &config.brain.role {
+        Role::Follower {
+            handover: Some(Handover::Rejoin { successor, .. }),
+            ..
+        } => (
+            Some(
+                bus.subscriber::<Pose>(successor, TopicKind::Pose)
+                    .map_err(f("successor pose subscriber"))?,
+            ),
+            Some(PeerTracker::new(
+                bus.subscriber::<Status>(successor, TopicKind::Status)
+                    .map_err(f("successor status subscriber"))?,
+            )),
+        ),
+        _ => (None, None),
+    };
+    let mut last_successor: Option<Pose> = None;
     let mut peers = Vec::with_capacity(config.wait_for.len());
     for p in &config.wait_for {
         peers.push(PeerTracker::new(
@@ -507,6 +547,10 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
             .as_mut()
             .and_then(|s| pose_for(s, k, tick.time_s, &mut last_leader, &mut from_future));
         let leader_peer = leader_status.as_mut().and_then(|t| t.before_frame(k));
+        let successor = successor_pose
+            .as_mut()
+            .and_then(|s| pose_for(s, k, tick.time_s, &mut last_successor, &mut from_future));
+        let successor_peer = successor_status.as_mut().and_then(|t| t.before_frame(k));
         let swarm_ready = peers
             .iter_mut()
             .all(|p| p.before_frame(k).is_some_and(|s| counts_as_ready(s.state)));
@@ -523,6 +567,8 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
             gyro_radps: gyro,
             leader: leader.as_ref(),
             leader_status: leader_peer.as_ref(),
+            successor: successor.as_ref(),
+            successor_status: successor_peer.as_ref(),
             swarm_ready,
         };
         let out = brain.step(&input);

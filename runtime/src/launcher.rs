@@ -16,6 +16,7 @@ use echelon_shared::bus::{
     Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter,
     remove_swarm_namespace,
 };
+use echelon_shared::handover::Handover;
 use echelon_shared::messages::{BrainState, Reference, Status, Tick, Truth};
 use echelon_shared::scenario::{ClockMode, DEFAULT_SCENARIO, Scenario, check_name};
 use echelon_shared::summary::{RunSummary, SummaryBuilder, VehicleSample};
@@ -548,10 +549,26 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         } else {
             "follower-proc"
         };
+        // The hand-over part on the command line, so that the log shows it (the brain would
+        // read the same from the scenario).
+        let handover = match scenario.handover_of(&v.name) {
+            Some(Handover::Successor) => vec!["--successor".to_string(), v.name.clone()],
+            Some(Handover::Rejoin { successor, offset }) => vec![
+                "--successor".to_string(),
+                successor,
+                format!(
+                    "--handover-offset={},{},{}",
+                    offset.dx_m, offset.dy_m, offset.dz_m
+                ),
+            ],
+            None => Vec::new(),
+        };
+        let mut args = common(&["--vehicle", &v.name]);
+        args.extend(handover);
         sup.spawn(
             &format!("{bin}:{}", v.name),
             &exe(bin),
-            &common(&["--vehicle", &v.name]),
+            &args,
             &logs.join(format!("{bin}-{}.log", v.name)),
         )?;
     }

@@ -16,6 +16,7 @@
 pub mod args;
 pub mod brain;
 pub mod exit;
+pub mod handover;
 pub mod launcher;
 pub mod mocap;
 pub mod plant;

@@ -17,17 +17,31 @@
 //!
 //! States ([`BrainState`]): `Waiting` (no data yet, or not yet at the initial reference), `Ready`
 //! (at it, within `e_max`), `Formation` (flying), `Hold` (leader lost: no tracked pose for
-//! `leader_lost_frames` frames, or its status stale or failing; the brain hovers where it is and the
-//! saturated law (49) decelerates it), `Rejoin` (leader back and healthy for `rejoin_frames`
-//! frames: the generator is re-initialised at zero error and `ψ_r = 0` with respect to the
-//! leader's current estimated motion, as in Section 2.6, and the vehicle converges to it), and
-//! `Failed` (its own pose lost: it repeats its last command and lets the plant's failsafe act).
+//! `leader_lost_frames` frames, or its status stale or failing; the brain brakes to rest along
+//! the smooth reference of [`crate::hold`], from its position, velocity and last reference
+//! acceleration at hold entry, and hovers there), `Rejoin` (leader back and healthy for
+//! `rejoin_frames` frames: the generator is re-initialised at zero error and `ψ_r = 0` with
+//! respect to the leader's current estimated motion, as in Section 2.6, and the vehicle converges
+//! to it), `Leading` (a successor whose leader was lost: it flies on along the lost leader's last
+//! observed motion and leads its siblings, [`crate::handover`]) and `Failed` (its own pose lost:
+//! it repeats its last command and lets the plant's failsafe act).
+//!
+//! **Hand-over** ([`crate::handover`]). A follower with [`Handover::Successor`] does not hold when
+//! its leader is lost in formation: its generator runs on on a [`DeadReckonedLeader`] from the
+//! leader's last estimate, for the rest of the run. A follower with [`Handover::Rejoin`] holds,
+//! takes its inputs from [`BrainInput::successor`] and [`BrainInput::successor_status`] from then
+//! on (its estimator reset, its generator given the hand-over offset), and rejoins the successor
+//! once it reports `Leading` and has been healthy for `rejoin_frames` frames. Neither goes back
+//! to the lost leader.
 
 use crate::estimator::{EstimatorConfig, LeaderEstimator};
 use crate::firmware::{ActuationMode, FirmwareCommand};
 use crate::generator::{
     FormationOffset, GeneratorErrors, GeneratorGains, LeaderMotion, TrajectoryGenerator,
 };
+use crate::handover::DeadReckonedLeader;
+pub use crate::handover::Handover;
+use crate::hold::{HoldLimits, HoldProfile};
 use crate::mocap::Measurement;
 use crate::mocap::MeasurementModel;
 use crate::own_state::{OwnStateConfig, OwnStateFilter};
@@ -54,6 +68,9 @@ pub enum Role {
         offset: FormationOffset,
         generator: GeneratorGains,
         estimator: EstimatorConfig,
+        /// Its part when its leader is lost for good ([`crate::handover`]); `None`: it holds
+        /// and waits for the same leader.
+        handover: Option<Handover>,
     },
 }
 
@@ -84,6 +101,8 @@ pub struct BrainConfig {
     pub rejoin_frames: u32,
     /// Frames without a tracked own pose after which the brain has failed.
     pub own_lost_frames: u32,
+    /// Bounds of the braking reference of the hold ([`crate::hold`]).
+    pub hold: HoldLimits,
 }
 
 /// What a brain reads of another brain's status.
@@ -121,6 +140,11 @@ pub struct BrainInput<'a> {
     pub leader: Option<&'a Measurement>,
     /// The leader's latest status from an earlier frame (followers).
     pub leader_status: Option<&'a PeerStatus>,
+    /// The successor's measurement this frame (followers with [`Handover::Rejoin`]).
+    pub successor: Option<&'a Measurement>,
+    /// The successor's latest status from an earlier frame (followers with
+    /// [`Handover::Rejoin`]).
+    pub successor_status: Option<&'a PeerStatus>,
     /// Every other brain of the swarm reported `Ready` (or later) in the previous frame: the rest
     /// of the trigger (35) (leaders).
     pub swarm_ready: bool,
@@ -237,6 +261,15 @@ enum RoleState {
         leader_missing_frames: u32,
         leader_healthy_frames: u32,
         last_estimate: Option<LeaderMotion>,
+        /// Time of the measurement `last_estimate` was made from, s.
+        last_estimate_time_s: f64,
+        handover: Option<Handover>,
+        /// A [`Handover::Rejoin`] follower's generator with the hand-over offset, until used.
+        handover_generator: Option<Box<TrajectoryGenerator>>,
+        /// The hand-over happened: a successor leads, a rejoining follower follows the successor.
+        handed_over: bool,
+        /// A successor's virtual leader after the hand-over.
+        virtual_leader: Option<DeadReckonedLeader>,
     },
 }
 
@@ -251,7 +284,9 @@ pub struct Brain {
     last_thrust_n: f64,
     own_missing_frames: u32,
     own_last: Option<Measurement>,
-    hold_reference: Option<PathSample>,
+    hold: Option<HoldProfile>,
+    /// The reference tracked in the previous frame (its acceleration enters the hold).
+    last_reference: Option<PathSample>,
     last_command: FirmwareCommand,
 }
 
@@ -307,6 +342,7 @@ impl Brain {
                 offset,
                 generator,
                 estimator,
+                handover,
                 ..
             } => RoleState::Follower {
                 generator: Box::new(
@@ -321,8 +357,23 @@ impl Brain {
                 leader_missing_frames: u32::MAX / 2,
                 leader_healthy_frames: 0,
                 last_estimate: None,
+                last_estimate_time_s: 0.0,
+                handover_generator: match handover {
+                    Some(Handover::Rejoin { offset, .. }) => Some(Box::new(
+                        TrajectoryGenerator::new(*generator, *offset)
+                            .map_err(|e| BrainError::Generator(format!("hand-over offset: {e}")))?,
+                    )),
+                    _ => None,
+                },
+                handover: handover.clone(),
+                handed_over: false,
+                virtual_leader: None,
             },
         };
+        config
+            .hold
+            .validate()
+            .map_err(|e| BrainError::Params(format!("hold: {e}")))?;
         Ok(Self {
             config,
             role,
@@ -332,7 +383,8 @@ impl Brain {
             last_thrust_n: 0.0,
             own_missing_frames: 0,
             own_last: None,
-            hold_reference: None,
+            hold: None,
+            last_reference: None,
             last_command: FirmwareCommand::Disarm,
         })
     }
@@ -434,6 +486,10 @@ impl Brain {
         };
         let mut generator_report = None;
         let reference: Option<PathSample>;
+        // The hold brakes from the acceleration the vehicle was tracking.
+        let hold_entry_accel = self
+            .last_reference
+            .map_or_else(Vector3::zeros, |r| r.acceleration);
         match &mut self.role {
             RoleState::Leader {
                 path,
@@ -482,9 +538,27 @@ impl Brain {
                 leader_missing_frames,
                 leader_healthy_frames,
                 last_estimate,
+                last_estimate_time_s,
+                handover,
+                handover_generator,
+                handed_over,
+                virtual_leader,
             } => {
-                // Observe the leader.
-                let estimate = match input.leader.filter(|m| m.tracked) {
+                let dt = input.dt_s;
+                // After a hand-over a rejoining follower's leader is the successor.
+                let (leader_input, leader_status) =
+                    if *handed_over && matches!(handover, Some(Handover::Rejoin { .. })) {
+                        (input.successor, input.successor_status)
+                    } else {
+                        (input.leader, input.leader_status)
+                    };
+                // Observe the leader (a successor that leads observes nobody).
+                let observed = if virtual_leader.is_some() {
+                    None
+                } else {
+                    leader_input.filter(|m| m.tracked)
+                };
+                let estimate = match observed {
                     Some(m) => {
                         *leader_missing_frames = 0;
                         let est = estimator.update(m.time_s, &m.position_m);
@@ -502,16 +576,18 @@ impl Brain {
                                 acceleration_mps2: e.acceleration_mps2,
                             }),
                         }
+                        .map(|e| (e, m.time_s))
                     }
                     None => {
                         *leader_missing_frames = leader_missing_frames.saturating_add(1);
                         None
                     }
                 };
-                if estimate.is_some() {
-                    *last_estimate = estimate;
+                if let Some((e, t)) = estimate {
+                    *last_estimate = Some(e);
+                    *last_estimate_time_s = t;
                 }
-                let status_fresh = input.leader_status.is_some_and(|s| {
+                let status_fresh = leader_status.is_some_and(|s| {
                     s.frame + u64::from(self.config.status_stale_frames) >= input.frame
                         && !matches!(s.state, BrainState::Failed | BrainState::Landing)
                 });
@@ -529,10 +605,10 @@ impl Brain {
                         self.config.leader_lost_frames,
                     );
                 }
-                let leader_started = input.leader_status.is_some_and(|s| s.formation_started);
+                let leader_started = leader_status.is_some_and(|s| s.formation_started);
                 // Section 2.6: initialise at the leader's initial reference.
                 if start.is_none()
-                    && let Some(s) = input.leader_status
+                    && let Some(s) = leader_status
                     && let Some(p) = s.start_position_m
                 {
                     if !s.formation_started {
@@ -556,16 +632,37 @@ impl Brain {
                         status.start_error_m = (s.position_m - *p0).norm();
                     }
                 }
-                status.heading_rad = generator.vehicle().heading_rad;
-                let dt = input.dt_s;
                 let lost_frames = self.config.leader_lost_frames;
-                let run_generator = |generator: &mut TrajectoryGenerator| {
-                    if let Some(l) = last_estimate.as_ref()
-                        && *leader_missing_frames < lost_frames
-                    {
-                        generator.step(l, dt);
-                    }
-                };
+                let run_generator =
+                    |generator: &mut TrajectoryGenerator, last_estimate: &Option<LeaderMotion>| {
+                        if let Some(l) = last_estimate.as_ref()
+                            && *leader_missing_frames < lost_frames
+                        {
+                            generator.step(l, dt);
+                        }
+                    };
+                let is_successor = matches!(handover, Some(Handover::Successor));
+                // A rejoining follower switches to the successor once its leader is lost in
+                // flight (its generator has run): a new estimator history, the hand-over offset.
+                let switch_to_successor =
+                    |handed_over: &mut bool,
+                     generator: &mut Box<TrajectoryGenerator>,
+                     handover_generator: &mut Option<Box<TrajectoryGenerator>>,
+                     estimator: &mut Box<dyn LeaderEstimator>,
+                     last_estimate: &mut Option<LeaderMotion>,
+                     missing: &mut u32,
+                     healthy: &mut u32| {
+                        if let Some(mut g) = handover_generator.take() {
+                            g.set_vehicle(*generator.vehicle());
+                            *generator = g;
+                            estimator.reset();
+                            *last_estimate = None;
+                            *missing = u32::MAX / 2;
+                            *healthy = 0;
+                            *handed_over = true;
+                        }
+                    };
+                let virtual_motion = virtual_leader.as_ref().map(|v| v.motion_at(input.time_s));
                 match self.state {
                     BrainState::Waiting | BrainState::Ready => {
                         if start.is_some() && own_state.is_some() {
@@ -578,36 +675,91 @@ impl Brain {
                         if start.is_some() && leader_started && leader_ok {
                             *generator_on = true;
                             self.state = BrainState::Formation;
-                            run_generator(generator);
+                            run_generator(generator, last_estimate);
                         }
                     }
                     BrainState::Formation | BrainState::Rejoin => {
                         if leader_ok {
-                            run_generator(generator);
+                            run_generator(generator, last_estimate);
+                        } else if is_successor
+                            && !*handed_over
+                            && let Some(l) = last_estimate.as_ref()
+                        {
+                            // Hand-over: fly on along the lost leader's last observed motion.
+                            let vl = DeadReckonedLeader::new(l, *last_estimate_time_s);
+                            generator.step(&vl.motion_at(input.time_s), dt);
+                            *virtual_leader = Some(vl);
+                            *handed_over = true;
+                            self.state = BrainState::Leading;
                         } else {
                             self.state = BrainState::Hold;
-                            self.hold_reference = own_state.map(|s| hover(s.position_m));
+                            self.hold = own_state.map(|s| {
+                                HoldProfile::braking(
+                                    s.position_m,
+                                    s.velocity_mps,
+                                    hold_entry_accel,
+                                    &self.config.hold,
+                                    input.time_s,
+                                )
+                            });
+                            if !*handed_over && *generator_on {
+                                switch_to_successor(
+                                    handed_over,
+                                    generator,
+                                    handover_generator,
+                                    estimator,
+                                    last_estimate,
+                                    leader_missing_frames,
+                                    leader_healthy_frames,
+                                );
+                            }
+                        }
+                    }
+                    BrainState::Leading => {
+                        if let Some(l) = &virtual_motion {
+                            generator.step(l, dt);
                         }
                     }
                     BrainState::Hold => {
-                        if *leader_healthy_frames >= self.config.rejoin_frames
+                        if let Some(l) = &virtual_motion {
+                            // A successor whose own pose came back: rejoin its virtual leader.
+                            rejoin_at(generator, l, generator.vehicle().heading_rad);
+                            self.state = BrainState::Leading;
+                            self.hold = None;
+                        } else if !leader_ok && !*handed_over && *generator_on {
+                            switch_to_successor(
+                                handed_over,
+                                generator,
+                                handover_generator,
+                                estimator,
+                                last_estimate,
+                                leader_missing_frames,
+                                leader_healthy_frames,
+                            );
+                        } else if *leader_healthy_frames >= self.config.rejoin_frames
                             && leader_started
+                            && (!*handed_over
+                                || leader_status.is_some_and(|s| s.state == BrainState::Leading))
                             && let Some(l) = last_estimate.as_ref()
                         {
-                            let h = input.leader_status.map_or(0.0, |s| s.heading_rad);
+                            let h = leader_status.map_or(0.0, |s| s.heading_rad);
                             rejoin_at(generator, l, h);
                             *generator_on = true;
                             self.state = BrainState::Rejoin;
-                            self.hold_reference = None;
+                            self.hold = None;
                         }
                     }
                     BrainState::Landing | BrainState::Failed => {}
                 }
+                status.heading_rad = generator.vehicle().heading_rad;
                 status.formation_started = *generator_on;
                 let active = *generator_on
-                    && matches!(self.state, BrainState::Formation | BrainState::Rejoin);
+                    && matches!(
+                        self.state,
+                        BrainState::Formation | BrainState::Rejoin | BrainState::Leading
+                    );
                 reference = if self.state == BrainState::Hold {
-                    self.hold_reference
+                    self.hold.map(|h| h.sample(input.time_s))
                 } else if start.is_some() && own_state.is_some() {
                     Some(if active {
                         generator.reference()
@@ -617,8 +769,9 @@ impl Brain {
                 } else {
                     None
                 };
-                let errors = last_estimate
+                let errors = virtual_motion
                     .as_ref()
+                    .or(last_estimate.as_ref())
                     .map(|l| generator.errors(l))
                     .unwrap_or_default();
                 status.formation_error_m =
@@ -640,7 +793,15 @@ impl Brain {
                 RoleState::Leader { path_t0_s, .. } if path_t0_s.is_some() => BrainState::Formation,
                 RoleState::Leader { .. } => BrainState::Waiting,
                 RoleState::Follower { .. } => {
-                    self.hold_reference = own_state.map(|s| hover(s.position_m));
+                    self.hold = own_state.map(|s| {
+                        HoldProfile::braking(
+                            s.position_m,
+                            s.velocity_mps,
+                            Vector3::zeros(),
+                            &self.config.hold,
+                            input.time_s,
+                        )
+                    });
                     BrainState::Hold
                 }
             };
@@ -665,6 +826,7 @@ impl Brain {
             self.state = BrainState::Formation;
         }
         self.last_command = command;
+        self.last_reference = tracking.is_some().then_some(reference);
         self.last_thrust_n = match command {
             FirmwareCommand::Torque { thrust_n, .. }
             | FirmwareCommand::BodyRate { thrust_n, .. } => {

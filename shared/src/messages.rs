@@ -635,6 +635,9 @@ pub enum BrainState {
     Landing = 5,
     /// Failed (unrecoverable); see the process log.
     Failed = 6,
+    /// A successor whose leader was lost: it leads the lost leader's other followers, flying on
+    /// along the lost leader's last observed motion ([`crate::handover`]).
+    Leading = 7,
 }
 
 impl BrainState {
@@ -648,6 +651,7 @@ impl BrainState {
             Self::Rejoin => "rejoin",
             Self::Landing => "landing",
             Self::Failed => "failed",
+            Self::Leading => "leading",
         }
     }
 }
@@ -658,7 +662,7 @@ pub struct InvalidBrainState(pub u8);
 
 impl fmt::Display for InvalidBrainState {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "invalid brain state {} (expected 0..=6)", self.0)
+        write!(f, "invalid brain state {} (expected 0..=7)", self.0)
     }
 }
 
@@ -675,6 +679,7 @@ impl TryFrom<u8> for BrainState {
             4 => Self::Rejoin,
             5 => Self::Landing,
             6 => Self::Failed,
+            7 => Self::Leading,
             other => return Err(InvalidBrainState(other)),
         })
     }
@@ -903,10 +908,10 @@ mod tests {
 
     #[test]
     fn enums_round_trip() {
-        for v in 0..=6u8 {
+        for v in 0..=7u8 {
             assert_eq!(BrainState::try_from(v).map(|s| s as u8), Ok(v));
         }
-        assert_eq!(BrainState::try_from(7), Err(InvalidBrainState(7)));
+        assert_eq!(BrainState::try_from(8), Err(InvalidBrainState(8)));
         assert_eq!(CommandMode::try_from(3), Err(InvalidCommandMode(3)));
         assert_eq!(Role::try_from(1), Ok(Role::Follower));
     }

@@ -19,25 +19,44 @@
 //! name = "leader"
 //! initial_position_m = [-1.0, 0.48, 0.0]
 //! path = { kind = "lemniscate73" }
+//! successor = "f1"             # optional: leads the other followers if "leader" is lost
 //!
 //! [[vehicles]]
 //! name = "f1"
 //! leader = "leader"            # any vehicle, a follower included: that is a cascade
 //! offset_m = [0.35, 0.35, -0.3]
 //! initial_position_m = [-0.57, -0.37, 0.0]
+//!
+//! [[vehicles]]
+//! name = "f2"
+//! leader = "leader"
+//! offset_m = [0.35, -0.35, -0.3]
+//! initial_position_m = [-1.26, -0.77, 0.0]
+//! handover = { d_x = 0.35, d_y = -0.7 }   # optional: d to f1 after a hand-over
 //! ```
+//!
+//! A vehicle that leads others may name a `successor`, one of its direct followers; when it is
+//! lost, the successor leads its other direct followers at the offsets of
+//! [`crate::handover::handover_offset`], or at a follower's explicit `handover` offset
+//! (`d_z` defaults to `d_z - d_z,S`). See [`crate::handover`].
 //!
 //! [`Scenario::validate`] rejects, naming the file, the field and the value: unknown fields,
 //! duplicate or malformed names, a vehicle with both or neither of `path` and `leader`, a leader
 //! that does not exist, a vehicle that leads itself, a cycle in the leader graph, `d_x = 0`,
 //! non-positive mass, inertia or gains, non-finite numbers, `|d_x κ_L| ≥ 1` for a follower of a
 //! path leader (Lemma 2; the message gives the path's maximum curvature), and initial positions
-//! closer than [`FormationConfig::min_initial_separation_m`].
+//! closer than [`FormationConfig::min_initial_separation_m`], a `successor` that is not a
+//! direct follower of its vehicle, a `handover` offset on a vehicle whose leader has no other
+//! successor, and a hand-over offset with `d_x = 0` or, for followers of a path leader,
+//! `|d_x κ_L| ≥ 1` (the successor flies on along the lost leader's motion, so its curvature is
+//! taken as the lost leader's path's).
 
 use crate::brain::{BrainConfig, Role};
 use crate::estimator::EstimatorConfig;
 use crate::firmware::{ActuationMode, FailsafeConfig};
 use crate::generator::{FormationOffset, GeneratorGains, GeneratorWarning, check_conditions};
+use crate::handover::{Handover, handover_offset};
+use crate::hold::HoldLimits;
 use crate::mocap::MocapConfig;
 use crate::own_state::OwnStateConfig;
 use crate::paths::PathConfig;
@@ -107,6 +126,9 @@ pub struct FormationConfig {
     pub min_initial_separation_m: f64,
     /// Formation errors are summarised from this long after the trigger, s. Default 20.
     pub settle_s: f64,
+    /// Bounds of a holding brain's braking reference ([`crate::hold`]). Default
+    /// `{ max_deceleration_mps2 = 1.0, max_jerk_mps3 = 6.0 }`.
+    pub hold: HoldLimits,
 }
 
 impl Default for FormationConfig {
@@ -119,6 +141,7 @@ impl Default for FormationConfig {
             own_lost_frames: 10,
             min_initial_separation_m: 0.2,
             settle_s: 20.0,
+            hold: HoldLimits::default(),
         }
     }
 }
@@ -188,6 +211,28 @@ pub struct VehicleConfig {
     pub generator: Option<GeneratorGains>,
     #[serde(default)]
     pub estimator: Option<EstimatorConfig>,
+    /// A leader's successor: one of its direct followers, which leads the others when this
+    /// vehicle is lost ([`crate::handover`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub successor: Option<String>,
+    /// A follower's offset to its leader's successor after a hand-over; default
+    /// [`crate::handover::handover_offset`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub handover: Option<HandoverOffsetConfig>,
+}
+
+/// An explicit hand-over offset `d` to the successor, m (7), (33).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HandoverOffsetConfig {
+    /// `d_x`, m; not 0.
+    pub d_x: f64,
+    /// `d_y`, m.
+    pub d_y: f64,
+    /// `d_z`, m. Default `d_z - d_z,S` (the follower keeps its height relative to the
+    /// successor's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub d_z: Option<f64>,
 }
 
 /// A whole scenario.
@@ -466,6 +511,7 @@ impl Scenario {
                 format!("must be >= 0, got {}", f.settle_s),
             ));
         }
+        f.hold.validate().map_err(|m| err("formation.hold", m))?;
         if f.leader_lost_frames == 0 {
             return Err(err("formation.leader_lost_frames", "must be >= 1, got 0"));
         }
@@ -605,6 +651,7 @@ impl Scenario {
                 }
             }
         }
+        self.validate_handover()?;
         // Initial states on top of each other.
         let min = self.formation.min_initial_separation_m;
         for (i, a) in self.vehicles.iter().enumerate() {
@@ -623,6 +670,123 @@ impl Scenario {
             }
         }
         Ok(warnings)
+    }
+
+    /// `successor` and `handover` (module doc).
+    fn validate_handover(&self) -> Result<(), ScenarioError> {
+        for (i, v) in self.vehicles.iter().enumerate() {
+            let Some(s) = &v.successor else { continue };
+            let at = format!("vehicles[{i}].successor");
+            let Some(sv) = self.vehicle(s) else {
+                return Err(err(
+                    at,
+                    format!(
+                        "successor {s:?} of {:?} is not a vehicle of this scenario",
+                        v.name
+                    ),
+                ));
+            };
+            if sv.leader.as_deref() != Some(v.name.as_str()) {
+                return Err(err(
+                    at,
+                    format!(
+                        "successor {s:?} of {:?} is not a direct follower of it (its leader is {})",
+                        v.name,
+                        sv.leader
+                            .as_deref()
+                            .map_or("none: it has a path".to_string(), |l| format!("{l:?}"))
+                    ),
+                ));
+            }
+        }
+        for (i, v) in self.vehicles.iter().enumerate() {
+            let successor = v
+                .leader
+                .as_deref()
+                .and_then(|l| self.vehicle(l))
+                .and_then(|l| l.successor.as_deref());
+            let explicit = v.handover.is_some();
+            if explicit && successor.is_none_or(|s| s == v.name) {
+                return Err(err(
+                    format!("vehicles[{i}].handover"),
+                    format!(
+                        "{:?} has a hand-over offset but its leader has no successor to follow (or it is the successor)",
+                        v.name
+                    ),
+                ));
+            }
+            if let Some(h) = &v.handover {
+                for (name, x) in [("d_x", Some(h.d_x)), ("d_y", Some(h.d_y)), ("d_z", h.d_z)] {
+                    if let Some(x) = x {
+                        finite(&format!("vehicles[{i}].handover.{name}"), x)?;
+                    }
+                }
+            }
+            let Some(Handover::Rejoin { offset, .. }) = self.handover_of(&v.name) else {
+                continue;
+            };
+            let field = if explicit {
+                format!("vehicles[{i}].handover.d_x")
+            } else {
+                format!("vehicles[{i}].offset_m[0]")
+            };
+            if offset.dx_m == 0.0 {
+                return Err(err(
+                    field,
+                    "hand-over d_x = 0: Gamma of eq (15) is singular; choose a non-zero d_x",
+                ));
+            }
+            let l = v.leader.as_deref().unwrap_or_default();
+            let Some(path) = self.vehicle(l).and_then(|lv| lv.path.as_ref()) else {
+                continue;
+            };
+            let Ok(built) = path.build() else { continue };
+            let kappa = built.max_horizontal_curvature_per_m();
+            for w in check_conditions(&offset, kappa) {
+                if let GeneratorWarning::CurvatureTooHigh { .. } = w {
+                    return Err(err(
+                        field,
+                        format!(
+                            "hand-over offset d_x = {}: {w} (the successor flies on along {l:?}'s path, maximum curvature {kappa:.4} 1/m)",
+                            offset.dx_m
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Vehicle `name`'s part in a hand-over: [`Handover::Successor`] if it is its leader's
+    /// successor, [`Handover::Rejoin`] with its hand-over offset if its leader has another
+    /// successor, `None` otherwise.
+    pub fn handover_of(&self, name: &str) -> Option<Handover> {
+        let v = self.vehicle(name)?;
+        let leader = self.vehicle(v.leader.as_deref()?)?;
+        let successor = leader.successor.as_deref()?;
+        if successor == name {
+            return Some(Handover::Successor);
+        }
+        let offset = |d: [f64; 3]| FormationOffset {
+            dx_m: d[0],
+            dy_m: d[1],
+            dz_m: d[2],
+        };
+        let d_f = offset(v.offset_m?);
+        let d_s = offset(self.vehicle(successor)?.offset_m?);
+        let derived = handover_offset(&d_f, &d_s);
+        let offset = match v.handover {
+            Some(h) => FormationOffset {
+                dx_m: h.d_x,
+                dy_m: h.d_y,
+                dz_m: h.d_z.unwrap_or(derived.dz_m),
+            },
+            None => derived,
+        };
+        Some(Handover::Rejoin {
+            successor: successor.to_string(),
+            offset,
+        })
     }
 
     fn validate_settings(&self, at: &str, s: &VehicleDefaults) -> Result<(), ScenarioError> {
@@ -694,6 +858,7 @@ impl Scenario {
                     },
                     generator: s.generator,
                     estimator: s.estimator.clone(),
+                    handover: self.handover_of(name),
                 }
             }
             (None, None) => return None,
@@ -712,6 +877,7 @@ impl Scenario {
             status_stale_frames: f.status_stale_frames,
             rejoin_frames: f.rejoin_frames,
             own_lost_frames: f.own_lost_frames,
+            hold: f.hold,
         })
     }
 

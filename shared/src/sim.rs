@@ -53,6 +53,8 @@ struct SimVehicle {
     plant: Plant,
     tracker: BodyTracker,
     leader: Option<usize>,
+    /// The successor of its leader, when it is not this vehicle (a hand-over's new leader).
+    successor: Option<usize>,
     status: Option<PeerStatus>,
     torque_mode: bool,
 }
@@ -74,7 +76,11 @@ pub struct Simulation {
 pub fn counts_as_ready(state: BrainState) -> bool {
     matches!(
         state,
-        BrainState::Ready | BrainState::Formation | BrainState::Rejoin | BrainState::Hold
+        BrainState::Ready
+            | BrainState::Formation
+            | BrainState::Rejoin
+            | BrainState::Hold
+            | BrainState::Leading
     )
 }
 
@@ -121,6 +127,12 @@ impl Simulation {
                     .leader
                     .as_ref()
                     .and_then(|l| names.iter().position(|n| n == l)),
+                successor: match scenario.handover_of(&v.name) {
+                    Some(crate::handover::Handover::Rejoin { successor, .. }) => {
+                        names.iter().position(|n| *n == successor)
+                    }
+                    _ => None,
+                },
                 status: None,
                 torque_mode: settings.actuation == ActuationMode::Torque,
             });
@@ -185,6 +197,8 @@ impl Simulation {
                 gyro_radps: v.torque_mode.then_some(truths[i].0.angular_velocity_radps),
                 leader: v.leader.and_then(|j| measurements[j].as_ref()),
                 leader_status: v.leader.and_then(|j| statuses[j].as_ref()),
+                successor: v.successor.and_then(|j| measurements[j].as_ref()),
+                successor_status: v.successor.and_then(|j| statuses[j].as_ref()),
                 swarm_ready,
             };
             let output = v.brain.step(&input);

@@ -117,6 +117,96 @@ fn wrong_flags_are_usage_errors_with_exit_code_2() {
             &["--vehicle", "f", "--offset", "0.3,0.3,0"],
             "--leader",
         ),
+        (
+            "follower-proc",
+            &[
+                "--vehicle",
+                "f",
+                "--leader",
+                "l",
+                "--offset",
+                "0.3,0.3,0",
+                "--successor",
+                "s",
+            ],
+            "--handover-offset",
+        ),
+        (
+            "follower-proc",
+            &[
+                "--vehicle",
+                "f",
+                "--leader",
+                "l",
+                "--offset",
+                "0.3,0.3,0",
+                "--successor",
+                "s",
+                "--handover-offset",
+                "0,-0.6",
+            ],
+            "d_x = 0",
+        ),
+        (
+            "follower-proc",
+            &[
+                "--vehicle",
+                "f",
+                "--leader",
+                "l",
+                "--offset",
+                "0.3,0.3,0",
+                "--handover-offset",
+                "0.3,-0.6",
+            ],
+            "--successor",
+        ),
+        (
+            "follower-proc",
+            &[
+                "--vehicle",
+                "f",
+                "--leader",
+                "l",
+                "--offset",
+                "0.3,0.3,0",
+                "--successor",
+                "f",
+                "--handover-offset",
+                "0.3,-0.6",
+            ],
+            "it leads",
+        ),
+        (
+            "follower-proc",
+            &[
+                "--vehicle",
+                "f",
+                "--leader",
+                "l",
+                "--offset",
+                "0.3,0.3,0",
+                "--successor",
+                "l",
+            ],
+            "the leader itself",
+        ),
+        (
+            "follower-proc",
+            &[
+                "--vehicle",
+                "f",
+                "--leader",
+                "l",
+                "--offset",
+                "0.3,0.3,0",
+                "--successor",
+                "s",
+                "--handover-offset",
+                "0.3",
+            ],
+            "dx,dy",
+        ),
         ("echelon", &["run", "no-such-scenario"], "no such file"),
         ("echelon", &["fly"], "unrecognized subcommand"),
     ];
@@ -156,6 +246,62 @@ fn a_bad_scenario_is_refused_naming_file_field_and_value() {
             && stderr.contains("d_x = 0"),
         "{stderr}"
     );
+}
+
+/// Bad hand-over fields are refused before anything starts, naming the file, the field and the
+/// value: a successor that is no vehicle, a successor that is not a direct follower of its
+/// vehicle, and an explicit hand-over offset with d_x = 0.
+#[test]
+fn bad_hand_over_fields_are_refused_naming_file_field_and_value() {
+    let swarm = Swarm::new("badho");
+    let base = include_str!("../../scenarios/section-4.toml");
+    let leader_path = "speed_mps = 0.5 }\n";
+    let f1 = "initial_position_m = [-0.57, -0.37, 0.0]\n";
+    let f2 = "initial_position_m = [-1.26, -0.77, 0.0]";
+    let cases = [
+        (
+            base.replacen(
+                leader_path,
+                &format!("{leader_path}successor = \"f9\"\n"),
+                1,
+            ),
+            "vehicles[0].successor",
+            "\"f9\"",
+        ),
+        (
+            base.replacen(f1, &format!("{f1}successor = \"f2\"\n"), 1),
+            "vehicles[1].successor",
+            "not a direct follower",
+        ),
+        (
+            base.replacen(
+                leader_path,
+                &format!("{leader_path}successor = \"f1\"\n"),
+                1,
+            )
+            .replacen(
+                f2,
+                &format!("{f2}\nhandover = {{ d_x = 0.0, d_y = -0.7 }}"),
+                1,
+            ),
+            "vehicles[2].handover.d_x",
+            "d_x = 0",
+        ),
+    ];
+    for (i, (text, field, value)) in cases.iter().enumerate() {
+        assert_ne!(text, base, "case {i}: the edit did not apply");
+        let file = echelon_tests::write_scenario(swarm.dir.path(), &format!("bad{i}"), text);
+        let out = Command::new(bin_dir().join("echelon"))
+            .args(["run", &file])
+            .output()
+            .expect("run");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "case {i}: {stderr}");
+        assert!(
+            stderr.contains(&file) && stderr.contains(field) && stderr.contains(value),
+            "case {i}: {field} / {value} not in {stderr}"
+        );
+    }
 }
 
 /// The bus's files are not writable (nor readable) by other users: while a swarm flies, every
