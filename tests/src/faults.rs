@@ -68,9 +68,24 @@ impl FaultSwarm {
     /// Starts `scenario` (a built-in name) in lockstep with a recorder; the processes are named
     /// "mocap", "recorder", "plant:<vehicle>" and "brain:<vehicle>".
     pub fn start(tag: &str, scenario: &str) -> Self {
+        let sc = Scenario::builtin(scenario).expect("built-in scenario");
+        Self::start_spec(tag, sc, |_| scenario.to_string())
+    }
+
+    /// Starts a scenario given in full (written into the test's folder, every process reads
+    /// that file), as [`FaultSwarm::start`] does a built-in one.
+    pub fn start_scenario(tag: &str, scenario: Scenario) -> Self {
+        let text = scenario.to_toml();
+        Self::start_spec(tag, scenario, |dir| {
+            crate::write_scenario(dir, "scenario", &text)
+        })
+    }
+
+    fn start_spec(tag: &str, sc: Scenario, spec: impl FnOnce(&std::path::Path) -> String) -> Self {
         let serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
         let swarm = Swarm::new(tag);
-        let sc = Scenario::builtin(scenario).expect("built-in scenario");
+        let scenario = spec(swarm.dir.path());
+        let scenario = scenario.as_str();
         let recording = swarm.dir.path().join("recording.mcap");
         let bus = Bus::open(&swarm.name, "fault-observer").expect("bus");
         let ack = bus

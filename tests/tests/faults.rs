@@ -426,3 +426,308 @@ fn twenty_random_kills_and_restarts() {
     let codes = s.stop();
     assert!(codes.values().all(|c| *c == Some(0)), "{codes:?}");
 }
+
+/// A built-in scenario, optionally cut down to the vehicles `keep`, in which `leader` names
+/// `successor` (echelon_shared::handover).
+fn with_successor(
+    builtin: &str,
+    keep: Option<&[&str]>,
+    leader: &str,
+    successor: &str,
+) -> echelon_shared::scenario::Scenario {
+    let mut sc = echelon_shared::scenario::Scenario::builtin(builtin).expect("built-in");
+    if let Some(keep) = keep {
+        sc.vehicles.retain(|v| keep.contains(&v.name.as_str()));
+    }
+    sc.name = format!("{builtin}-handover");
+    sc.vehicles
+        .iter_mut()
+        .find(|v| v.name == leader)
+        .expect("leader")
+        .successor = Some(successor.to_string());
+    sc.validate().expect("a valid hand-over scenario");
+    sc
+}
+
+/// `vehicle`'s newest status (of the last 5 frames) is in `state` with a generator error below
+/// `max_error_m`.
+fn is_in(s: &FaultSwarm, vehicle: &str, state: BrainState, max_error_m: f64) -> bool {
+    s.traces
+        .get(vehicle)
+        .and_then(|t| t.last())
+        .is_some_and(|(f, st, e)| f + 5 >= s.frame && st == state && e < max_error_m)
+}
+
+/// The states `vehicle` reported after frame `from`.
+fn states_after(s: &FaultSwarm, vehicle: &str, from: u64) -> Vec<BrainState> {
+    s.traces[vehicle]
+        .statuses
+        .iter()
+        .filter(|(f, ..)| *f > from)
+        .map(|(_, st, _)| *st)
+        .collect()
+}
+
+/// The true position and velocity of `vehicle` at `frame` from a recording.
+fn truth_at(rec: &Recording, vehicle: &str, frame: u64) -> ([f64; 3], [f64; 3]) {
+    let t = rec.vehicles[vehicle]
+        .truth
+        .iter()
+        .find(|t| t.frame == frame)
+        .unwrap_or_else(|| panic!("{vehicle}: no truth for frame {frame}"));
+    (t.position_ned_m, t.velocity_ned_mps)
+}
+
+/// Over the last `n` recorded frames of `a`, the largest deviation of the horizontal distance
+/// from `a` to `b` from `expected_m`, and the largest vertical distance.
+fn distance_deviation(rec: &Recording, a: &str, b: &str, expected_m: f64, n: usize) -> (f64, f64) {
+    let ta = &rec.vehicles[a].truth;
+    let mut worst = (0.0f64, 0.0f64);
+    for t in ta.iter().rev().take(n) {
+        let Some(u) = rec.vehicles[b]
+            .truth
+            .iter()
+            .rev()
+            .find(|u| u.frame == t.frame)
+        else {
+            continue;
+        };
+        let d = |k: usize| t.position_ned_m[k] - u.position_ned_m[k];
+        let h = (d(0).hypot(d(1)) - expected_m).abs();
+        worst = (worst.0.max(h), worst.1.max(d(2).abs()));
+    }
+    worst
+}
+
+/// Leader hand-over in the three-vehicle formation of Section 4 (with the Kalman estimator of
+/// cascade-15), `successor = "f1"`: the leader
+/// (brain and plant) is killed in flight. f1 never holds: within 3 frames of the leader's last
+/// status it reports `leading` and flies on along the leader's last motion (1 s later it has
+/// moved on by at least half the leader's last speed times 1 s along the leader's last
+/// velocity). f2 holds within 3 frames, braking to rest (below 0.1 m/s 1 s after the hold
+/// began), switches to f1 and is back in formation with it (generator error < 5 cm) within
+/// 1000 frames (20 s) of the kill, at the hand-over offset (0.35, -0.35 - 0.35, 0): 0.78 m from
+/// f1 horizontally, within 10 cm, and at its height within 10 cm, over the last 5 s. The leader
+/// restarted then (plant and brain) is not re-adopted: f1 leads on and f2 stays in formation
+/// with f1 for 5 s. No survivor crashed, all exit 0 on SIGTERM, and the recording holds every
+/// frame up to the kill.
+#[test]
+fn the_leader_lost_for_good_and_its_successor_leads() {
+    let mut sc = with_successor("section-4", None, "leader", "f1");
+    // The Kalman estimator of cascade-15 in place of the paper's 100-tap moving average, whose
+    // ~1 s delay (0.3 m on the lemniscate's turns) would hide the hand-over offset in the
+    // distances (see shared/tests/sim.rs: that distance is reported, not asserted).
+    sc.defaults.estimator = echelon_shared::scenario::Scenario::builtin("cascade-15")
+        .expect("built-in")
+        .defaults
+        .estimator;
+    let mut s = FaultSwarm::start_scenario("kho", sc);
+    s.run_to(KILL_AT, WALL);
+    assert!(s.all_in_formation(0.05), "{:?}", s.states());
+    s.kill("brain:leader");
+    s.kill("plant:leader");
+    s.run_to(KILL_AT + 20, WALL);
+    let last = s.traces["leader"].last().unwrap().0;
+    let leading = s.traces["f1"]
+        .first_in(BrainState::Leading, last)
+        .expect("f1 never took the lead");
+    let hold = s.traces["f2"]
+        .first_in(BrainState::Hold, last)
+        .expect("f2 never held");
+    assert!(
+        leading <= last + 3,
+        "f1 led at {leading}, leader's last status {last}"
+    );
+    assert!(
+        hold <= last + 3,
+        "f2 held at {hold}, leader's last status {last}"
+    );
+    let back = s.run_until(1000, |s| is_in(s, "f2", BrainState::Formation, 0.05));
+    assert!(back, "f2 not back in formation with f1: {:?}", s.states());
+    let rejoined = s.frame;
+    s.run_to(rejoined + 250, WALL);
+    // Formation until it noticed, then leading, never holding.
+    let f1 = states_after(&s, "f1", last);
+    assert!(
+        f1.iter()
+            .skip_while(|st| **st == BrainState::Formation)
+            .all(|st| *st == BrainState::Leading),
+        "f1 held or left the lead: {f1:?}"
+    );
+    assert!(
+        is_in(&s, "f2", BrainState::Formation, 0.05),
+        "{:?}",
+        s.states()
+    );
+    // The leader restarted (plant and brain) is not re-adopted: f1 leads on, f2 follows f1.
+    s.restart("plant:leader");
+    s.restart("brain:leader");
+    let restarted = s.frame;
+    s.run_to(restarted + 250, WALL);
+    assert!(
+        states_after(&s, "f1", restarted)
+            .iter()
+            .all(|st| *st == BrainState::Leading),
+        "f1 gave the lead back: {:?}",
+        s.states()
+    );
+    assert!(
+        states_after(&s, "f2", restarted)
+            .iter()
+            .all(|st| *st == BrainState::Formation),
+        "f2 left f1: {:?}",
+        s.states()
+    );
+    eprintln!(
+        "hand-over: leader's last status {last}, f1 leading at +{}, f2 hold at +{}, f2 in formation with f1 at +{} frames",
+        leading - last,
+        hold - last,
+        rejoined - last
+    );
+    let mut s = s;
+    assert!(s.crashed(&[]).is_empty(), "{:?}", s.crashed(&[]));
+    let codes = s.stop();
+    assert!(codes.values().all(|c| *c == Some(0)), "{codes:?}");
+    let rec = Recording::open(&s.recording).expect("recording");
+    assert!(rec.complete);
+    for v in &s.scenario.vehicles {
+        assert_recorded(&rec, &s, &v.name, last);
+    }
+    // f1 flies on along the leader's last velocity, at about its own speed.
+    let leader_last_truth = rec.vehicles["leader"]
+        .truth
+        .iter()
+        .rev()
+        .find(|t| t.frame <= last)
+        .expect("the leader's truth")
+        .frame;
+    let (_, v_l) = truth_at(&rec, "leader", leader_last_truth);
+    let (p0, v0) = truth_at(&rec, "f1", last);
+    let (p1, _) = truth_at(&rec, "f1", last + 50);
+    let (_, v5) = truth_at(&rec, "f1", last + 250);
+    let speed_l = v_l[0].hypot(v_l[1]);
+    let speed_0 = v0[0].hypot(v0[1]);
+    let speed_5 = v5[0].hypot(v5[1]);
+    let along = ((p1[0] - p0[0]) * v_l[0] + (p1[1] - p0[1]) * v_l[1]) / speed_l;
+    eprintln!(
+        "f1 moved {along:.3} m along the leader's last velocity ({speed_l:.3} m/s) in 1 s; its speed {speed_0:.3} m/s at the kill, {speed_5:.3} m/s 5 s later"
+    );
+    assert!(along > 0.6 * speed_0, "f1 did not fly on: {along} m in 1 s");
+    assert!(speed_5 > 0.5 * speed_0, "f1 slowed down: {speed_5} m/s");
+    // f2 braked: during its hold its speed never rose, and it came (nearly) to rest if the hold
+    // lasted longer than the braking reference (0.75 s from 0.5 m/s at 1 m/s²).
+    let hold_end = s.traces["f2"]
+        .statuses
+        .iter()
+        .find(|(f, st, _)| *f > hold && *st != BrainState::Hold)
+        .map_or(s.frame, |(f, ..)| *f - 1);
+    let speed = |f: u64| {
+        let (_, v) = truth_at(&rec, "f2", f);
+        (v[0].powi(2) + v[1].powi(2) + v[2].powi(2)).sqrt()
+    };
+    let entry = speed(hold);
+    let peak = (hold..=hold_end).map(speed).fold(0.0, f64::max);
+    eprintln!(
+        "f2 held frames {hold}..={hold_end}: speed {entry:.3} m/s at entry, peak {peak:.3}, {:.3} at the end",
+        speed(hold_end)
+    );
+    assert!(peak <= entry + 0.05, "f2 sped up in its hold: {peak} m/s");
+    if hold_end >= hold + 45 {
+        assert!(
+            speed(hold_end) < 0.1,
+            "f2 still moving at the end of its hold"
+        );
+    }
+    // At the hand-over offset.
+    let expected = 0.35f64.hypot(0.7);
+    let (dh, dz) = distance_deviation(&rec, "f2", "f1", expected, 250);
+    eprintln!(
+        "f2-f1 over the last 5 s: |horizontal - {expected:.3}| <= {dh:.3} m, |dz| <= {dz:.3} m"
+    );
+    assert!(
+        dh < 0.1 && dz < 0.1,
+        "f2 not at the hand-over offset: {dh} m, {dz} m"
+    );
+}
+
+/// Leader hand-over at the top of a depth-3 cascade (cascade-15 cut down to leader, l1-0, l1-1,
+/// l2-0, l2-2, l3-0; `successor = "l1-0"`): the leader (brain and plant) is killed in flight.
+/// l1-0 leads within 3 frames and never holds; its own followers l2-0 and l3-0 stay in formation
+/// throughout; l1-1 holds within 3 frames and is back in formation with l1-0 within 1500 frames
+/// (30 s), 2.06 m to its side (hand-over offset (0.5, -2.0, 0)), within 10 cm; l1-1's follower
+/// l2-2 is in formation at the end. No survivor crashed, all exit 0 on SIGTERM, and the
+/// recording holds every frame up to the kill.
+#[test]
+fn a_hand_over_at_the_top_of_a_cascade() {
+    let keep = ["leader", "l1-0", "l1-1", "l2-0", "l2-2", "l3-0"];
+    let sc = with_successor("cascade-15", Some(&keep), "leader", "l1-0");
+    let mut s = FaultSwarm::start_scenario("kch", sc);
+    s.run_to(2000, WALL);
+    assert!(s.all_in_formation(0.05), "{:?}", s.states());
+    s.kill("brain:leader");
+    s.kill("plant:leader");
+    s.run_to(2020, WALL);
+    let last = s.traces["leader"].last().unwrap().0;
+    let leading = s.traces["l1-0"]
+        .first_in(BrainState::Leading, last)
+        .expect("l1-0 never took the lead");
+    let hold = s.traces["l1-1"]
+        .first_in(BrainState::Hold, last)
+        .expect("l1-1 never held");
+    assert!(
+        leading <= last + 3,
+        "l1-0 led at {leading}, leader's last status {last}"
+    );
+    assert!(
+        hold <= last + 3,
+        "l1-1 held at {hold}, leader's last status {last}"
+    );
+    let back = s.run_until(1500, |s| {
+        ["l1-1", "l2-0", "l2-2", "l3-0"]
+            .iter()
+            .all(|v| is_in(s, v, BrainState::Formation, 0.05))
+    });
+    assert!(back, "not back in formation: {:?}", s.states());
+    let rejoined = s.frame;
+    s.run_to(rejoined + 250, WALL);
+    for v in ["l2-0", "l3-0"] {
+        assert!(
+            states_after(&s, v, last)
+                .iter()
+                .all(|st| *st == BrainState::Formation),
+            "{v} left the formation: {:?}",
+            states_after(&s, v, last)
+        );
+    }
+    let l10 = states_after(&s, "l1-0", last);
+    assert!(
+        l10.iter()
+            .skip_while(|st| **st == BrainState::Formation)
+            .all(|st| *st == BrainState::Leading),
+        "l1-0 held or left the lead: {l10:?}"
+    );
+    eprintln!(
+        "cascade hand-over: leader's last status {last}, l1-0 leading at +{}, l1-1 hold at +{}, all in formation at +{} frames",
+        leading - last,
+        hold - last,
+        rejoined - last
+    );
+    let mut s = s;
+    assert!(s.crashed(&["brain:leader", "plant:leader"]).is_empty());
+    let codes = s.stop();
+    assert!(codes.values().all(|c| *c == Some(0)), "{codes:?}");
+    let rec = Recording::open(&s.recording).expect("recording");
+    assert!(rec.complete);
+    for v in &s.scenario.vehicles {
+        assert_recorded(&rec, &s, &v.name, last);
+    }
+    let expected = 0.5f64.hypot(2.0);
+    let (dh, dz) = distance_deviation(&rec, "l1-1", "l1-0", expected, 250);
+    eprintln!(
+        "l1-1 to l1-0 over the last 5 s: |horizontal - {expected:.3}| <= {dh:.3} m, |dz| <= {dz:.3} m"
+    );
+    assert!(
+        dh < 0.1 && dz < 0.1,
+        "l1-1 not at the hand-over offset: {dh} m, {dz} m"
+    );
+}
