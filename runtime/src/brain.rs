@@ -432,9 +432,6 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
     let mut reference_pub = bus
         .publisher::<Reference>(name, TopicKind::Reference)
         .map_err(g("reference publisher"))?;
-    let mut cmd_pub = bus
-        .publisher::<Command>(name, TopicKind::Cmd)
-        .map_err(g("command publisher"))?;
     let (mut leader_pose, mut leader_status) = match &config.brain.role {
         Role::Follower { leader, .. } => (
             Some(
@@ -473,6 +470,11 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
                 .map_err(f("peer status subscriber"))?,
         ));
     }
+    // Last: a lockstep plant starts the clock once this topic has a publisher, so every
+    // subscription above exists before the first frame (and sees its leader's first status).
+    let mut cmd_pub = bus
+        .publisher::<Command>(name, TopicKind::Cmd)
+        .map_err(g("command publisher"))?;
     let mut waiter = Waiter::new().map_err(|e| RunError::failed("wait set", e))?;
     waiter
         .attach(&tick_sub)

@@ -651,7 +651,10 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
             }
             last_tick = Some(tick);
             if tick.time_s >= duration {
+                // Frames past the end that arrived in the same batch do not count: the summary
+                // must not depend on how the launcher's wake-ups fell.
                 done = true;
+                break;
             }
         }
         if let Some(t) = last_tick {

@@ -6,8 +6,8 @@
 //! command of frame `k` (at most `--barrier-timeout-ms` of wall time; a brain that misses it is
 //! taken as absent until it sends again), integrates `[t_k, t_k+1]` and publishes its truth for
 //! `k + 1`. A plant that starts while the swarm flies joins at the next frame. In real time it
-//! integrates on the wall clock with the latest command held, waking on each command and just
-//! before each motion-capture frame (see [`real_time`]'s doc).
+//! integrates on the wall clock with the latest command held, waking on each command, and
+//! publishes its truth for the next motion-capture frame's instant (see [`real_time`]'s doc).
 
 use crate::args::{SwarmArgs, parse_vec3, scenario_vehicle};
 use crate::exit::RunError;
@@ -242,16 +242,20 @@ fn lockstep(
     let _ = (tick_key, cmd_key);
     // Join: after the newest frame already published, or at frame 0.
     let mut frame = 0;
-    if let Some(t) = ports.tick.latest() {
+    let joined = ports.tick.latest();
+    if let Some(t) = joined {
         frame = t.frame + 1;
         plant.time_s = t.time_s + t.dt_s;
     }
-    // Before the first truth (which lets the clock start): give the brain up to the barrier
-    // timeout to open its command topic, so that a brain that starts after its plant still
-    // answers frame 0 and the run does not depend on which process the scheduler ran first.
-    let brain_deadline = Instant::now() + config.barrier_timeout;
-    while ports.cmd.publishers() == 0 && Instant::now() < brain_deadline && !stop.is_set() {
-        std::thread::sleep(Duration::from_millis(2));
+    // A swarm that has not started yet starts when every plant has published its first truth:
+    // before that, give the brain up to BRAIN_START_TIMEOUT to open its command topic (its
+    // last port), so that every brain is subscribed to everything before frame 0 and the run
+    // does not depend on which process the scheduler ran first.
+    if joined.is_none() {
+        let brain_deadline = Instant::now() + BRAIN_START_TIMEOUT.max(config.barrier_timeout);
+        while ports.cmd.publishers() == 0 && Instant::now() < brain_deadline && !stop.is_set() {
+            std::thread::sleep(Duration::from_millis(2));
+        }
     }
     let mut last_cmd_frame: Option<u64> = None;
     let publish = |ports: &mut Ports, plant: &Plant, frame: u64, cmd: Option<u64>| {
@@ -321,24 +325,33 @@ fn lockstep(
     Ok(())
 }
 
-/// How long before a motion-capture frame is due the plant wakes to publish its truth for it.
+/// Lockstep, before the first frame: the longest wait for the brain's command topic.
+const BRAIN_START_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Without commands (no brain), how long before a motion-capture frame is due the plant wakes
+/// to publish its truth for it.
 const TRUTH_LEAD: Duration = Duration::from_millis(2);
 /// A change of the clock's schedule larger than this is a jump (the mocap restarted, or caught
 /// up after a suspension), not jitter.
 const SCHEDULE_JUMP_NS: i128 = 5_000_000;
 
 /// Real time: the plant integrates on the wall clock with the latest command held, exactly up to
-/// each event, but sleeps between events instead of ticking at the plant rate. It wakes
-/// 1. on a command: integrate up to now, apply it;
-/// 2. [`TRUTH_LEAD`] before each motion-capture frame is due: integrate up to the frame's
-///    instant and publish the truth for it (the mocap samples what the plant published last).
+/// each event, and sleeps in between instead of ticking at the plant rate.
+///
+/// On each command it integrates up to now, applies the command, and publishes its truth **for
+/// the next motion-capture frame's instant**, predicted by integrating a copy of itself up to
+/// that instant under the command it now holds. The prediction is the truth: nothing can change
+/// the airframe's motion before then except another command, and another command publishes a new
+/// prediction. So the mocap, which samples the newest truth when its frame is due, sees the
+/// state at the frame's instant, and a plant wakes once per frame (its brain commands once per
+/// frame, just after the frame). Without commands it wakes [`TRUTH_LEAD`] before each frame.
+/// The truth's `frame` is the number of the frame whose instant it describes, as in lockstep.
 ///
 /// The frame schedule comes from the clock: frame `k` is due at `time_s(k)` on the mocap's
-/// timeline, which the newest ticks place on the wall clock (the earliest stamp seen, so that
-/// publishing jitter does not delay it). Before any tick the plant keeps its own 50 Hz
-/// timeline. That is about 100 wake-ups a second instead of the plant rate's 1000 (1.7 % of a
-/// vCPU per plant at 1 kHz, most of it context switches: `BENCHMARKS.md`); the physics is
-/// the same, integrated in steps of at most 1 / plant rate.
+/// timeline, which the ticks place on the wall clock (the earliest offset seen, so that
+/// publishing jitter does not delay it). Before any tick the plant keeps its own timeline.
+/// Measured: 1.7 % of a vCPU per plant when it ticked at 1 kHz, most of it context switches
+/// (`BENCHMARKS.md`); the physics is the same, integrated in steps of at most 1 / plant rate.
 fn real_time(
     config: &PlantConfig,
     ports: &mut Ports,
@@ -350,27 +363,30 @@ fn real_time(
         .attach(&ports.cmd)
         .map_err(|e| RunError::failed("wait set", e))?;
     let rate = config.mocap_rate_hz;
+    let period_s = 1.0 / rate;
     // Sim time = wall time minus `offset_ns`; before any tick, time since start.
     let mut offset_ns: i128 = monotonic_ns() as i128;
     let mut have_tick = false;
     let sim_now = |offset_ns: i128| (monotonic_ns() as i128 - offset_ns) as f64 * 1e-9;
     let next_frame_after = |t_s: f64| ((t_s * rate + 1e-6).floor() + 1.0) / rate;
     plant.time_s = sim_now(offset_ns);
-    let mut due_s = next_frame_after(plant.time_s);
-    let mut frame = 0;
+    // The frame instant whose truth was published last, and the clock's (frame, time) anchor.
+    let mut predicted_for = plant.time_s;
+    let mut anchor: (u64, f64) = (0, 0.0);
     let mut last_cmd_frame = 0;
+    let mut prediction = plant.clone();
     while !stop.is_set() {
-        let wake_ns = offset_ns + (due_s * 1e9) as i128 - TRUTH_LEAD.as_nanos() as i128;
-        let timeout_ns = (wake_ns - monotonic_ns() as i128).max(0) as u64;
+        let wake_s = predicted_for + period_s - TRUTH_LEAD.as_secs_f64();
+        let timeout_ns = (offset_ns + (wake_s * 1e9) as i128 - monotonic_ns() as i128).max(0);
         let outcome = waiter
-            .wait(Duration::from_nanos(timeout_ns))
+            .wait(Duration::from_nanos(timeout_ns as u64))
             .map_err(|e| RunError::failed("waiting", e))?;
         if let WaitOutcome::Interrupted = outcome {
             continue;
         }
         // The clock's schedule.
         if let Some(t) = ports.tick.latest() {
-            frame = t.frame;
+            anchor = (t.frame, t.time_s);
             let candidate = t.stamp_wall_ns as i128 - (t.time_s * 1e9) as i128;
             if !have_tick || candidate < offset_ns || candidate - offset_ns > SCHEDULE_JUMP_NS {
                 offset_ns = candidate;
@@ -378,24 +394,32 @@ fn real_time(
             have_tick = true;
         }
         let now_s = sim_now(offset_ns);
-        if !(now_s - plant.time_s).is_finite() || (now_s - plant.time_s).abs() > 1.0 {
+        let jumped = !(now_s - plant.time_s).is_finite() || (now_s - plant.time_s).abs() > 1.0;
+        if jumped {
             // A jump of the clock (mocap restarted): take its time.
             plant.time_s = now_s;
-            due_s = next_frame_after(now_s);
         }
         advance_to(plant, now_s, config.plant_rate_hz);
-        if let Some(f) = take_commands(ports, plant, None) {
+        let commanded = take_commands(ports, plant, None);
+        if let Some(f) = commanded {
             last_cmd_frame = f;
         }
-        if now_s + TRUTH_LEAD.as_secs_f64() >= due_s {
-            // The frame is due: the truth at its instant (or now, when we woke late).
-            advance_to(plant, due_s, config.plant_rate_hz);
-            let t = truth_of(plant, frame, plant.time_s, last_cmd_frame);
+        let next_s = next_frame_after(now_s);
+        if commanded.is_some() || jumped || next_s > predicted_for + 0.5 * period_s {
+            prediction.clone_from(plant);
+            advance_to(&mut prediction, next_s, config.plant_rate_hz);
+            let frames_ahead = ((next_s - anchor.1) * rate).round().max(0.0) as u64;
+            let t = truth_of(
+                &prediction,
+                anchor.0 + frames_ahead,
+                prediction.time_s,
+                last_cmd_frame,
+            );
             ports
                 .truth
                 .publish(&t)
                 .map_err(|e| RunError::failed("publishing truth", e))?;
-            due_s = next_frame_after(plant.time_s.max(now_s));
+            predicted_for = next_s;
         }
     }
     Ok(())

@@ -19,7 +19,7 @@
 //!   [`Waiter::wait`] returns [`WaitOutcome::Interrupted`] when a handled signal arrives.
 //!
 //! ```
-//! use Duration;
+//! use std::time::Duration;
 //! use echelon_shared::bus::{self, Bus, TopicKind, WaitOutcome, Waiter};
 //! use echelon_shared::messages::Pose;
 //!
