@@ -4,6 +4,8 @@ use clap::{Parser, Subcommand};
 use echelon_bench::hop::{self, Placement, Transport};
 use echelon_bench::report::{self, Results};
 use echelon_bench::swarm::{self, Env};
+use echelon_runtime::placement::CpuPlacement;
+use echelon_shared::scenario::ClockMode;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -63,6 +65,9 @@ enum Cmd {
         /// Simulated seconds measured (after start-up).
         #[arg(long, default_value_t = 60.0)]
         sim_s: f64,
+        /// CPUs for the swarm, as `echelon run --cpus`: "auto", "all" or a list like "1".
+        #[arg(long, default_value = "auto", value_parser = parse_cpus)]
+        cpus: CpuPlacement,
     },
     /// Draws the PNG from figures given on the command line ("vehicles:cpu_total_pct" and
     /// "vehicles:speed" lists), e.g. from separate runs.
@@ -195,8 +200,12 @@ fn run(cli: Cli) -> Result<(), String> {
             println!("largest swarm at 50 Hz: {best:?}");
             Ok(())
         }
-        Cmd::Lockstep { vehicles, sim_s } => {
-            let r = swarm::lockstep(&env, vehicles, sim_s)?;
+        Cmd::Lockstep {
+            vehicles,
+            sim_s,
+            cpus,
+        } => {
+            let r = swarm::lockstep(&env, vehicles, sim_s, &cpus)?;
             print!("{}", report::lockstep_table(&[r]));
             Ok(())
         }
@@ -245,10 +254,19 @@ fn run(cli: Cli) -> Result<(), String> {
                 Err(e) => r.errors.push(format!("scale: {e}")),
             }
             for &n in &sizes {
-                eprintln!("echelon-bench: lockstep, {n} vehicles, {lockstep_sim_s} sim s");
-                match swarm::lockstep(&env, n, lockstep_sim_s) {
-                    Ok(x) => r.lockstep.push(x),
-                    Err(e) => r.errors.push(format!("lockstep, {n} vehicles: {e}")),
+                // As `echelon run` places it (auto), and unpinned where auto pins.
+                let mut placements = vec![CpuPlacement::Auto];
+                if CpuPlacement::Auto.resolve(ClockMode::Lockstep, n).is_some() {
+                    placements.push(CpuPlacement::All);
+                }
+                for p in &placements {
+                    eprintln!(
+                        "echelon-bench: lockstep, {n} vehicles, {lockstep_sim_s} sim s, cpus {p:?}"
+                    );
+                    match swarm::lockstep(&env, n, lockstep_sim_s, p) {
+                        Ok(x) => r.lockstep.push(x),
+                        Err(e) => r.errors.push(format!("lockstep, {n} vehicles: {e}")),
+                    }
                 }
             }
             print!("{}", report::table(&r));
@@ -266,6 +284,11 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
     }
+}
+
+fn parse_cpus(s: &str) -> Result<CpuPlacement, String> {
+    s.parse()
+        .map_err(|e: echelon_runtime::placement::ParsePlacementError| e.to_string())
 }
 
 fn main() {

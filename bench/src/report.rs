@@ -185,15 +185,16 @@ pub fn lockstep_table(runs: &[LockstepResult]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:>8} {:>6} {:>8} {:>8} {:>12} {:>14} {:>8}",
-        "vehicles", "procs", "sim s", "wall s", "sim s/wall s", "cpu s/sim s/veh", "drops"
+        "{:>8} {:>6} {:>5} {:>8} {:>8} {:>12} {:>14} {:>8}",
+        "vehicles", "procs", "cpus", "sim s", "wall s", "sim s/wall s", "cpu s/sim s/veh", "drops"
     );
     for r in runs {
         let _ = writeln!(
             s,
-            "{:>8} {:>6} {:>8.1} {:>8.2} {:>12.1} {:>14.4} {:>8}",
+            "{:>8} {:>6} {:>5} {:>8.1} {:>8.2} {:>12.1} {:>14.4} {:>8}",
             r.vehicles,
             r.cost.processes,
+            r.cpus,
             r.sim_s,
             r.wall_s,
             r.speed,

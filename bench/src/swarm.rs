@@ -8,8 +8,10 @@
 
 use crate::procs::{Procs, cpu_seconds, machine_jiffies, memory_kib};
 use crate::stats::{Summary, summarize};
+use echelon_runtime::placement::{self, CpuPlacement};
 use echelon_shared::bus::{self, Bus, CLOCK_SOURCE, Subscriber, TopicKind};
 use echelon_shared::messages::{Command, Status, Tick};
+use echelon_shared::scenario::ClockMode;
 use serde::Serialize;
 use std::collections::HashMap;
 use std::fmt::Write as _;
@@ -225,6 +227,8 @@ pub struct LockstepResult {
     /// Plants the mocap dropped from its barrier (its log's "silent" lines).
     pub barrier_drops: usize,
     pub cost: Cost,
+    /// Where the processes ran: "all" (unpinned) or the CPU list they were pinned to.
+    pub cpus: String,
 }
 
 static RUN: AtomicU32 = AtomicU32::new(0);
@@ -637,11 +641,37 @@ fn measure_real_time(f: &mut Flight, window: Duration) -> Result<RealTimeResult,
 
 /// Flies `n` vehicles in lockstep for `sim_s` simulated seconds (after start-up) and measures
 /// simulated seconds per wall second from the clock's own stamps.
-pub fn lockstep(env: &Env, n: usize, sim_s: f64) -> Result<LockstepResult, String> {
-    let mut f = start(env, n, Clock::Lockstep)?;
-    let r = measure_lockstep(&mut f, sim_s);
-    f.finish(r.is_ok());
-    r
+/// Lockstep speed of `n` vehicles whose processes run where `placement` says (as `echelon run
+/// --cpus` places them: this process pins itself before it starts them, and unpins after).
+pub fn lockstep(
+    env: &Env,
+    n: usize,
+    sim_s: f64,
+    placement: &CpuPlacement,
+) -> Result<LockstepResult, String> {
+    let before = placement::allowed_cpus();
+    let pinned = placement.resolve(ClockMode::Lockstep, n);
+    if let Some(cpus) = &pinned {
+        placement::pin(cpus).map_err(|e| format!("pinning to {cpus:?}: {e}"))?;
+    }
+    let started = start(env, n, Clock::Lockstep);
+    let r = started.and_then(|mut f| {
+        let r = measure_lockstep(&mut f, sim_s);
+        f.finish(r.is_ok());
+        r
+    });
+    if pinned.is_some() {
+        placement::pin(&before).map_err(|e| format!("unpinning: {e}"))?;
+    }
+    r.map(|mut r| {
+        r.cpus = pinned.map_or("all".into(), |c| {
+            c.iter()
+                .map(|c| c.to_string())
+                .collect::<Vec<_>>()
+                .join(",")
+        });
+        r
+    })
 }
 
 fn measure_lockstep(f: &mut Flight, sim_s: f64) -> Result<LockstepResult, String> {
@@ -688,6 +718,7 @@ fn measure_lockstep(f: &mut Flight, sim_s: f64) -> Result<LockstepResult, String
         speed: sim / wall_s,
         barrier_drops: log.matches("silent").count(),
         cost,
+        cpus: String::new(),
     })
 }
 

@@ -5,6 +5,7 @@
 use echelon_bench::hop::{self, Placement, Transport};
 use echelon_bench::report::{self, Results};
 use echelon_bench::swarm::{self, Env};
+use echelon_runtime::placement::CpuPlacement;
 use std::path::Path;
 use std::time::Duration;
 
@@ -62,7 +63,7 @@ fn frame_to_command_smoke() {
 
 #[test]
 fn lockstep_smoke() {
-    let r = swarm::lockstep(&env(), 3, 5.0).expect("lockstep");
+    let r = swarm::lockstep(&env(), 3, 5.0, &CpuPlacement::Auto).expect("lockstep");
     assert!(r.speed.is_finite() && r.speed > 0.0, "{r:?}");
     assert!(r.sim_s >= 5.0);
 }
@@ -72,7 +73,7 @@ fn scale_and_report_smoke() {
     let (best, runs) = swarm::scale(&env(), &[2], Duration::from_secs(2), |_| {}).expect("scale");
     assert_eq!(runs.len(), 1);
     assert!(best.is_none_or(|b| b == 2));
-    let ls = swarm::lockstep(&env(), 1, 2.0).expect("lockstep");
+    let ls = swarm::lockstep(&env(), 1, 2.0, &CpuPlacement::All).expect("lockstep");
     let r = Results {
         machine: echelon_bench::machine(),
         scale: runs.clone(),

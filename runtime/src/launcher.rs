@@ -11,6 +11,7 @@
 
 use crate::args::parse_clock;
 use crate::exit::RunError;
+use crate::placement::CpuPlacement;
 use crate::signals::StopFlag;
 use echelon_shared::bus::{
     Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter,
@@ -129,6 +130,15 @@ pub struct RunArgs {
     /// Do not record (by default the run is recorded into <run-dir>/recording.mcap).
     #[arg(long)]
     pub no_record: bool,
+    /// CPUs for the swarm's processes: "auto" (a lockstep swarm of up to 4 vehicles on one vCPU,
+    /// where it runs 1.2-3.6x faster), "all", or CPU numbers like "1" or "0,1".
+    #[arg(long, default_value = "auto", value_parser = parse_cpus)]
+    pub cpus: CpuPlacement,
+}
+
+fn parse_cpus(s: &str) -> Result<CpuPlacement, String> {
+    s.parse()
+        .map_err(|e: crate::placement::ParsePlacementError| e.to_string())
 }
 
 fn open_recording(path: &Path) -> Result<echelon_recorder::Recording, RunError> {
@@ -426,6 +436,10 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         return Err(RunError::Usage(format!(
             "--duration-s must be > 0, got {duration}"
         )));
+    }
+    if let Some(cpus) = args.cpus.resolve(clock, scenario.vehicles.len()) {
+        crate::placement::pin(&cpus)
+            .map_err(|e| RunError::Usage(format!("--cpus {cpus:?}: {e}")))?;
     }
     let swarm = args
         .swarm

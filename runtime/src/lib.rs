@@ -19,5 +19,6 @@ pub mod exit;
 pub mod handover;
 pub mod launcher;
 pub mod mocap;
+pub mod placement;
 pub mod plant;
 pub mod signals;

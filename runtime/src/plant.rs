@@ -232,14 +232,21 @@ fn lockstep(
 ) -> Result<(), RunError> {
     let dt = 1.0 / config.mocap_rate_hz;
     let substeps = (config.plant_rate_hz / config.mocap_rate_hz).round() as u32;
-    let mut waiter = Waiter::new().map_err(|e| RunError::failed("wait set", e))?;
-    let tick_key = waiter
-        .attach(&ports.tick)
-        .map_err(|e| RunError::failed("wait set", e))?;
-    let cmd_key = waiter
-        .attach(&ports.cmd)
-        .map_err(|e| RunError::failed("wait set", e))?;
-    let _ = (tick_key, cmd_key);
+    // With its brain present the plant waits on commands alone: the command for frame k comes
+    // after the mocap's frame k, so waking on the frame as well would cost a second wake-up per
+    // frame (and the mocap a notification). Without a brain it answers the frames.
+    let wait_set = |tick: bool| -> Result<Waiter, RunError> {
+        let mut w = Waiter::new().map_err(|e| RunError::failed("wait set", e))?;
+        if tick {
+            w.attach(&ports.tick)
+                .map_err(|e| RunError::failed("wait set", e))?;
+        }
+        w.attach(&ports.cmd)
+            .map_err(|e| RunError::failed("wait set", e))?;
+        Ok(w)
+    };
+    let mut frames_or_commands = wait_set(true)?;
+    let mut commands = wait_set(false)?;
     // Join: after the newest frame already published, or at frame 0.
     let mut frame = 0;
     let joined = ports.tick.latest();
@@ -274,6 +281,11 @@ fn lockstep(
         let tick = match newest_tick {
             Some(t) if t.frame >= frame || t.frame + 1 < frame => t,
             _ => {
+                let waiter = if brain_present {
+                    &mut commands
+                } else {
+                    &mut frames_or_commands
+                };
                 if let WaitOutcome::Timeout = waiter
                     .wait(Duration::from_millis(100))
                     .map_err(|e| RunError::failed("waiting", e))?
@@ -308,7 +320,7 @@ fn lockstep(
                 brain_present = false;
                 break;
             }
-            waiter
+            commands
                 .wait(deadline - now)
                 .map_err(|e| RunError::failed("waiting", e))?;
             // A newer frame on the clock means the mocap gave up on us: stop waiting.
