@@ -1022,8 +1022,19 @@ fn list_topics(
     swarm: &str,
     kinds: &[TopicKind],
 ) -> Result<Vec<(TopicKind, String)>, DiscoverError> {
+    list_topics_counted(config, swarm, kinds).map(|(found, _)| found)
+}
+
+/// [`list_topics`], and how many services the listing read (of every kind and swarm).
+fn list_topics_counted(
+    config: &Config,
+    swarm: &str,
+    kinds: &[TopicKind],
+) -> Result<(Vec<(TopicKind, String)>, usize), DiscoverError> {
     let mut found: Vec<(TopicKind, String)> = Vec::new();
+    let mut services = 0usize;
     ipc::Service::list(config, |details| {
+        services += 1;
         let name = details.static_details.name().as_str();
         if let Some((vehicle, kind)) = name
             .strip_prefix(swarm)
@@ -1043,7 +1054,7 @@ fn list_topics(
     })?;
     found.sort();
     found.dedup();
-    Ok(found)
+    Ok((found, services))
 }
 
 /// Makes every file this process creates from now on private to its user (umask 077): the

@@ -21,10 +21,11 @@ use std::time::{Duration, Instant};
 use iceoryx2::config::Config;
 use iceoryx2::prelude::{CallbackProgression, Node, NodeState, SemanticString, ipc};
 
-use super::{Bus, CleanupReport, DiscoverError, TopicKind, list_topics};
+use super::{Bus, CleanupReport, DiscoverError, TopicKind, list_topics_counted};
 
-/// Longest time between two full listings while the service folder looks unchanged.
-const RELIST_EVERY: Duration = Duration::from_secs(2);
+/// Longest time between two full listings while the service folder looks unchanged (a safety
+/// net only: a complete listing of an unchanged folder finds nothing new).
+const RELIST_EVERY: Duration = Duration::from_secs(30);
 
 /// What a [`Housekeeping`] thread does, and how often.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -117,29 +118,43 @@ fn run(
     ));
     let mut listed: Option<u64> = None;
     let mut listed_at = Instant::now();
+    let (mut incomplete, mut incomplete_of) = (0u32, None::<u64>);
     let now = Instant::now();
     let mut next_discover = now;
     let mut next_cleanup = config.cleanup_every.map(|p| now + p);
     while !stop.load(Ordering::Relaxed) {
         let now = Instant::now();
         if !config.discover.is_empty() && now >= next_discover {
-            // Listing parses every service's static file; a directory read tells whether any
-            // service came or went since the last listing.
+            // Listing parses every service's static file (milliseconds at a few hundred
+            // vehicles); a directory read tells whether any service came or went since the last
+            // complete listing. A listing is complete when it read as many services as the
+            // folder holds: a service still being created (its file locked) is skipped by the
+            // listing and makes the next round list again.
             let fingerprint = dir_fingerprint(&service_dir);
-            // (and now and then regardless, for a service whose file was complete only after
-            // it was first seen).
             let changed = fingerprint.is_none()
-                || fingerprint != listed
+                || fingerprint.map(|f| f.0) != listed
                 || now.duration_since(listed_at) >= RELIST_EVERY;
             let result = if changed {
-                list_topics(iox, swarm, &config.discover)
+                list_topics_counted(iox, swarm, &config.discover).map(|(found, services)| {
+                    if let Some((hash, files)) = fingerprint {
+                        // A file that stays unreadable (a dead creator's) must not make every
+                        // round list again: three incomplete listings of one folder are enough.
+                        incomplete = if services >= files || Some(hash) != incomplete_of {
+                            0
+                        } else {
+                            incomplete + 1
+                        };
+                        incomplete_of = Some(hash);
+                        if services >= files || incomplete >= 3 {
+                            listed = Some(hash);
+                            listed_at = now;
+                        }
+                    }
+                    found
+                })
             } else {
                 Ok(Vec::new())
             };
-            if changed && result.is_ok() {
-                listed = fingerprint;
-                listed_at = now;
-            }
             match result {
                 Ok(found) => {
                     for topic in found {
@@ -184,17 +199,20 @@ fn run(
     }
 }
 
-/// An order-independent hash of the names in `dir` (`None` when it cannot be read).
-fn dir_fingerprint(dir: &std::path::Path) -> Option<u64> {
+/// An order-independent hash of the names in `dir` and how many there are (`None` when it
+/// cannot be read).
+fn dir_fingerprint(dir: &std::path::Path) -> Option<(u64, usize)> {
     use std::hash::{Hash, Hasher};
     let mut fingerprint = 0u64;
+    let mut files = 0usize;
     for entry in std::fs::read_dir(dir).ok()? {
         let entry = entry.ok()?;
         let mut h = std::collections::hash_map::DefaultHasher::new();
         entry.file_name().hash(&mut h);
         fingerprint = fingerprint.wrapping_add(h.finish());
+        files += 1;
     }
-    Some(fingerprint)
+    Some((fingerprint, files))
 }
 
 /// Removes the stale resources of every dead node in the namespace of `iox`.
