@@ -182,6 +182,12 @@ impl Observer {
     }
 }
 
+/// What a waiter key of the mocap watches.
+enum Keyed {
+    Observer(usize),
+    Body(String),
+}
+
 struct Mocap<'a> {
     config: &'a MocapRunConfig,
     bus: Bus,
@@ -190,6 +196,10 @@ struct Mocap<'a> {
     clock: Publisher<Tick>,
     waiter: Waiter,
     attached: usize,
+    /// What each waiter key watches, by key index.
+    keyed: Vec<Keyed>,
+    /// The keys that fired in the last wait (`None`: drain everything).
+    fired: Option<echelon_shared::bus::Fired>,
     housekeeping: Housekeeping,
     discovered: Vec<String>,
 }
@@ -223,6 +233,7 @@ impl<'a> Mocap<'a> {
             });
         }
         let attached = observers.len();
+        let keyed = (0..observers.len()).map(Keyed::Observer).collect();
         let housekeeping = Housekeeping::start(
             &bus,
             HousekeepingConfig {
@@ -240,6 +251,8 @@ impl<'a> Mocap<'a> {
             clock,
             waiter,
             attached,
+            keyed,
+            fired: None,
             housekeeping,
             discovered: Vec::new(),
         })
@@ -279,6 +292,12 @@ impl<'a> Mocap<'a> {
                     .attach(&truth)
                     .map_err(|e| RunError::failed("wait set", e))?;
                 self.attached += 1;
+                self.keyed.push(Keyed::Body(name.clone()));
+            } else {
+                eprintln!(
+                    "mocap-emulator: plant {name:?}: the waiter is full; its truths are polled"
+                );
+                self.fired = None;
             }
             let tracker = BodyTracker::new(self.config.mocap, self.config.seed, &name);
             self.bodies.insert(
@@ -295,31 +314,62 @@ impl<'a> Mocap<'a> {
         Ok(())
     }
 
+    /// Takes every truth and acknowledgement waiting, or after a wait only those whose
+    /// notification fired (with hundreds of plants, visiting every queue on every wake-up made a
+    /// lockstep frame cost O(plants²)).
     fn drain(&mut self) {
-        for b in self.bodies.values_mut() {
-            let mut newest = None;
-            b.truth.drain(|t| newest = Some(t));
-            if newest.is_some() {
-                b.last = newest;
+        let Some(fired) = self.fired.take() else {
+            for b in self.bodies.values_mut() {
+                Self::take_truths(b);
             }
-        }
-        for o in &mut self.observers {
-            o.ack.drain(|t| o.acked = Some(t.frame));
+            for o in &mut self.observers {
+                o.ack.drain(|t| o.acked = Some(t.frame));
+            }
+            return;
+        };
+        for key in fired.iter() {
+            match self.keyed.get(key.index()) {
+                Some(Keyed::Body(name)) => {
+                    if let Some(b) = self.bodies.get_mut(name) {
+                        Self::take_truths(b);
+                    }
+                }
+                Some(Keyed::Observer(i)) => {
+                    if let Some(o) = self.observers.get_mut(*i) {
+                        o.ack.drain(|t| o.acked = Some(t.frame));
+                    }
+                }
+                None => {}
+            }
         }
     }
 
+    fn take_truths(b: &mut Body) {
+        let mut newest = None;
+        b.truth.drain(|t| newest = Some(t));
+        if newest.is_some() {
+            b.last = newest;
+        }
+    }
+
+    /// Waits for a notification; the next [`Mocap::drain`] takes only what fired (everything
+    /// after a timeout or a signal, or when some plant is not watched).
     fn wait(&mut self, timeout: Duration) -> Result<(), RunError> {
+        self.fired = None;
         if self.attached == 0 {
             std::thread::sleep(timeout.min(Duration::from_millis(5)));
             return Ok(());
         }
-        match self
+        let outcome = self
             .waiter
             .wait(timeout)
-            .map_err(|e| RunError::failed("waiting", e))?
+            .map_err(|e| RunError::failed("waiting", e))?;
+        if let WaitOutcome::Fired(f) = outcome
+            && self.attached == self.observers.len() + self.bodies.len()
         {
-            WaitOutcome::Interrupted | WaitOutcome::Timeout | WaitOutcome::Fired(_) => Ok(()),
+            self.fired = Some(f);
         }
+        Ok(())
     }
 
     fn publish_frame(
