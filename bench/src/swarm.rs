@@ -368,8 +368,10 @@ impl Flight {
                     cmd_seen[k] = true;
                 }
             }
+            // Ready = every brain has received its own pose, i.e. the mocap tracks every plant
+            // (before that the mocap is still opening ports for the plants it discovered).
             for (k, s) in self.statuses.iter_mut().enumerate() {
-                if s.latest().is_some() {
+                if s.latest().is_some_and(|st| st.frames_received > 0) {
                     status_seen[k] = true;
                 }
             }

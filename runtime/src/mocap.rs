@@ -206,6 +206,8 @@ struct Mocap<'a> {
 
 /// How often the housekeeping thread lists the swarm's plants.
 const DISCOVER_EVERY: Duration = Duration::from_millis(100);
+/// Most newly discovered plants whose ports are opened in one frame.
+const ADOPT_PER_FRAME: usize = 8;
 /// How often it removes dead processes' bus resources.
 const CLEANUP_EVERY: Duration = Duration::from_secs(5);
 
@@ -274,7 +276,10 @@ impl<'a> Mocap<'a> {
         if self.discovered.is_empty() {
             return Ok(());
         }
-        let names = std::mem::take(&mut self.discovered);
+        // Opening a plant's ports takes about a millisecond; a few per frame keep the frames on
+        // time while hundreds of plants start.
+        let take = self.discovered.len().min(ADOPT_PER_FRAME);
+        let names: Vec<String> = self.discovered.drain(..take).collect();
         for name in names {
             if self.bodies.contains_key(&name) {
                 continue;

@@ -350,7 +350,8 @@ const SCHEDULE_JUMP_NS: i128 = 5_000_000;
 /// Real time: the plant integrates on the wall clock with the latest command held, exactly up to
 /// each event, and sleeps in between instead of ticking at the plant rate.
 ///
-/// On each command it integrates up to now, applies the command, and publishes its truth **for
+/// On each command it integrates up to the command's publication instant, applies it, and
+/// publishes its truth **for
 /// the next motion-capture frame's instant**, predicted by integrating a copy of itself up to
 /// that instant under the command it now holds. The prediction is the truth: nothing can change
 /// the airframe's motion before then except another command, and another command publishes a new
@@ -411,8 +412,18 @@ fn real_time(
             // A jump of the clock (mocap restarted): take its time.
             plant.time_s = now_s;
         }
+        // Each command takes effect at the instant it was published, not when this process got
+        // to run: the physics does not depend on how the scheduler treated the plant.
+        let mut commanded = None;
+        ports.cmd.drain(|c| {
+            let at_s = (c.stamp_wall_ns as i128 - offset_ns) as f64 * 1e-9;
+            advance_to(plant, at_s.min(now_s), config.plant_rate_hz);
+            if let Some(fc) = firmware_command_of(&c) {
+                plant.command(fc);
+            }
+            commanded = Some(c.frame);
+        });
         advance_to(plant, now_s, config.plant_rate_hz);
-        let commanded = take_commands(ports, plant, None);
         if let Some(f) = commanded {
             last_cmd_frame = f;
         }
