@@ -505,6 +505,11 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
                 o.live = true;
             }
         }
+        if stop.is_set() {
+            // Stopped while waiting: the frame's barrier is not complete, so it is not published
+            // (a recording's last frame always has every plant's truth).
+            break;
+        }
         m.publish_frame(frame, frame as f64 * dt, |b| b.in_barrier)?;
         frame += 1;
     }
