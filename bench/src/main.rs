@@ -66,7 +66,7 @@ enum Cmd {
         #[arg(long, default_value_t = 60.0)]
         sim_s: f64,
         /// CPUs for the swarm, as `echelon run --cpus`: "auto", "all" or a list like "1".
-        #[arg(long, default_value = "auto", value_parser = parse_cpus)]
+        #[arg(long, default_value = "auto")]
         cpus: CpuPlacement,
     },
     /// Draws the PNG from figures given on the command line ("vehicles:cpu_total_pct" and
@@ -284,11 +284,6 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
     }
-}
-
-fn parse_cpus(s: &str) -> Result<CpuPlacement, String> {
-    s.parse()
-        .map_err(|e: echelon_runtime::placement::ParsePlacementError| e.to_string())
 }
 
 fn main() {

@@ -141,30 +141,13 @@ impl Drop for Procs {
 
 /// Pins the calling thread (the process, for a single-threaded one) to `cpu`.
 pub fn pin_to(cpu: usize) -> std::io::Result<()> {
-    set_affinity(&[cpu])
+    echelon_runtime::placement::pin(&[cpu])
 }
 
 /// Lets the calling thread run on every CPU again.
 pub fn unpin() -> std::io::Result<()> {
     let n = std::thread::available_parallelism().map_or(1, |n| n.get());
-    set_affinity(&(0..n).collect::<Vec<_>>())
-}
-
-fn set_affinity(cpus: &[usize]) -> std::io::Result<()> {
-    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes inside it for
-    // cpu < CPU_SETSIZE (checked), and sched_setaffinity reads exactly size_of::<cpu_set_t>().
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        for &c in cpus {
-            if c < libc::CPU_SETSIZE as usize {
-                libc::CPU_SET(c, &mut set);
-            }
-        }
-        if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
-            return Err(std::io::Error::last_os_error());
-        }
-    }
-    Ok(())
+    echelon_runtime::placement::pin(&(0..n).collect::<Vec<_>>())
 }
 
 /// CPU time (user + system) of a process so far, s, from `/proc/<pid>/stat` (clock ticks).

@@ -244,7 +244,7 @@ pub fn table(r: &Results) -> String {
     }
     if !r.lockstep.is_empty() {
         s.push('\n');
-        s.push_str("lockstep speed (unpinned)\n");
+        s.push_str("lockstep speed (cpus: where the processes ran, \"all\" = unpinned)\n");
         s.push_str(&lockstep_table(&r.lockstep));
     }
     for e in &r.errors {

@@ -54,26 +54,38 @@ pub fn parse_clock(s: &str) -> Result<ClockMode, String> {
 
 /// Parses "x,y,z" into three finite numbers.
 pub fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
+    let v = parse_finite_list(s, 3..=3, "three comma-separated numbers x,y,z")?;
+    Ok([v[0], v[1], v[2]])
+}
+
+/// Parses a comma-separated list of finite numbers whose length is in `lengths` (`expected`
+/// says what was wanted, for the error); the errors name the component and its text.
+pub fn parse_finite_list(
+    s: &str,
+    lengths: std::ops::RangeInclusive<usize>,
+    expected: &str,
+) -> Result<Vec<f64>, String> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
-    if parts.len() != 3 {
-        return Err(format!(
-            "expected three comma-separated numbers x,y,z, got {s:?}"
-        ));
+    if !lengths.contains(&parts.len()) {
+        return Err(format!("expected {expected}, got {s:?}"));
     }
-    let mut out = [0.0; 3];
-    for (i, p) in parts.iter().enumerate() {
-        let v: f64 = p
-            .parse()
-            .map_err(|_| format!("{p:?} (component {}) is not a number", i + 1))?;
-        if !v.is_finite() {
-            return Err(format!(
-                "component {} is {v}: numbers must be finite",
-                i + 1
-            ));
-        }
-        out[i] = v;
-    }
-    Ok(out)
+    parts
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let v: f64 = p
+                .parse()
+                .map_err(|_| format!("{p:?} (component {}) is not a number", i + 1))?;
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(format!(
+                    "component {} is {v}: numbers must be finite",
+                    i + 1
+                ))
+            }
+        })
+        .collect()
 }
 
 /// Parses the measurement model named by `flag`: "pose" (Section 4) or "full-state"

@@ -9,24 +9,8 @@ use echelon_shared::scenario::{Scenario, check_name};
 
 /// Parses "dx,dy" or "dx,dy,dz" (finite numbers).
 pub fn parse_offset_2_or_3(s: &str) -> Result<[Option<f64>; 3], String> {
-    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
-    if !(2..=3).contains(&parts.len()) {
-        return Err(format!("expected dx,dy or dx,dy,dz, got {s:?}"));
-    }
-    let mut out = [None; 3];
-    for (i, p) in parts.iter().enumerate() {
-        let v: f64 = p
-            .parse()
-            .map_err(|_| format!("{p:?} (component {}) is not a number", i + 1))?;
-        if !v.is_finite() {
-            return Err(format!(
-                "component {} is {v}: numbers must be finite",
-                i + 1
-            ));
-        }
-        out[i] = Some(v);
-    }
-    Ok(out)
+    let v = crate::args::parse_finite_list(s, 2..=3, "dx,dy or dx,dy,dz")?;
+    Ok([v.first().copied(), v.get(1).copied(), v.get(2).copied()])
 }
 
 impl FollowerArgs {

@@ -132,13 +132,8 @@ pub struct RunArgs {
     pub no_record: bool,
     /// CPUs for the swarm's processes: "auto" (a lockstep swarm of up to 4 vehicles on one vCPU,
     /// where it runs 1.2-3.6x faster), "all", or CPU numbers like "1" or "0,1".
-    #[arg(long, default_value = "auto", value_parser = parse_cpus)]
+    #[arg(long, default_value = "auto")]
     pub cpus: CpuPlacement,
-}
-
-fn parse_cpus(s: &str) -> Result<CpuPlacement, String> {
-    s.parse()
-        .map_err(|e: crate::placement::ParsePlacementError| e.to_string())
 }
 
 fn open_recording(path: &Path) -> Result<echelon_recorder::Recording, RunError> {

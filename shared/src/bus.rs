@@ -975,11 +975,7 @@ impl Bus {
     /// now, without waiting. iceoryx2 also does it when a node is created or dropped and when a
     /// service is opened; a long-lived process calls this now and then.
     pub fn cleanup_dead_nodes(&self) -> CleanupReport {
-        let state = self.node.try_cleanup_dead_nodes();
-        CleanupReport {
-            cleaned: state.cleanups,
-            failed: state.failed_cleanups,
-        }
+        housekeeping::cleanup_dead_nodes(&self.config)
     }
 }
 
