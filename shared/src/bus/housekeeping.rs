@@ -2,8 +2,9 @@
 //! own, off a process's frame loop.
 //!
 //! Both walk iceoryx2's file-system registry (every service's or node's static file, parsed),
-//! which costs milliseconds per call at a few hundred vehicles and grows with the swarm. Run
-//! inside a 50 Hz loop, that cost delayed frames (`BENCHMARKS.md`, "Why"); here the loop only
+//! and its cost grows with the swarm: listing every 100 ms took the mocap emulator to 27 % of a
+//! vCPU at 16 vehicles (`perf`: TOML parsing of static files; `BENCHMARKS.md`). Run inside a
+//! 50 Hz loop, that cost delayed frames; here the loop only
 //! polls a channel, which does not allocate or make a system call when nothing is new.
 //!
 //! The thread only reads the registry and removes dead nodes' resources (iceoryx2's
@@ -125,8 +126,7 @@ fn run(
     while !stop.load(Ordering::Relaxed) {
         let now = Instant::now();
         if !config.discover.is_empty() && now >= next_discover {
-            // Listing parses every service's static file (milliseconds at a few hundred
-            // vehicles); a directory read tells whether any service came or went since the last
+            // Listing parses every service's static file (see the module doc); a directory read tells whether any service came or went since the last
             // complete listing. A listing is complete when it read as many services as the
             // folder holds: a service still being created (its file locked) is skipped by the
             // listing and makes the next round list again.
