@@ -1,5 +1,5 @@
 //! One hop between two processes, four ways, in one run: the Echelon bus (iceoryx2 through
-//! `echelon_shared::bus` exactly as the processes use it: `Publisher::publish` = loan, copy,
+//! `echelon_bus` exactly as the processes use it: `Publisher::publish` = loan, copy,
 //! send, notify; `Waiter::wait`; `Subscriber::latest`), a Unix seqpacket socket, UDP on
 //! loopback, and the floor: a shared-memory handoff woken by a futex.
 //!
@@ -9,8 +9,8 @@
 
 use crate::procs::{Procs, pin_to, unpin};
 use crate::stats::{Summary, summarize};
-use echelon_shared::bus::{self, Bus, TopicKind, WaitOutcome, Waiter};
-use echelon_shared::messages::Pose;
+use echelon_bus::{Bus, TopicKind, WaitOutcome, Waiter};
+use echelon_messages::Pose;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -144,7 +144,7 @@ pub fn run_one(
             let r = bus_ping(&swarm, total, &mut rtts);
             procs.wait_all(Duration::from_secs(5));
             procs.stop_all(Duration::from_secs(2));
-            let _ = bus::remove_swarm_namespace(&swarm);
+            let _ = echelon_bus::remove_swarm_namespace(&swarm);
             r?;
         }
         Transport::Uds => {

@@ -4,8 +4,8 @@ use clap::{Parser, Subcommand};
 use echelon_bench::hop::{self, Placement, Transport};
 use echelon_bench::report::{self, Results};
 use echelon_bench::swarm::{self, Env};
+use echelon_core::scenario::ClockMode;
 use echelon_runtime::placement::CpuPlacement;
-use echelon_shared::scenario::ClockMode;
 use std::path::PathBuf;
 use std::time::Duration;
 

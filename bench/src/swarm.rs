@@ -8,10 +8,10 @@
 
 use crate::procs::{Procs, cpu_seconds, machine_jiffies, memory_kib};
 use crate::stats::{Summary, summarize};
+use echelon_bus::{Bus, CLOCK_SOURCE, Subscriber, TopicKind};
+use echelon_core::scenario::ClockMode;
+use echelon_messages::{Command, Status, Tick};
 use echelon_runtime::placement::{self, CpuPlacement};
-use echelon_shared::bus::{self, Bus, CLOCK_SOURCE, Subscriber, TopicKind};
-use echelon_shared::messages::{Command, Status, Tick};
-use echelon_shared::scenario::ClockMode;
 use serde::Serialize;
 use std::collections::HashMap;
 use std::fmt::Write as _;
@@ -246,7 +246,7 @@ struct Namespace(String);
 
 impl Drop for Namespace {
     fn drop(&mut self) {
-        let _ = bus::remove_swarm_namespace(&self.0);
+        let _ = echelon_bus::remove_swarm_namespace(&self.0);
     }
 }
 
@@ -509,10 +509,10 @@ fn kind_of(label: &str) -> &str {
 /// The swarm's files in /dev/shm: (count, apparent bytes, allocated bytes).
 pub fn shm_footprint(swarm: &str) -> (usize, u64, u64) {
     use std::os::unix::fs::MetadataExt;
-    let names = bus::shm_files_of(swarm).unwrap_or_default();
+    let names = echelon_bus::shm_files_of(swarm).unwrap_or_default();
     let (mut len, mut alloc) = (0u64, 0u64);
     for n in &names {
-        if let Ok(m) = std::fs::metadata(Path::new(bus::SHM_DIR).join(n)) {
+        if let Ok(m) = std::fs::metadata(Path::new(echelon_bus::SHM_DIR).join(n)) {
             len += m.len();
             alloc += m.blocks() * 512;
         }
@@ -763,7 +763,7 @@ mod tests {
             let leaders = v.iter().filter(|x| x.leader.is_none()).count();
             assert_eq!(leaders, (n / 3).max(1));
             let s = scenario_toml("t", &v, "real_time");
-            let sc = echelon_shared::scenario::Scenario::parse(&s, None);
+            let sc = echelon_core::scenario::Scenario::parse(&s, None);
             let checked = sc.as_ref().map(|sc| sc.validate());
             assert!(matches!(checked, Ok(Ok(_))), "{n}: {checked:?}");
         }

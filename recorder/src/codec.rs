@@ -1,14 +1,14 @@
 //! How each bus payload is stored in a recording: JSON messages, a JSON Schema per payload kind
 //! (so Foxglove decodes and plots them), and CSV columns with units.
 //!
-//! The payload types of [`echelon_shared::messages`] carry no serde derives (they are zero-copy
+//! The payload types of [`echelon_messages`] carry no serde derives (they are zero-copy
 //! `#[repr(C)]` types); this module mirrors each of them with a serde *remote* definition, so the
 //! JSON in a recording decodes straight back into the very same types. The `reserved` padding
 //! bytes are neither written nor read (they are always zero).
 //!
 //! ```
 //! use echelon_recorder::codec::Payload;
-//! use echelon_shared::messages::Truth;
+//! use echelon_messages::Truth;
 //!
 //! let mut t = Truth { frame: 3, time_s: 0.06, ..Truth::default() };
 //! t.position_ned_m = [1.0, 2.0, -1.5];
@@ -18,8 +18,8 @@
 //! assert_eq!(Truth::csv_header()[3], "position_ned_m_x [m]");
 //! ```
 
-use echelon_shared::bus::TopicKind;
-use echelon_shared::messages::{Command, Message, Pose, Reference, Status, Tick, Truth};
+use echelon_bus::TopicKind;
+use echelon_messages::{Command, Message, Pose, Reference, Status, Tick, Truth};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 

@@ -8,7 +8,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use echelon_shared::bus::{CLOCK_SOURCE, TopicKind};
+use echelon_bus::{CLOCK_SOURCE, TopicKind};
 
 use crate::codec::Payload;
 use crate::error::RecordingError;

@@ -2,7 +2,7 @@
 
 use std::collections::BTreeMap;
 
-use echelon_shared::messages::{Message, Reference, Status, Truth};
+use echelon_messages::{Message, Reference, Status, Truth};
 use nalgebra::Vector3;
 
 use crate::reader::Recording;

@@ -20,7 +20,7 @@
 //!
 //! ```
 //! use echelon_recorder::{Recording, record_simulation, report};
-//! use echelon_shared::scenario::Scenario;
+//! use echelon_core::scenario::Scenario;
 //!
 //! let scenario = Scenario::builtin("section-4").unwrap();
 //! let path = std::env::temp_dir().join(format!("doc-lib-{}.mcap", std::process::id()));

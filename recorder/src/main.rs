@@ -7,8 +7,8 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use clap::Parser;
+use echelon_core::scenario::Scenario;
 use echelon_recorder::{RecorderConfig, run_recorder_with};
-use echelon_shared::scenario::Scenario;
 
 /// Records every topic of an Echelon swarm into one MCAP file (Foxglove-readable).
 #[derive(Debug, Parser)]
@@ -53,8 +53,8 @@ fn main() -> ExitCode {
         return ExitCode::from(2);
     }
     let stop = Arc::new(AtomicBool::new(false));
-    echelon_shared::bus::private_files();
-    echelon_shared::bus::prepare_signal_handling();
+    echelon_bus::private_files();
+    echelon_bus::prepare_signal_handling();
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         if let Err(e) = signal_hook::flag::register(sig, Arc::clone(&stop)) {
             eprintln!("echelon-recorder: cannot handle signal {sig}: {e}");

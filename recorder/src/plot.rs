@@ -16,7 +16,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
-use echelon_shared::messages::Reference;
+use echelon_messages::Reference;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
@@ -579,7 +579,7 @@ fn xy_figure(cast: &Cast, path: &Path, title: &str) -> Result<(), RecordingError
 
 fn height_figure(cast: &Cast, path: &Path, title: &str) -> Result<(), RecordingError> {
     let mut lines = Vec::new();
-    let h = |t: &echelon_shared::messages::Truth| (t.time_s, -t.position_ned_m[2]);
+    let h = |t: &echelon_messages::Truth| (t.time_s, -t.position_ned_m[2]);
     for &i in &cast.leaders {
         let pts = cast.frames.vehicles[i].truth.values().map(h).collect();
         lines.push(Line::solid(

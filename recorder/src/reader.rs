@@ -8,9 +8,9 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use echelon_shared::bus::{CLOCK_SOURCE, TopicKind};
-use echelon_shared::messages::{Command, Message, Pose, Reference, Status, Tick, Truth};
-use echelon_shared::scenario::Scenario;
+use echelon_bus::{CLOCK_SOURCE, TopicKind};
+use echelon_core::scenario::Scenario;
+use echelon_messages::{Command, Message, Pose, Reference, Status, Tick, Truth};
 use mcap::read::{LinearReader, MessageStream, Options};
 use mcap::records::Record;
 

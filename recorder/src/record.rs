@@ -22,9 +22,9 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use echelon_shared::bus::{Bus, CLOCK_SOURCE, Subscriber, TopicKind, WaitOutcome, Waiter};
-use echelon_shared::messages::{Command, Pose, Reference, Status, Tick, Truth};
-use echelon_shared::scenario::Scenario;
+use echelon_bus::{Bus, CLOCK_SOURCE, Subscriber, TopicKind, WaitOutcome, Waiter};
+use echelon_core::scenario::Scenario;
+use echelon_messages::{Command, Pose, Reference, Status, Tick, Truth};
 
 use crate::codec::Payload;
 use crate::error::RecordingError;

@@ -1,5 +1,5 @@
 //! The report of a recording: the run summary table (the same numbers the launcher and the
-//! single-process simulator compute, [`echelon_shared::summary`]), the distances between
+//! single-process simulator compute, [`echelon_core::summary`]), the distances between
 //! vehicles after settling, and, for the paper's scenarios, the paper's figures beside ours.
 //!
 //! Per frame `k`, each vehicle's [`VehicleSample`] is built from its truth of frame `k`
@@ -10,8 +10,8 @@
 
 use std::fmt;
 
-use echelon_shared::messages::{BrainState, Truth};
-use echelon_shared::summary::{RunSummary, SummaryBuilder, VehicleSample};
+use echelon_core::summary::{RunSummary, SummaryBuilder, VehicleSample};
+use echelon_messages::{BrainState, Truth};
 
 use crate::error::RecordingError;
 use crate::frames::{Frames, formation_pairs};

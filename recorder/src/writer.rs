@@ -12,7 +12,7 @@
 //!
 //! ```
 //! use echelon_recorder::{Recording, RecordingInfo, RecordingWriter};
-//! use echelon_shared::messages::{Tick, Truth};
+//! use echelon_messages::{Tick, Truth};
 //!
 //! let path = std::env::temp_dir().join(format!("doc-writer-{}.mcap", std::process::id()));
 //! let mut w = RecordingWriter::create(&path, &RecordingInfo::new("doc"))?;
@@ -31,11 +31,10 @@ use std::fs::File;
 use std::io::{BufWriter, Seek, Write};
 use std::path::{Path, PathBuf};
 
-use echelon_shared::bus::{CLOCK_SOURCE, TopicKind, service_name};
-use echelon_shared::messages::{Tick, monotonic_ns};
-use echelon_shared::scenario::Scenario;
-use echelon_shared::sim::{FrameRecord, Simulation};
-use echelon_shared::wire;
+use echelon_bus::{CLOCK_SOURCE, TopicKind, service_name};
+use echelon_core::scenario::Scenario;
+use echelon_core::sim::{FrameRecord, Simulation};
+use echelon_messages::{Tick, monotonic_ns};
 use mcap::records::MessageHeader;
 
 use crate::codec::{self, Payload};
@@ -300,13 +299,13 @@ impl<W: Write + Seek> RecordingWriter<W> {
         let (k, t) = (record.frame, record.time_s);
         let stamp = monotonic_ns();
         for (name, v) in names.iter().zip(&record.vehicles) {
-            let mut truth = echelon_shared::messages::Truth {
+            let mut truth = echelon_messages::Truth {
                 frame: k,
                 time_s: t,
                 stamp_wall_ns: stamp,
                 command_frame: k.saturating_sub(1),
                 flags: if v.on_ground {
-                    echelon_shared::messages::Truth::ON_GROUND
+                    echelon_messages::Truth::ON_GROUND
                 } else {
                     0
                 },
@@ -316,21 +315,20 @@ impl<W: Write + Seek> RecordingWriter<W> {
             truth.set_velocity(&v.truth.velocity_mps);
             truth.set_attitude(&v.truth.attitude);
             truth.set_angular_velocity(&v.truth.angular_velocity_radps);
-            truth.acceleration_ned_mps2 =
-                echelon_shared::messages::arr3(&v.truth.acceleration_mps2);
+            truth.acceleration_ned_mps2 = echelon_messages::arr3(&v.truth.acceleration_mps2);
             self.write(name, &truth)?;
             if let Some(m) = &v.measurement {
-                let mut pose = wire::pose_of(m);
+                let mut pose = echelon_messages::wire::pose_of(m);
                 pose.stamp_wall_ns = stamp;
                 self.write(name, &pose)?;
             }
-            let mut cmd = wire::command_of(&v.output.command, k, t);
+            let mut cmd = echelon_messages::wire::command_of(&v.output.command, k, t);
             cmd.stamp_wall_ns = stamp;
             self.write(name, &cmd)?;
-            let mut r = wire::reference_of(&v.output, k, t);
+            let mut r = echelon_messages::wire::reference_of(&v.output, k, t);
             r.stamp_wall_ns = stamp;
             self.write(name, &r)?;
-            let mut s = wire::status_of(&v.output.status, k, t);
+            let mut s = echelon_messages::wire::status_of(&v.output.status, k, t);
             s.stamp_wall_ns = stamp;
             self.write(name, &s)?;
         }

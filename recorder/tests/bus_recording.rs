@@ -8,8 +8,8 @@ mod common;
 use std::time::Duration;
 
 use common::{FakeSwarm, RecorderChild, VEHICLES, cleanup, swarm_name, temp_dir};
+use echelon_bus::TopicKind;
 use echelon_recorder::Recording;
-use echelon_shared::bus::TopicKind;
 
 const READY: Duration = Duration::from_secs(20);
 const ACK: Duration = Duration::from_secs(10);

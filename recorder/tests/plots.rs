@@ -5,8 +5,8 @@
 use std::collections::HashSet;
 use std::path::PathBuf;
 
+use echelon_core::scenario::Scenario;
 use echelon_recorder::{Recording, export_csv, plot, record_simulation, report};
-use echelon_shared::scenario::Scenario;
 
 fn out_dir(name: &str) -> PathBuf {
     let dir =
@@ -92,7 +92,7 @@ fn section_4_figures_report_and_csv() {
     assert_eq!(r.pairs.len(), 3, "{text}");
 
     // The same numbers as the simulator's own summary (same formation-error inputs).
-    let mut sim = echelon_shared::sim::Simulation::new(&scenario).expect("sim");
+    let mut sim = echelon_core::sim::Simulation::new(&scenario).expect("sim");
     sim.run(40.0, |_| {});
     let own = sim.summary().finish();
     assert_eq!(own.trigger_time_s, r.summary.trigger_time_s);

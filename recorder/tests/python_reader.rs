@@ -7,8 +7,8 @@
 use std::path::PathBuf;
 use std::process::Command;
 
+use echelon_core::scenario::Scenario;
 use echelon_recorder::{Recording, record_simulation};
-use echelon_shared::scenario::Scenario;
 
 #[test]
 fn pypi_mcap_reads_our_recording() {

@@ -1,7 +1,7 @@
 //! Command-line pieces shared by the binaries.
 
 use crate::exit::RunError;
-use echelon_shared::scenario::{ClockMode, Scenario, check_name};
+use echelon_core::scenario::{ClockMode, Scenario, check_name};
 
 /// Arguments every process takes.
 #[derive(Debug, Clone, clap::Args)]
@@ -93,8 +93,8 @@ pub fn parse_finite_list(
 pub fn parse_measurement_model(
     flag: &str,
     value: &str,
-) -> Result<echelon_shared::mocap::MeasurementModel, RunError> {
-    use echelon_shared::mocap::MeasurementModel;
+) -> Result<echelon_core::mocap::MeasurementModel, RunError> {
+    use echelon_core::mocap::MeasurementModel;
     match value {
         "pose" => Ok(MeasurementModel::pose()),
         "full-state" | "full_state" => Ok(MeasurementModel::full_state()),
@@ -125,7 +125,7 @@ pub fn parse_names(s: &str) -> Result<NameList, String> {
 pub fn scenario_vehicle<'a>(
     scenario: &'a Scenario,
     name: &str,
-) -> Result<&'a echelon_shared::scenario::VehicleConfig, RunError> {
+) -> Result<&'a echelon_core::scenario::VehicleConfig, RunError> {
     scenario.vehicle(name).ok_or_else(|| {
         RunError::Usage(format!(
             "--vehicle {name:?} is not in scenario {:?} (vehicles: {})",

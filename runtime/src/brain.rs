@@ -1,4 +1,4 @@
-//! `leader-proc` and `follower-proc`: one vehicle's brain ([`echelon_shared::brain`]) on the bus.
+//! `leader-proc` and `follower-proc`: one vehicle's brain ([`echelon_core::brain`]) on the bus.
 //!
 //! For every frame `k` on `<swarm>/mocap/frame` it reads its own pose of frame `k`, its plant's
 //! gyro, and, for a follower, its leader's pose of frame `k` and the leader's newest status from
@@ -9,18 +9,18 @@
 use crate::args::{NameList, SwarmArgs, parse_names, parse_vec3, scenario_vehicle};
 use crate::exit::RunError;
 use crate::signals::StopFlag;
-use echelon_shared::brain::{Brain, BrainConfig, BrainInput, PeerStatus, Role};
-use echelon_shared::bus::{Bus, CLOCK_SOURCE, Subscriber, TopicKind, WaitOutcome, Waiter};
-use echelon_shared::estimator::EstimatorConfig;
-use echelon_shared::firmware::ActuationMode;
-use echelon_shared::generator::FormationOffset;
-use echelon_shared::handover::Handover;
-use echelon_shared::messages::{Command, Pose, Reference, Status, Tick, Truth};
-use echelon_shared::mocap::{Measurement, MeasurementModel};
-use echelon_shared::paths::PathConfig;
-use echelon_shared::scenario::{FormationConfig, Scenario, VehicleDefaults, check_name};
-use echelon_shared::sim::counts_as_ready;
-use echelon_shared::wire::{command_of, measurement_of, peer_of, reference_of, status_of};
+use echelon_bus::{Bus, CLOCK_SOURCE, Subscriber, TopicKind, WaitOutcome, Waiter};
+use echelon_core::brain::{Brain, BrainConfig, BrainInput, PeerStatus, Role};
+use echelon_core::estimator::EstimatorConfig;
+use echelon_core::firmware::ActuationMode;
+use echelon_core::generator::FormationOffset;
+use echelon_core::handover::Handover;
+use echelon_core::mocap::{Measurement, MeasurementModel};
+use echelon_core::paths::PathConfig;
+use echelon_core::scenario::{FormationConfig, Scenario, VehicleDefaults, check_name};
+use echelon_core::sim::counts_as_ready;
+use echelon_messages::wire::{command_of, measurement_of, peer_of, reference_of, status_of};
+use echelon_messages::{Command, Pose, Reference, Status, Tick, Truth};
 use std::time::{Duration, Instant};
 
 /// Settings both brains take.
@@ -92,13 +92,13 @@ pub struct FollowerArgs {
     /// '{ kind = "moving_average", taps = 50 }'. Default: the scenario's, else kalman.
     #[arg(long)]
     pub estimator: Option<String>,
-    /// The successor of its leader (echelon_shared::handover): this vehicle's own name makes it
+    /// The successor of its leader (echelon_core::handover): this vehicle's own name makes it
     /// lead the others when its leader is lost; another name makes it follow that vehicle then.
     /// Default: the scenario's (its leader's `successor`), else none (it holds and waits).
     #[arg(long)]
     pub successor: Option<String>,
     /// d = dx,dy[,dz] to the successor after a hand-over, m. Default: the scenario's `handover`,
-    /// else d - d_S (echelon_shared::handover::handover_offset; needs the scenario).
+    /// else d - d_S (echelon_core::handover::handover_offset; needs the scenario).
     #[arg(long, value_parser = crate::handover::parse_offset_2_or_3, allow_hyphen_values = true)]
     pub handover_offset: Option<[Option<f64>; 3]>,
 }
@@ -411,12 +411,10 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
     let bus = Bus::open(&config.swarm, &format!("{name}-brain"))
         .map_err(|e| RunError::failed("opening the bus", e))?;
     bus.cleanup_dead_nodes();
-    let f = |what: &'static str| {
-        move |e: echelon_shared::bus::SubscriberOpenError| RunError::failed(what, e)
-    };
-    let g = |what: &'static str| {
-        move |e: echelon_shared::bus::PublisherOpenError| RunError::failed(what, e)
-    };
+    let f =
+        |what: &'static str| move |e: echelon_bus::SubscriberOpenError| RunError::failed(what, e);
+    let g =
+        |what: &'static str| move |e: echelon_bus::PublisherOpenError| RunError::failed(what, e);
     let mut tick_sub = bus
         .subscriber::<Tick>(CLOCK_SOURCE, TopicKind::Frame)
         .map_err(f("clock subscriber"))?;

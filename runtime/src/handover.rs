@@ -1,11 +1,11 @@
 //! The hand-over flags of `follower-proc` (`--successor`, `--handover-offset`) resolved over the
-//! scenario's `successor` and `handover` fields ([`echelon_shared::handover`]).
+//! scenario's `successor` and `handover` fields ([`echelon_core::handover`]).
 
 use crate::brain::FollowerArgs;
 use crate::exit::RunError;
-use echelon_shared::generator::FormationOffset;
-use echelon_shared::handover::{Handover, handover_offset};
-use echelon_shared::scenario::{Scenario, check_name};
+use echelon_core::generator::FormationOffset;
+use echelon_core::handover::{Handover, handover_offset};
+use echelon_core::scenario::{Scenario, check_name};
 
 /// Parses "dx,dy" or "dx,dy,dz" (finite numbers).
 pub fn parse_offset_2_or_3(s: &str) -> Result<[Option<f64>; 3], String> {

@@ -1,6 +1,6 @@
 //! `echelon run`: flies a scenario as real processes. It spawns the motion-capture emulator, one
 //! plant and one brain per vehicle, watches the bus (the clock, every truth, status and reference)
-//! to show a live status line and compute the run's summary ([`echelon_shared::summary`]), stops
+//! to show a live status line and compute the run's summary ([`echelon_core::summary`]), stops
 //! everything cleanly after `--duration-s` of sim time or on Ctrl-C, and prints the summary table
 //! (and writes it as JSON with `--summary FILE`).
 //!
@@ -13,14 +13,14 @@ use crate::args::parse_clock;
 use crate::exit::RunError;
 use crate::placement::CpuPlacement;
 use crate::signals::StopFlag;
-use echelon_shared::bus::{
+use echelon_bus::{
     Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter,
     remove_swarm_namespace,
 };
-use echelon_shared::handover::Handover;
-use echelon_shared::messages::{BrainState, Reference, Status, Tick, Truth};
-use echelon_shared::scenario::{ClockMode, DEFAULT_SCENARIO, Scenario, check_name};
-use echelon_shared::summary::{RunSummary, SummaryBuilder, VehicleSample};
+use echelon_core::handover::Handover;
+use echelon_core::scenario::{ClockMode, DEFAULT_SCENARIO, Scenario, check_name};
+use echelon_core::summary::{RunSummary, SummaryBuilder, VehicleSample};
+use echelon_messages::{BrainState, Reference, Status, Tick, Truth};
 use std::collections::VecDeque;
 use std::io::{IsTerminal, Write};
 use std::os::unix::process::CommandExt;
@@ -198,7 +198,7 @@ pub fn run(args: EchelonArgs) -> Result<(), RunError> {
                 .map_err(|e| RunError::failed(&format!("cleaning swarm {swarm:?}"), e))
         }
         EchelonCommand::Scenarios => {
-            for (name, _) in echelon_shared::scenario::BUILTIN {
+            for (name, _) in echelon_core::scenario::BUILTIN {
                 let s = Scenario::builtin(name).expect("built-in scenarios parse");
                 println!("{name:<14} {}", s.description);
             }

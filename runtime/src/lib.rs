@@ -1,6 +1,6 @@
 //! # echelon-runtime
 //!
-//! The process loops of an Echelon swarm, one per binary, over the library in `echelon-shared`:
+//! The process loops of an Echelon swarm, one per binary, over the library in `echelon-core`:
 //! [`plant`] (an airframe), [`mocap`] (the emulated VICON and, in lockstep, the clock master),
 //! [`brain`] (a leader or a follower), and [`launcher`] (`echelon run`). Each binary's `main`
 //! parses its arguments with clap and calls `run` here; [`exit`] maps errors to exit codes in

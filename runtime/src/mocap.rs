@@ -1,7 +1,7 @@
 //! `mocap-emulator`: the emulated VICON of one swarm, and in lockstep its clock master.
 //!
 //! It discovers plants by their `truth` topics (plants that start later are picked up), measures
-//! each with the noise, latency and dropouts of [`echelon_shared::mocap`], publishes every rigid
+//! each with the noise, latency and dropouts of [`echelon_core::mocap`], publishes every rigid
 //! body's pose on `<swarm>/<vehicle>/pose` and then the frame on `<swarm>/mocap/frame`.
 //!
 //! - **Real time**: frames at the rate on the wall clock (absolute deadlines). A plant whose
@@ -14,14 +14,14 @@
 use crate::args::{NameList, SwarmArgs, parse_names};
 use crate::exit::RunError;
 use crate::signals::StopFlag;
-use echelon_shared::bus::{
+use echelon_bus::{
     Bus, CLOCK_SOURCE, Housekeeping, HousekeepingConfig, HousekeepingUpdate, Publisher, Subscriber,
     TopicKind, WaitOutcome, Waiter,
 };
-use echelon_shared::messages::{Pose, Tick, Truth, monotonic_ns};
-use echelon_shared::mocap::{BodyTracker, MeasurementModel, MocapConfig};
-use echelon_shared::scenario::ClockMode;
-use echelon_shared::wire::{body_truth, pose_of};
+use echelon_core::mocap::{BodyTracker, MeasurementModel, MocapConfig};
+use echelon_core::scenario::ClockMode;
+use echelon_messages::wire::{body_truth, pose_of};
+use echelon_messages::{Pose, Tick, Truth, monotonic_ns};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
@@ -199,7 +199,7 @@ struct Mocap<'a> {
     /// What each waiter key watches, by key index.
     keyed: Vec<Keyed>,
     /// The keys that fired in the last wait (`None`: drain everything).
-    fired: Option<echelon_shared::bus::Fired>,
+    fired: Option<echelon_bus::Fired>,
     housekeeping: Housekeeping,
     discovered: Vec<String>,
 }
@@ -292,7 +292,7 @@ impl<'a> Mocap<'a> {
                 .bus
                 .publisher::<Pose>(&name, TopicKind::Pose)
                 .map_err(|e| RunError::failed("pose publisher", e))?;
-            if self.attached < echelon_shared::bus::WAITER_CAPACITY {
+            if self.attached < echelon_bus::WAITER_CAPACITY {
                 self.waiter
                     .attach(&truth)
                     .map_err(|e| RunError::failed("wait set", e))?;

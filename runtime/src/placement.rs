@@ -16,7 +16,7 @@
 use core::fmt;
 use std::str::FromStr;
 
-use echelon_shared::scenario::ClockMode;
+use echelon_core::scenario::ClockMode;
 
 /// Largest lockstep swarm that [`CpuPlacement::Auto`] puts on one vCPU (measured: see the module
 /// doc).

@@ -12,15 +12,13 @@
 use crate::args::{SwarmArgs, parse_vec3, scenario_vehicle};
 use crate::exit::RunError;
 use crate::signals::StopFlag;
-use echelon_shared::bus::{
-    Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter,
-};
-use echelon_shared::firmware::FailsafeConfig;
-use echelon_shared::messages::{Command, Tick, Truth, monotonic_ns};
-use echelon_shared::plant::Plant;
-use echelon_shared::quadrotor::{QuadrotorParams, QuadrotorState};
-use echelon_shared::scenario::ClockMode;
-use echelon_shared::wire::{firmware_command_of, truth_of};
+use echelon_bus::{Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter};
+use echelon_core::firmware::FailsafeConfig;
+use echelon_core::plant::Plant;
+use echelon_core::quadrotor::{QuadrotorParams, QuadrotorState};
+use echelon_core::scenario::ClockMode;
+use echelon_messages::wire::{firmware_command_of, truth_of};
+use echelon_messages::{Command, Tick, Truth, monotonic_ns};
 use nalgebra::Vector3;
 use std::time::{Duration, Instant};
 
@@ -81,7 +79,7 @@ impl PlantArgs {
     /// Resolves the configuration.
     pub fn config(&self) -> Result<PlantConfig, RunError> {
         self.swarm.validate()?;
-        echelon_shared::scenario::check_name(&self.vehicle)
+        echelon_core::scenario::check_name(&self.vehicle)
             .map_err(|m| RunError::Usage(format!("--vehicle: {m}")))?;
         let scenario = self.swarm.load_scenario()?;
         let mut params = QuadrotorParams::default();

@@ -12,8 +12,8 @@ pub struct StopFlag(Arc<AtomicBool>);
 impl StopFlag {
     /// Installs the handlers.
     pub fn install() -> std::io::Result<Self> {
-        echelon_shared::bus::private_files();
-        echelon_shared::bus::prepare_signal_handling();
+        echelon_bus::private_files();
+        echelon_bus::prepare_signal_handling();
         let flag = Arc::new(AtomicBool::new(false));
         for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
             signal_hook::flag::register(sig, Arc::clone(&flag))?;

@@ -4,11 +4,9 @@
 //! process with SIGKILL at a chosen frame and to start it again with the same arguments.
 
 use crate::Swarm;
-use echelon_shared::bus::{
-    Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter,
-};
-use echelon_shared::messages::{BrainState, Status, Tick};
-use echelon_shared::scenario::Scenario;
+use echelon_bus::{Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter};
+use echelon_core::scenario::Scenario;
+use echelon_messages::{BrainState, Status, Tick};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};

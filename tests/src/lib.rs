@@ -5,7 +5,7 @@
 
 pub mod faults;
 
-use echelon_shared::summary::RunSummary;
+use echelon_core::summary::RunSummary;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::sync::OnceLock;
@@ -206,7 +206,7 @@ impl Drop for Swarm {
                 );
             }
         }
-        let _ = echelon_shared::bus::remove_swarm_namespace(&self.name);
+        let _ = echelon_bus::remove_swarm_namespace(&self.name);
     }
 }
 
@@ -214,6 +214,8 @@ impl Drop for Swarm {
 pub struct Run {
     pub output: Output,
     pub summary: RunSummary,
+    /// The summary exactly as the launcher wrote it (`--summary FILE`).
+    pub summary_json: String,
 }
 
 /// Runs `echelon run` to completion in its own swarm and returns its output and summary.
@@ -266,8 +268,41 @@ pub fn echelon_run(tag: &str, args: &[&str]) -> Run {
     let text =
         std::fs::read_to_string(&summary).unwrap_or_else(|e| panic!("{shown}: no summary: {e}"));
     let summary: RunSummary = serde_json::from_str(&text).expect("summary JSON");
-    let _ = echelon_shared::bus::remove_swarm_namespace(&swarm);
-    Run { output, summary }
+    let _ = echelon_bus::remove_swarm_namespace(&swarm);
+    Run {
+        output,
+        summary,
+        summary_json: text,
+    }
+}
+
+/// Asserts that a run's summary JSON is, byte for byte, the committed reference
+/// `tests/reference/<name>` (serde_json writes every f64 in its shortest round-trip form, so equal
+/// text is equal bits). On a mismatch it names the first line that differs and writes the new
+/// summary beside the reference as `<name>.new`, for review.
+pub fn assert_matches_reference(run: &Run, name: &str) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("reference")
+        .join(name);
+    let want = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("reading reference summary {}: {e}", path.display()));
+    if want.trim_end() == run.summary_json.trim_end() {
+        return;
+    }
+    let new = path.with_extension("json.new");
+    let _ = std::fs::write(&new, &run.summary_json);
+    let (line, (a, b)) = want
+        .lines()
+        .zip(run.summary_json.lines())
+        .enumerate()
+        .find(|(_, (a, b))| a != b)
+        .map(|(i, p)| (i + 1, p))
+        .unwrap_or((0, ("(length differs)", "")));
+    panic!(
+        "summary differs from {} at line {line}:\n  reference: {a}\n  this run:  {b}\n(new summary written to {})",
+        path.display(),
+        new.display()
+    );
 }
 
 /// Writes a scenario (TOML text) into `dir` and returns its path as a string.

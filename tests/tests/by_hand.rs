@@ -1,7 +1,7 @@
 //! Processes started by hand, with flags, as a lab would: no launcher.
 
-use echelon_shared::bus::{Bus, TopicKind};
-use echelon_shared::messages::{BrainState, Status};
+use echelon_bus::{Bus, TopicKind};
+use echelon_messages::{BrainState, Status};
 use echelon_tests::{Swarm, bin_dir};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -329,11 +329,8 @@ fn the_bus_files_are_private_and_a_clean_stop_leaves_nothing() {
     ids.push(swarm.start("f1", "follower-proc", &with(&["--vehicle", "f1"])));
     ids.push(swarm.start("f2", "follower-proc", &with(&["--vehicle", "f2"])));
     std::thread::sleep(Duration::from_secs(3));
-    let root = echelon_shared::bus::namespace_root_in(
-        &echelon_shared::bus::root_base_from_env(),
-        &swarm.name,
-    )
-    .unwrap();
+    let root =
+        echelon_bus::namespace_root_in(&echelon_bus::root_base_from_env(), &swarm.name).unwrap();
     let mut files: Vec<(std::path::PathBuf, u32)> = Vec::new();
     let mut stack = vec![root.clone()];
     while let Some(d) = stack.pop() {
@@ -345,7 +342,7 @@ fn the_bus_files_are_private_and_a_clean_stop_leaves_nothing() {
             files.push((e.path(), m.permissions().mode() & 0o777));
         }
     }
-    for f in echelon_shared::bus::shm_files_of(&swarm.name).unwrap() {
+    for f in echelon_bus::shm_files_of(&swarm.name).unwrap() {
         let p = std::path::Path::new("/dev/shm").join(&f);
         files.push((
             p.clone(),
@@ -367,12 +364,10 @@ fn the_bus_files_are_private_and_a_clean_stop_leaves_nothing() {
             .expect("exited on SIGTERM");
         assert_eq!(st.code(), Some(0), "exit status {st}");
     }
-    let removal = echelon_shared::bus::remove_swarm_namespace(&swarm.name)
+    let removal = echelon_bus::remove_swarm_namespace(&swarm.name)
         .expect("namespace removal after a clean stop");
     assert!(
-        echelon_shared::bus::shm_files_of(&swarm.name)
-            .unwrap()
-            .is_empty(),
+        echelon_bus::shm_files_of(&swarm.name).unwrap().is_empty(),
         "{removal:?}"
     );
     assert!(!root.exists());

@@ -5,8 +5,8 @@
 //! converged again within the time the test states, that everything exits cleanly on SIGTERM, and
 //! that the recording holds every frame up to the kill.
 
+use echelon_messages::BrainState;
 use echelon_recorder::Recording;
-use echelon_shared::messages::BrainState;
 use echelon_tests::bin_dir;
 use echelon_tests::faults::FaultSwarm;
 use std::time::Duration;
@@ -314,7 +314,7 @@ fn the_launchers_children_stop_when_it_dies() {
         left.is_empty(),
         "children still running 5 s after the launcher died: {left:?}"
     );
-    let _ = echelon_shared::bus::remove_swarm_namespace(&swarm);
+    let _ = echelon_bus::remove_swarm_namespace(&swarm);
 }
 
 /// Feed it anything: a rogue process publishes on the leader's topics. Poses with a non-finite
@@ -323,8 +323,8 @@ fn the_launchers_children_stop_when_it_dies() {
 /// a leader that sends only bad data as lost and hold within 3 frames of its last good status.
 #[test]
 fn a_rogue_publisher_is_rejected_and_a_leader_sending_only_bad_data_is_lost() {
-    use echelon_shared::bus::TopicKind;
-    use echelon_shared::messages::{Pose, Status};
+    use echelon_bus::TopicKind;
+    use echelon_messages::{Pose, Status};
     let mut s = FaultSwarm::start("rog", "section-4");
     s.run_to(KILL_AT, WALL);
     assert!(s.all_in_formation(0.05), "{:?}", s.states());
@@ -428,14 +428,14 @@ fn twenty_random_kills_and_restarts() {
 }
 
 /// A built-in scenario, optionally cut down to the vehicles `keep`, in which `leader` names
-/// `successor` (echelon_shared::handover).
+/// `successor` (echelon_core::handover).
 fn with_successor(
     builtin: &str,
     keep: Option<&[&str]>,
     leader: &str,
     successor: &str,
-) -> echelon_shared::scenario::Scenario {
-    let mut sc = echelon_shared::scenario::Scenario::builtin(builtin).expect("built-in");
+) -> echelon_core::scenario::Scenario {
+    let mut sc = echelon_core::scenario::Scenario::builtin(builtin).expect("built-in");
     if let Some(keep) = keep {
         sc.vehicles.retain(|v| keep.contains(&v.name.as_str()));
     }
@@ -516,8 +516,8 @@ fn the_leader_lost_for_good_and_its_successor_leads() {
     let mut sc = with_successor("section-4", None, "leader", "f1");
     // The Kalman estimator of cascade-15 in place of the paper's 100-tap moving average, whose
     // ~1 s delay (0.3 m on the lemniscate's turns) would hide the hand-over offset in the
-    // distances (see shared/tests/sim.rs: that distance is reported, not asserted).
-    sc.defaults.estimator = echelon_shared::scenario::Scenario::builtin("cascade-15")
+    // distances (see shared/core/tests/sim.rs: that distance is reported, not asserted).
+    sc.defaults.estimator = echelon_core::scenario::Scenario::builtin("cascade-15")
         .expect("built-in")
         .defaults
         .estimator;

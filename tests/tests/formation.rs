@@ -1,12 +1,12 @@
 //! End-to-end flights of the real processes (mocap emulator, plants, brains, launcher), each in
 //! its own swarm. Every test says the scenario and what must hold.
 
-use echelon_shared::scenario::Scenario;
-use echelon_shared::sim::Simulation;
-use echelon_shared::summary::RunSummary;
-use echelon_tests::{TempDir, echelon_run, write_scenario};
+use echelon_core::scenario::Scenario;
+use echelon_core::sim::Simulation;
+use echelon_core::summary::RunSummary;
+use echelon_tests::{TempDir, assert_matches_reference, echelon_run, write_scenario};
 
-fn follower<'a>(s: &'a RunSummary, name: &str) -> &'a echelon_shared::summary::VehicleSummary {
+fn follower<'a>(s: &'a RunSummary, name: &str) -> &'a echelon_core::summary::VehicleSummary {
     s.vehicles
         .iter()
         .find(|v| v.name == name)
@@ -17,15 +17,25 @@ fn follower<'a>(s: &'a RunSummary, name: &str) -> &'a echelon_shared::summary::V
 /// formation: tracking error RMS below 5 cm, formation error (true positions, eq (7), (33)) below
 /// 0.55 m RMS (it carries the paper's 100-tap moving average: ~1 s of delay at 0.5 m/s, 0.48 m
 /// measured), and the followers stay |d_y1 - d_y2| = 0.7 m apart, as Section 2.4 predicts for
-/// equal d_x, to within 5 cm.
+/// equal d_x, to within 5 cm. The summary is bit-identical to the committed reference
+/// (`tests/reference/`, made before the crates were split by layer): refactors change no flight.
 #[test]
 fn section_4_experiment_in_lockstep() {
     let run = echelon_run(
         "sec4",
-        &["section-4", "--clock", "lockstep", "--duration-s", "60"],
+        &[
+            "section-4",
+            "--clock",
+            "lockstep",
+            "--seed",
+            "1",
+            "--duration-s",
+            "60",
+        ],
     );
     let s = &run.summary;
     eprintln!("{}", s.table());
+    assert_matches_reference(&run, "section-4-seed-1-60s.json");
     assert!(s.trigger_time_s.is_some(), "the trigger (35) never fired");
     for name in ["f1", "f2"] {
         let v = follower(s, name);
@@ -45,15 +55,24 @@ fn section_4_experiment_in_lockstep() {
 
 /// The cascade of depth 3 (1 + 2 + 4 + 8 vehicles, 31 processes) in lockstep: every follower, at
 /// every level, ends in formation with a formation error below 5 cm RMS and a tracking error
-/// below 5 cm RMS from 25 s after the trigger.
+/// below 5 cm RMS from 25 s after the trigger; its summary is bit-identical to the reference.
 #[test]
 fn cascade_of_depth_3_in_lockstep() {
     let run = echelon_run(
         "casc",
-        &["cascade-15", "--clock", "lockstep", "--duration-s", "45"],
+        &[
+            "cascade-15",
+            "--clock",
+            "lockstep",
+            "--seed",
+            "1",
+            "--duration-s",
+            "45",
+        ],
     );
     let s = &run.summary;
     eprintln!("{}", s.table());
+    assert_matches_reference(&run, "cascade-15-seed-1-45s.json");
     let scenario = Scenario::builtin("cascade-15").unwrap();
     let mut deepest = 0;
     for v in s.vehicles.iter().filter(|v| v.role == "follower") {

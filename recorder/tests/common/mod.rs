@@ -7,10 +7,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use echelon_shared::bus::{
-    self, Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter,
-};
-use echelon_shared::messages::{Command as Cmd, Pose, Reference, Status, Tick, Truth};
+use echelon_bus::{self, Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter};
+use echelon_messages::{Command as Cmd, Pose, Reference, Status, Tick, Truth};
 
 /// The vehicles of the fake swarm (those of the built-in scenario `section-4`).
 pub const VEHICLES: [&str; 3] = ["leader", "f1", "f2"];
@@ -321,7 +319,7 @@ impl FakeSwarm {
 
 /// Removes the swarm's namespace (every process of it must have exited).
 pub fn cleanup(swarm: &str) {
-    if let Err(e) = bus::remove_swarm_namespace(swarm) {
+    if let Err(e) = echelon_bus::remove_swarm_namespace(swarm) {
         eprintln!("cleanup of {swarm}: {e}");
     }
 }
