@@ -14,6 +14,7 @@
 //! that stops answering is dropped from the barrier after a wall-clock timeout.
 
 pub mod args;
+pub mod barrier;
 pub mod brain;
 pub mod exit;
 pub mod handover;

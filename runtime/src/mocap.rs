@@ -12,6 +12,7 @@
 //!   is dropped from the barrier; a plant that publishes the awaited frame again rejoins it.
 
 use crate::args::{NameList, SwarmArgs, parse_names};
+use crate::barrier::{LockstepBarrier, ObserverSeat, PlantSeat};
 use crate::exit::RunError;
 use crate::signals::StopFlag;
 use echelon_bus::{
@@ -162,24 +163,14 @@ struct Body {
     pose: Publisher<Pose>,
     tracker: BodyTracker,
     last: Option<Truth>,
-    in_barrier: bool,
+    /// Its seat at the lockstep barrier ([`crate::barrier`]).
+    seat: PlantSeat,
 }
 
 struct Observer {
     ack: Subscriber<Tick>,
-    acked: Option<u64>,
-    live: bool,
-}
-
-impl Observer {
-    /// Whether frame `frame` may be published: the observer acknowledged a frame at most `lag`
-    /// before it. Before its first acknowledgement the clock may run `lag` frames past
-    /// `first_frame`, the first frame this emulator publishes: an observer acknowledges frames it
-    /// received, so it cannot acknowledge before a frame is out.
-    fn keeps_up(&self, frame: u64, lag: u64, first_frame: u64) -> bool {
-        self.acked
-            .map_or(frame < first_frame + lag, |a| a + lag >= frame)
-    }
+    /// Its seat at the lockstep barrier ([`crate::barrier`]).
+    seat: ObserverSeat,
 }
 
 /// What a waiter key of the mocap watches.
@@ -230,8 +221,7 @@ impl<'a> Mocap<'a> {
                 .map_err(|e| RunError::failed("wait set", e))?;
             observers.push(Observer {
                 ack,
-                acked: None,
-                live: true,
+                seat: ObserverSeat::new(),
             });
         }
         let attached = observers.len();
@@ -312,7 +302,7 @@ impl<'a> Mocap<'a> {
                     pose,
                     tracker,
                     last: None,
-                    in_barrier: false,
+                    seat: PlantSeat::default(),
                 },
             );
         }
@@ -328,7 +318,7 @@ impl<'a> Mocap<'a> {
                 Self::take_truths(b);
             }
             for o in &mut self.observers {
-                o.ack.drain(|t| o.acked = Some(t.frame));
+                o.ack.drain(|t| o.seat.ack(t.frame));
             }
             return;
         };
@@ -341,7 +331,7 @@ impl<'a> Mocap<'a> {
                 }
                 Some(Keyed::Observer(i)) => {
                     if let Some(o) = self.observers.get_mut(*i) {
-                        o.ack.drain(|t| o.acked = Some(t.frame));
+                        o.ack.drain(|t| o.seat.ack(t.frame));
                     }
                 }
                 None => {}
@@ -352,7 +342,8 @@ impl<'a> Mocap<'a> {
     fn take_truths(b: &mut Body) {
         let mut newest = None;
         b.truth.drain(|t| newest = Some(t));
-        if newest.is_some() {
+        if let Some(t) = newest {
+            b.seat.truth(t.frame);
             b.last = newest;
         }
     }
@@ -435,19 +426,13 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
         }
         m.wait(Duration::from_millis(20))?;
     }
-    let mut frame = m
-        .bodies
-        .values()
-        .filter_map(|b| b.last.map(|t| t.frame))
-        .max()
-        .unwrap_or(0);
-    let first_frame = frame;
-    for b in m.bodies.values_mut() {
-        b.in_barrier = b.last.is_some_and(|t| t.frame == frame);
-    }
+    let mut barrier = LockstepBarrier::start(
+        m.bodies.values_mut().map(|b| &mut b.seat),
+        m.config.observer_lag,
+    );
     let timeout = m.config.barrier_timeout;
-    let lag = m.config.observer_lag;
     while !stop.is_set() {
+        let frame = barrier.frame();
         if m.config.frames.is_some_and(|n| frame >= n) {
             break;
         }
@@ -459,41 +444,31 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
         loop {
             m.drain();
             for b in m.bodies.values_mut() {
-                if !b.in_barrier && b.last.is_some_and(|t| t.frame == frame) {
-                    b.in_barrier = true; // joined (late start or restart)
-                }
+                barrier.admit(&mut b.seat); // joined (late start or restart)
             }
-            let plants_ready = m
-                .bodies
-                .values()
-                .all(|b| !b.in_barrier || b.last.is_some_and(|t| t.frame >= frame));
-            let observers_ready = m
-                .observers
-                .iter()
-                .all(|o| !o.live || o.keeps_up(frame, lag, first_frame));
+            let plants_ready = barrier.plants_ready(m.bodies.values().map(|b| &b.seat));
+            let observers_ready = barrier.observers_ready(m.observers.iter().map(|o| &o.seat));
             if (plants_ready && observers_ready) || stop.is_set() {
                 break;
             }
             let now = Instant::now();
             if !plants_ready && now >= plant_deadline {
                 for (name, b) in m.bodies.iter_mut() {
-                    if b.in_barrier && b.last.is_none_or(|t| t.frame < frame) {
+                    if barrier.drop_if_silent(&mut b.seat) {
                         eprintln!(
                             "mocap-emulator: plant {name:?} silent for {timeout:?} at frame {frame}: dropped from the barrier"
                         );
-                        b.in_barrier = false;
                     }
                 }
                 continue;
             }
             if !observers_ready && now >= observer_deadline {
                 for (o, name) in m.observers.iter_mut().zip(&m.config.observers) {
-                    if o.live && !o.keeps_up(frame, lag, first_frame) {
+                    if barrier.stop_waiting_if_silent(&mut o.seat) {
                         eprintln!(
                             "mocap-emulator: observer {name:?} silent for {:?}: no longer waited for",
                             m.config.observer_timeout
                         );
-                        o.live = false;
                     }
                 }
                 break;
@@ -501,17 +476,15 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
             m.wait(Duration::from_millis(50))?;
         }
         for o in &mut m.observers {
-            if !o.live && o.keeps_up(frame, lag, first_frame) {
-                o.live = true;
-            }
+            barrier.revive(&mut o.seat);
         }
         if stop.is_set() {
             // Stopped while waiting: the frame's barrier is not complete, so it is not published
             // (a recording's last frame always has every plant's truth).
             break;
         }
-        m.publish_frame(frame, frame as f64 * dt, |b| b.in_barrier)?;
-        frame += 1;
+        m.publish_frame(frame, frame as f64 * dt, |b| b.seat.in_barrier)?;
+        barrier.advance();
     }
     Ok(())
 }
