@@ -12,8 +12,14 @@ use std::sync::OnceLock;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
-/// The folder with the workspace's binaries, built once per test binary (`cargo build --bins`
-/// with the profile the tests were built with).
+/// The folder with the workspace's binaries, built once per test binary with the profile the
+/// tests were built with.
+///
+/// `cargo test --workspace` builds only the binaries of packages that have integration tests, so
+/// the others are built here. The build asks for `--tests` as well: that makes cargo resolve
+/// features the way `cargo test` does (dev-dependencies included), so the binaries link against
+/// the dependencies the test run just compiled. A plain `--bins` resolves them without the
+/// dev-dependencies' features and compiled 62 crates a second time (iceoryx2 among them).
 pub fn bin_dir() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
@@ -27,7 +33,7 @@ pub fn bin_dir() -> &'static Path {
         let release = dir.file_name().is_some_and(|n| n == "release");
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut cmd = Command::new(cargo);
-        cmd.args(["build", "--workspace", "--bins", "--quiet"]);
+        cmd.args(["build", "--workspace", "--bins", "--tests", "--quiet"]);
         if release {
             cmd.arg("--release");
         }
