@@ -140,7 +140,8 @@ fn section_3_3_report_has_the_papers_numbers() {
     let text = r.to_string();
     println!("{text}");
     assert_eq!(r.paper.len(), 2, "{text}");
-    assert!(r.paper.iter().all(|c| c.pass.is_some()), "{text}");
+    // Both bands hold: each check measured (not "no data") and passed.
+    assert!(r.paper.iter().all(|c| c.pass == Some(true)), "{text}");
     assert!(text.contains("varies not more than 0.1 m"), "{text}");
     let figures = plot(&rec, &dir).expect("plot");
     assert_eq!(figures.len(), 6);

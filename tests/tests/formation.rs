@@ -13,12 +13,14 @@ fn follower<'a>(s: &'a RunSummary, name: &str) -> &'a echelon_core::summary::Veh
         .unwrap_or_else(|| panic!("no vehicle {name} in {s:?}"))
 }
 
-/// Section 4 in lockstep, 60 s: the trigger fires; from 20 s after it both followers fly in
-/// formation: tracking error RMS below 5 cm, formation error (true positions, eq (7), (33)) below
-/// 0.55 m RMS (it carries the paper's 100-tap moving average: ~1 s of delay at 0.5 m/s, 0.48 m
-/// measured), and the followers stay |d_y1 - d_y2| = 0.7 m apart, as Section 2.4 predicts for
-/// equal d_x, to within 5 cm. The summary is bit-identical to the committed reference
-/// (`tests/reference/`, made before the crates were split by layer): refactors change no flight.
+/// Section 4 in lockstep, 60 s, seed 1 (the README's sample output): the trigger fires; from 20 s
+/// after it both followers fly in formation with the README's figures, each bound the measured
+/// value with a stated margin: tracking error RMS 0.009 m (bound 0.012 m), formation error (true
+/// positions, eq (7), (33)) 0.465 m RMS (bound 0.42-0.51 m: it carries the paper's 100-tap moving
+/// average, ~1 s of delay at 0.5 m/s), and the followers 0.709 +- 0.013 m apart, as Section 2.4
+/// predicts 0.7 m for equal d_x (bounds: mean within 0.02 m of 0.7, deviation below 0.02 m). The
+/// summary is bit-identical to the committed reference (`tests/reference/`, made before the
+/// crates were split by layer): refactors change no flight.
 #[test]
 fn section_4_experiment_in_lockstep() {
     let run = echelon_run(
@@ -42,20 +44,23 @@ fn section_4_experiment_in_lockstep() {
         assert_eq!(v.final_state, "formation", "{name}");
         let f = v.formation_rms_m.expect("formation error");
         let t = v.tracking_rms_m.expect("tracking error");
-        assert!(f < 0.55, "{name}: formation RMS {f} m");
-        assert!(t < 0.05, "{name}: tracking RMS {t} m");
+        assert!((0.42..0.51).contains(&f), "{name}: formation RMS {f} m");
+        assert!(t < 0.012, "{name}: tracking RMS {t} m");
     }
+    assert_eq!(s.siblings.len(), 1, "{:?}", s.siblings);
     let sib = &s.siblings[0];
-    let mean = sib.mean_m.unwrap();
-    assert!((sib.predicted_m - 0.7).abs() < 1e-12);
-    assert!((mean - 0.7).abs() < 0.05, "followers {mean} m apart");
-    assert!(sib.max_deviation_m.unwrap() < 0.05, "{sib:?}");
-    assert!(s.min_separation_m.unwrap() > 0.3);
+    assert_eq!((sib.a.as_str(), sib.b.as_str()), ("f1", "f2"));
+    let mean = sib.mean_m.expect("measured sibling distance");
+    assert!((mean - 0.7).abs() < 0.02, "followers {mean} m apart");
+    let dev = sib.max_deviation_m.expect("measured deviation");
+    assert!(dev < 0.02, "followers' distance varies by {dev} m");
+    assert!(s.min_separation_m.expect("separation") > 0.5);
 }
 
 /// The cascade of depth 3 (1 + 2 + 4 + 8 vehicles, 31 processes) in lockstep: every follower, at
-/// every level, ends in formation with a formation error below 5 cm RMS and a tracking error
-/// below 5 cm RMS from 25 s after the trigger; its summary is bit-identical to the reference.
+/// every level, ends in formation with a formation error of at most 0.017 m RMS (bound 0.025 m)
+/// and a tracking error of at most 0.004 m RMS (bound 0.006 m) from 25 s after the trigger; its
+/// summary is bit-identical to the reference.
 #[test]
 fn cascade_of_depth_3_in_lockstep() {
     let run = echelon_run(
@@ -81,7 +86,7 @@ fn cascade_of_depth_3_in_lockstep() {
         let f = v.formation_rms_m.unwrap();
         let t = v.tracking_rms_m.unwrap();
         assert!(
-            f < 0.05 && t < 0.05,
+            f < 0.025 && t < 0.006,
             "{} (depth {}): formation {f} m, tracking {t} m",
             v.name,
             scenario.depth_of(&v.name)
@@ -132,22 +137,40 @@ fn noise_free_lockstep_matches_the_single_process_simulator() {
         got.table(),
         expected.table()
     );
+    // Every compared figure is measured on both sides and agrees.
     let close = |a: Option<f64>, b: Option<f64>, what: &str| match (a, b) {
         (Some(a), Some(b)) => assert!((a - b).abs() <= 1e-9, "{what}: {a} vs {b}"),
-        (a, b) => assert_eq!(a.is_some(), b.is_some(), "{what}: {a:?} vs {b:?}"),
+        (a, b) => panic!("{what}: {a:?} vs {b:?} (a figure is missing)"),
+    };
+    // A leader has no formation error: None on both sides, and nothing else.
+    let close_formation = |a: Option<f64>, b: Option<f64>, what: &str, role: &str| {
+        if role == "leader" {
+            assert_eq!((a, b), (None, None), "{what}");
+        } else {
+            close(a, b, what);
+        }
     };
     close(got.trigger_time_s, expected.trigger_time_s, "trigger time");
+    assert_eq!(
+        got.vehicles.len(),
+        expected.vehicles.len(),
+        "vehicles: {:?}",
+        got.vehicles.iter().map(|v| &v.name).collect::<Vec<_>>()
+    );
+    assert_eq!(got.vehicles.len(), scenario.vehicles.len());
     for (g, e) in got.vehicles.iter().zip(&expected.vehicles) {
         assert_eq!(g.name, e.name);
-        close(
+        close_formation(
             g.formation_rms_m,
             e.formation_rms_m,
             &format!("{} formation RMS", g.name),
+            &g.role,
         );
-        close(
+        close_formation(
             g.formation_max_m,
             e.formation_max_m,
             &format!("{} formation max", g.name),
+            &g.role,
         );
         close(
             g.tracking_rms_m,
