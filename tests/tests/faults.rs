@@ -9,6 +9,7 @@ use echelon_messages::BrainState;
 use echelon_recorder::Recording;
 use echelon_tests::bin_dir;
 use echelon_tests::faults::FaultSwarm;
+use std::collections::BTreeMap;
 use std::time::Duration;
 
 const WALL: Duration = Duration::from_secs(120);
@@ -478,21 +479,30 @@ fn truth_at(rec: &Recording, vehicle: &str, frame: u64) -> ([f64; 3], [f64; 3]) 
     (t.position_ned_m, t.velocity_ned_mps)
 }
 
-/// Over the last `n` recorded frames of `a`, the largest deviation of the horizontal distance
-/// from `a` to `b` from `expected_m`, and the largest vertical distance.
+/// Over the last `n` frames recorded for both `a` and `b`, the largest deviation of the
+/// horizontal distance from `a` to `b` from `expected_m`, and the largest vertical distance.
+/// Panics unless there are `n` such frames (no data is no pass).
 fn distance_deviation(rec: &Recording, a: &str, b: &str, expected_m: f64, n: usize) -> (f64, f64) {
-    let ta = &rec.vehicles[a].truth;
+    let of_b: BTreeMap<u64, [f64; 3]> = rec.vehicles[b]
+        .truth
+        .iter()
+        .map(|u| (u.frame, u.position_ned_m))
+        .collect();
+    let both: Vec<([f64; 3], [f64; 3])> = rec.vehicles[a]
+        .truth
+        .iter()
+        .rev()
+        .filter_map(|t| of_b.get(&t.frame).map(|u| (t.position_ned_m, *u)))
+        .take(n)
+        .collect();
+    assert_eq!(
+        both.len(),
+        n,
+        "{a} and {b}: too few frames recorded for both"
+    );
     let mut worst = (0.0f64, 0.0f64);
-    for t in ta.iter().rev().take(n) {
-        let Some(u) = rec.vehicles[b]
-            .truth
-            .iter()
-            .rev()
-            .find(|u| u.frame == t.frame)
-        else {
-            continue;
-        };
-        let d = |k: usize| t.position_ned_m[k] - u.position_ned_m[k];
+    for (t, u) in both {
+        let d = |k: usize| t[k] - u[k];
         let h = (d(0).hypot(d(1)) - expected_m).abs();
         worst = (worst.0.max(h), worst.1.max(d(2).abs()));
     }
@@ -504,9 +514,10 @@ fn distance_deviation(rec: &Recording, a: &str, b: &str, expected_m: f64, n: usi
 /// (brain and plant) is killed in flight. f1 never holds: within 3 frames of the leader's last
 /// status it reports `leading` and flies on along the leader's last motion (1 s later it has
 /// moved on by at least half the leader's last speed times 1 s along the leader's last
-/// velocity). f2 holds within 3 frames, braking to rest (below 0.1 m/s 1 s after the hold
-/// began), switches to f1 and is back in formation with it (generator error < 5 cm) within
-/// 1000 frames (20 s) of the kill, at the hand-over offset (0.35, -0.35 - 0.35, 0): 0.78 m from
+/// velocity). f2 holds within 3 frames, braking (its speed never rises and falls by at least
+/// 0.1 m/s), switches to f1 and is back in formation with it (generator error < 5 cm) within
+/// 260 frames of the leader's last status (README: 219-224 measured; 15 % margin), at the
+/// hand-over offset (0.35, -0.35 - 0.35, 0): 0.78 m from
 /// f1 horizontally, within 10 cm, and at its height within 10 cm, over the last 5 s. The leader
 /// restarted then (plant and brain) is not re-adopted: f1 leads on and f2 stays in formation
 /// with f1 for 5 s. No survivor crashed, all exit 0 on SIGTERM, and the recording holds every
@@ -542,7 +553,9 @@ fn the_leader_lost_for_good_and_its_successor_leads() {
         hold <= last + 3,
         "f2 held at {hold}, leader's last status {last}"
     );
-    let back = s.run_until(1000, |s| is_in(s, "f2", BrainState::Formation, 0.05));
+    let back = s.run_until(260 - (s.frame - last), |s| {
+        is_in(s, "f2", BrainState::Formation, 0.05)
+    });
     assert!(back, "f2 not back in formation with f1: {:?}", s.states());
     let rejoined = s.frame;
     s.run_to(rejoined + 250, WALL);
@@ -612,10 +625,14 @@ fn the_leader_lost_for_good_and_its_successor_leads() {
     eprintln!(
         "f1 moved {along:.3} m along the leader's last velocity ({speed_l:.3} m/s) in 1 s; its speed {speed_0:.3} m/s at the kill, {speed_5:.3} m/s 5 s later"
     );
-    assert!(along > 0.6 * speed_0, "f1 did not fly on: {along} m in 1 s");
+    assert!(
+        along > 0.5 * speed_l * 1.0,
+        "f1 did not fly on: {along} m in 1 s, the leader's last speed {speed_l} m/s"
+    );
     assert!(speed_5 > 0.5 * speed_0, "f1 slowed down: {speed_5} m/s");
-    // f2 braked: during its hold its speed never rose, and it came (nearly) to rest if the hold
-    // lasted longer than the braking reference (0.75 s from 0.5 m/s at 1 m/s²).
+    // f2 braked: during its hold (which ends when f1 reports leading and f2 rejoins it: about
+    // 20 frames) its speed never rose and fell by at least 0.1 m/s. Braking to rest is the
+    // braking reference's own unit test (echelon_core::hold); the hold here is too short for it.
     let hold_end = s.traces["f2"]
         .statuses
         .iter()
@@ -631,13 +648,17 @@ fn the_leader_lost_for_good_and_its_successor_leads() {
         "f2 held frames {hold}..={hold_end}: speed {entry:.3} m/s at entry, peak {peak:.3}, {:.3} at the end",
         speed(hold_end)
     );
+    assert!(
+        hold_end >= hold + 10,
+        "f2's hold lasted {} frames: too short to judge its braking",
+        hold_end - hold + 1
+    );
     assert!(peak <= entry + 0.05, "f2 sped up in its hold: {peak} m/s");
-    if hold_end >= hold + 45 {
-        assert!(
-            speed(hold_end) < 0.1,
-            "f2 still moving at the end of its hold"
-        );
-    }
+    assert!(
+        speed(hold_end) <= entry - 0.1,
+        "f2 did not brake: {entry} m/s at entry, {} m/s at the end of its hold",
+        speed(hold_end)
+    );
     // At the hand-over offset.
     let expected = 0.35f64.hypot(0.7);
     let (dh, dz) = distance_deviation(&rec, "f2", "f1", expected, 250);
@@ -653,8 +674,8 @@ fn the_leader_lost_for_good_and_its_successor_leads() {
 /// Leader hand-over at the top of a depth-3 cascade (cascade-15 cut down to leader, l1-0, l1-1,
 /// l2-0, l2-2, l3-0; `successor = "l1-0"`): the leader (brain and plant) is killed in flight.
 /// l1-0 leads within 3 frames and never holds; its own followers l2-0 and l3-0 stay in formation
-/// throughout; l1-1 holds within 3 frames and is back in formation with l1-0 within 1500 frames
-/// (30 s), 2.06 m to its side (hand-over offset (0.5, -2.0, 0)), within 10 cm; l1-1's follower
+/// throughout; l1-1 holds within 3 frames and is back in formation with l1-0 within 90 frames of
+/// the leader's last status (README: about 60 measured; 50 % margin), 2.06 m to its side (hand-over offset (0.5, -2.0, 0)), within 10 cm; l1-1's follower
 /// l2-2 is in formation at the end. No survivor crashed, all exit 0 on SIGTERM, and the
 /// recording holds every frame up to the kill.
 #[test]
@@ -682,7 +703,7 @@ fn a_hand_over_at_the_top_of_a_cascade() {
         hold <= last + 3,
         "l1-1 held at {hold}, leader's last status {last}"
     );
-    let back = s.run_until(1500, |s| {
+    let back = s.run_until(90 - (s.frame - last), |s| {
         ["l1-1", "l2-0", "l2-2", "l3-0"]
             .iter()
             .all(|v| is_in(s, v, BrainState::Formation, 0.05))
