@@ -304,6 +304,36 @@ fn heading_of(v: &Vector3<f64>) -> Option<f64> {
     (v.xy().norm() > 1e-6).then(|| v.y.atan2(v.x))
 }
 
+/// How far ahead [`first_motion_heading_rad`] looks for a path's first horizontal motion, s.
+const FIRST_MOTION_HORIZON_S: f64 = 3600.0;
+/// The step of that look-ahead, s.
+const FIRST_MOTION_STEP_S: f64 = 0.01;
+
+/// The heading of a path's first horizontal motion, rad: `ψ_L(0)` of Section 2.6, so that
+/// `ψ_r(0) = 0` also for a path that starts at rest (waypoints). The path is sampled from `t = 0`
+/// (within one period, at most [`FIRST_MOTION_HORIZON_S`]) until it moves; a path that never
+/// moves horizontally (hover) gives 0.
+fn first_motion_heading_rad(path: &dyn ReferencePath) -> f64 {
+    let horizon_s = path
+        .period_s()
+        .map_or(FIRST_MOTION_HORIZON_S, |p| p.min(FIRST_MOTION_HORIZON_S));
+    let steps = (horizon_s / FIRST_MOTION_STEP_S).ceil() as u32;
+    (0..=steps)
+        .find_map(|i| heading_of(&path.sample(f64::from(i) * FIRST_MOTION_STEP_S).velocity))
+        .unwrap_or(0.0)
+}
+
+/// A leader's estimate `estimate`, made at `estimate_time_s`, extrapolated at constant
+/// acceleration to `time_s` (a dropout's frames); an estimate of this frame is returned as is.
+fn estimate_at(estimate: &LeaderMotion, estimate_time_s: f64, time_s: f64) -> LeaderMotion {
+    let age_s = time_s - estimate_time_s;
+    if age_s > 0.0 {
+        estimate.extrapolated(age_s)
+    } else {
+        *estimate
+    }
+}
+
 impl Brain {
     /// Builds a brain for frames at `mocap_rate_hz`.
     pub fn new(config: BrainConfig, mocap_rate_hz: f64) -> Result<Self, BrainError> {
@@ -330,7 +360,7 @@ impl Brain {
             Role::Leader { path } => {
                 let path = path.build().map_err(|e| BrainError::Path(e.to_string()))?;
                 let start = path.sample(0.0);
-                let start_heading_rad = heading_of(&start.velocity).unwrap_or(0.0);
+                let start_heading_rad = first_motion_heading_rad(path.as_ref());
                 RoleState::Leader {
                     path,
                     start,
@@ -633,12 +663,14 @@ impl Brain {
                     }
                 }
                 let lost_frames = self.config.leader_lost_frames;
+                let now_s = input.time_s;
+                let estimate_time_s = *last_estimate_time_s;
                 let run_generator =
                     |generator: &mut TrajectoryGenerator, last_estimate: &Option<LeaderMotion>| {
                         if let Some(l) = last_estimate.as_ref()
                             && *leader_missing_frames < lost_frames
                         {
-                            generator.step(l, dt);
+                            generator.step(&estimate_at(l, estimate_time_s, now_s), dt);
                         }
                     };
                 let is_successor = matches!(handover, Some(Handover::Successor));
@@ -770,9 +802,12 @@ impl Brain {
                     None
                 };
                 let errors = virtual_motion
-                    .as_ref()
-                    .or(last_estimate.as_ref())
-                    .map(|l| generator.errors(l))
+                    .or_else(|| {
+                        last_estimate
+                            .as_ref()
+                            .map(|l| estimate_at(l, *last_estimate_time_s, input.time_s))
+                    })
+                    .map(|l| generator.errors(&l))
                     .unwrap_or_default();
                 status.formation_error_m =
                     (errors.e1_m.norm_squared() + errors.e_z_m * errors.e_z_m).sqrt();
@@ -871,5 +906,261 @@ fn rejoin_at(
 fn estimator_reset_if_long_lost(estimator: &mut dyn LeaderEstimator, missing: u32, lost: u32) {
     if missing == lost.saturating_mul(2) {
         estimator.reset();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::generator::GeneratorGains;
+    use crate::hold::HoldLimits;
+    use crate::tracking::TrackingGains;
+    use nalgebra::UnitQuaternion;
+
+    const DT_S: f64 = 0.02;
+
+    fn config(name: &str, role: Role) -> BrainConfig {
+        BrainConfig {
+            name: name.into(),
+            role,
+            params: QuadrotorParams::default(),
+            tracking: TrackingGains::default(),
+            actuation: ActuationMode::BodyRate,
+            own_state: OwnStateConfig::default(),
+            measurement: MeasurementModel::full_state().noiseless(),
+            trigger_e_max_m: 0.1,
+            leader_lost_frames: 3,
+            status_stale_frames: 2,
+            rejoin_frames: 10,
+            own_lost_frames: 10,
+            hold: HoldLimits::default(),
+        }
+    }
+
+    fn follower_role() -> Role {
+        Role::Follower {
+            leader: "leader".into(),
+            offset: FormationOffset {
+                dx_m: 0.35,
+                dy_m: 0.35,
+                dz_m: -0.3,
+            },
+            generator: GeneratorGains::section_4(),
+            estimator: EstimatorConfig::default(),
+            handover: None,
+        }
+    }
+
+    fn seen(frame: u64, p: Vector3<f64>, v: Vector3<f64>, a: Vector3<f64>) -> Measurement {
+        Measurement {
+            frame,
+            time_s: frame as f64 * DT_S,
+            tracked: true,
+            position_m: p,
+            attitude: UnitQuaternion::identity(),
+            velocity_mps: Some(v),
+            acceleration_mps2: Some(a),
+            angular_velocity_radps: Some(Vector3::zeros()),
+        }
+    }
+
+    fn unseen(frame: u64) -> Measurement {
+        Measurement {
+            tracked: false,
+            ..seen(frame, Vector3::zeros(), Vector3::zeros(), Vector3::zeros())
+        }
+    }
+
+    fn input<'a>(
+        frame: u64,
+        own: Option<&'a Measurement>,
+        leader: Option<&'a Measurement>,
+        leader_status: Option<&'a PeerStatus>,
+    ) -> BrainInput<'a> {
+        BrainInput {
+            frame,
+            time_s: frame as f64 * DT_S,
+            dt_s: DT_S,
+            own,
+            gyro_radps: None,
+            leader,
+            leader_status,
+            successor: None,
+            successor_status: None,
+            swarm_ready: false,
+        }
+    }
+
+    /// A leader and a follower whose plants track their references perfectly: each one's pose
+    /// in frame k is its reference of frame k-1 (it starts at `leader_at`/`follower_at`).
+    fn fly_ideal(
+        leader: BrainConfig,
+        follower: BrainConfig,
+        leader_at: Vector3<f64>,
+        follower_at: Vector3<f64>,
+        frames: u64,
+    ) -> Vec<(BrainOutput, BrainOutput)> {
+        let mut lb = Brain::new(leader, 50.0).unwrap();
+        let mut fb = Brain::new(follower, 50.0).unwrap();
+        let mut l_pose = PathSample::at_rest(leader_at);
+        let mut f_pose = PathSample::at_rest(follower_at);
+        let mut l_status: Option<PeerStatus> = None;
+        let mut f_status: Option<PeerStatus> = None;
+        let mut out = Vec::new();
+        for k in 0..frames {
+            let lm = seen(k, l_pose.position, l_pose.velocity, l_pose.acceleration);
+            let fm = seen(k, f_pose.position, f_pose.velocity, f_pose.acceleration);
+            let mut li = input(k, Some(&lm), None, None);
+            li.swarm_ready = f_status.is_some_and(|s| s.state != BrainState::Waiting);
+            let lo = lb.step(&li);
+            let fo = fb.step(&input(k, Some(&fm), Some(&lm), l_status.as_ref()));
+            l_status = Some(lo.status.as_peer(k));
+            f_status = Some(fo.status.as_peer(k));
+            l_pose = lo.reference;
+            f_pose = fo.reference;
+            out.push((lo, fo));
+        }
+        out
+    }
+
+    fn waypoints_south() -> Role {
+        Role::Leader {
+            path: PathConfig::Waypoints {
+                points_m: vec![[0.0, 0.0, -1.5], [-2.0, 0.0, -1.5]],
+                speed_mps: 0.5,
+                closed_loop: false,
+            },
+        }
+    }
+
+    /// D1: the start heading of a path that starts at rest is the heading of its first motion.
+    #[test]
+    fn a_leader_on_waypoints_heading_south_announces_a_start_heading_of_pi() {
+        let mut brain = Brain::new(config("leader", waypoints_south()), 50.0).unwrap();
+        let own = seen(
+            0,
+            Vector3::new(0.0, 0.0, -1.5),
+            Vector3::zeros(),
+            Vector3::zeros(),
+        );
+        let out = brain.step(&input(0, Some(&own), None, None));
+        let h = out.status.start_heading_rad;
+        assert!(
+            (h.abs() - std::f64::consts::PI).abs() < 1e-9,
+            "start heading {h} rad, expected ±π"
+        );
+    }
+
+    /// D1: a path that never moves keeps a start heading of 0.
+    #[test]
+    fn a_hovering_leader_announces_a_start_heading_of_zero() {
+        let role = Role::Leader {
+            path: PathConfig::Hover {
+                position_m: [1.0, 2.0, -1.5],
+            },
+        };
+        let mut brain = Brain::new(config("leader", role), 50.0).unwrap();
+        let own = seen(
+            0,
+            Vector3::new(1.0, 2.0, -1.5),
+            Vector3::zeros(),
+            Vector3::zeros(),
+        );
+        let out = brain.step(&input(0, Some(&own), None, None));
+        assert_eq!(out.status.start_heading_rad, 0.0);
+    }
+
+    /// D1, Section 2.6: with ψ_r(0) = 0 the virtual follower never drives backwards.
+    #[test]
+    fn a_follower_of_a_leader_starting_at_rest_southwards_never_drives_backwards() {
+        let flight = fly_ideal(
+            config("leader", waypoints_south()),
+            config("f1", follower_role()),
+            Vector3::new(0.0, 0.0, -1.5),
+            Vector3::new(-0.35, -0.35, -1.2),
+            400,
+        );
+        // While the leader accelerates along its first segment (2 m at 0.5 m/s on average: 4 s,
+        // its speed peaks at 2 s), the virtual follower must not reverse.
+        let trigger = flight
+            .iter()
+            .position(|(l, _)| l.status.formation_started)
+            .unwrap();
+        let slowest = flight[trigger..trigger + 100]
+            .iter()
+            .filter_map(|(_, f)| f.generator.map(|g| g.vehicle.speed_mps))
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            slowest > -1e-3,
+            "the virtual follower drove backwards at u = {slowest} m/s"
+        );
+    }
+
+    fn leader_status(frame: u64, started: bool) -> PeerStatus {
+        PeerStatus {
+            frame,
+            state: if started {
+                BrainState::Formation
+            } else {
+                BrainState::Ready
+            },
+            formation_started: started,
+            start_position_m: Some(Vector3::new(0.0, 0.0, -1.5)),
+            start_heading_rad: 0.0,
+            heading_rad: 0.0,
+        }
+    }
+
+    /// A follower of a leader flying north at 0.5 m/s from frame 1, its leader unseen in
+    /// `dropped` frames; the outputs of every frame.
+    fn follow_northwards(dropped: &[u64], frames: u64) -> Vec<BrainOutput> {
+        let mut brain = Brain::new(config("f1", follower_role()), 50.0).unwrap();
+        let v = Vector3::new(0.5, 0.0, 0.0);
+        let own = seen(
+            0,
+            Vector3::new(-0.35, -0.35, -1.2),
+            Vector3::zeros(),
+            Vector3::zeros(),
+        );
+        (0..frames)
+            .map(|k| {
+                let t = k as f64 * DT_S;
+                let leader = if dropped.contains(&k) {
+                    unseen(k)
+                } else {
+                    seen(k, Vector3::new(0.0, 0.0, -1.5) + v * t, v, Vector3::zeros())
+                };
+                let own = Measurement {
+                    frame: k,
+                    time_s: t,
+                    ..own
+                };
+                let status = leader_status(k.saturating_sub(1), k > 0);
+                brain.step(&input(k, Some(&own), Some(&leader), Some(&status)))
+            })
+            .collect()
+    }
+
+    /// D2: in a short dropout the last estimate is extrapolated from its own time stamp: a leader
+    /// at constant velocity is seen where it is, and nothing jumps when it is seen again.
+    #[test]
+    fn a_leader_unseen_for_two_frames_is_seen_where_it_is_and_nothing_jumps_on_its_return() {
+        let seen_always = follow_northwards(&[], 40);
+        let with_dropout = follow_northwards(&[30, 31], 40);
+        for k in [30, 31, 32, 39] {
+            let a = seen_always[k].generator.unwrap();
+            let b = with_dropout[k].generator.unwrap();
+            assert_eq!(
+                with_dropout[k].status.state,
+                BrainState::Formation,
+                "frame {k}"
+            );
+            let de1 = (a.errors.e1_m - b.errors.e1_m).norm();
+            let dp = (a.vehicle.position_m() - b.vehicle.position_m()).norm();
+            assert!(
+                de1 < 1e-9 && dp < 1e-9,
+                "frame {k}: e1 differs by {de1} m, the virtual vehicle by {dp} m"
+            );
+        }
     }
 }
