@@ -56,6 +56,8 @@ pub mod transition;
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod transition_tests;
 
 pub use crate::brain_state::BrainState;
 pub use crate::handover::Handover;

@@ -258,3 +258,603 @@ fn a_leader_unseen_for_two_frames_is_seen_where_it_is_and_nothing_jumps_on_its_r
         );
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// Table-driven transitions of real brains, frame by frame.
+// ---------------------------------------------------------------------------------------------
+
+/// Where the leader's reference starts in the tables, NED, m.
+fn leader_start_m() -> Vector3<f64> {
+    Vector3::new(0.0, 0.0, -1.5)
+}
+
+/// The leader's (and successor's) velocity once its formation flies: north at 0.5 m/s.
+fn leader_velocity_mps() -> Vector3<f64> {
+    Vector3::new(0.5, 0.0, 0.0)
+}
+
+/// The follower's own pose in a frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Own {
+    /// An ideal plant: where its previous reference was (its start pose before any).
+    Ideal,
+    /// At this point, at rest.
+    At([f64; 3]),
+    /// Not tracked.
+    Unseen,
+}
+
+/// What a brain is given in one frame of a table row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Given {
+    own: Own,
+    /// The leader's pose is tracked.
+    leader_seen: bool,
+    /// The leader's status: its state and whether its formation flies; `None`: no status.
+    leader: Option<(BrainState, bool)>,
+    /// How many frames old the leader's status is (1: the previous frame's).
+    status_age_frames: u64,
+    /// The successor's pose is tracked and its status is this state (Leading: started).
+    successor: Option<BrainState>,
+    /// The rest of the swarm is ready (leaders).
+    swarm_ready: bool,
+}
+
+impl Given {
+    /// Nothing from the leader; its own pose ideal.
+    fn silent_leader() -> Self {
+        Self {
+            own: Own::Ideal,
+            leader_seen: false,
+            leader: None,
+            status_age_frames: 1,
+            successor: None,
+            swarm_ready: false,
+        }
+    }
+    /// A leader seen at rest at its start, ready, its formation not started.
+    fn leader_waits() -> Self {
+        Self {
+            leader_seen: true,
+            leader: Some((BrainState::Ready, false)),
+            ..Self::silent_leader()
+        }
+    }
+    /// A leader seen flying its formation.
+    fn leader_flies() -> Self {
+        Self {
+            leader: Some((BrainState::Formation, true)),
+            ..Self::leader_waits()
+        }
+    }
+    fn leader_unseen(self) -> Self {
+        Self {
+            leader_seen: false,
+            ..self
+        }
+    }
+    fn leader_state(self, state: BrainState) -> Self {
+        Self {
+            leader: Some((state, true)),
+            ..self
+        }
+    }
+    fn status_age(self, frames: u64) -> Self {
+        Self {
+            status_age_frames: frames,
+            ..self
+        }
+    }
+    fn own(self, own: Own) -> Self {
+        Self { own, ..self }
+    }
+    fn successor(self, state: BrainState) -> Self {
+        Self {
+            successor: Some(state),
+            ..self
+        }
+    }
+    fn swarm_ready(self) -> Self {
+        Self {
+            swarm_ready: true,
+            ..self
+        }
+    }
+}
+
+/// A brain driven frame by frame, with an ideal plant when asked.
+struct Driver {
+    brain: Brain,
+    frame: u64,
+    /// Its previous reference (the ideal plant's pose).
+    pose: PathSample,
+    /// Time the leader's formation started, s.
+    leader_t0_s: Option<f64>,
+}
+
+impl Driver {
+    fn new(config: BrainConfig, pose_m: Vector3<f64>) -> Self {
+        Self {
+            brain: Brain::new(config, 50.0).unwrap(),
+            frame: 0,
+            pose: PathSample::at_rest(pose_m),
+            leader_t0_s: None,
+        }
+    }
+
+    fn step(&mut self, given: &Given) -> BrainOutput {
+        let k = self.frame;
+        let t = k as f64 * DT_S;
+        if given.leader.is_some_and(|(_, started)| started) && self.leader_t0_s.is_none() {
+            self.leader_t0_s = Some(t);
+        }
+        let flown_s = self.leader_t0_s.map_or(0.0, |t0| t - t0);
+        let (v, p) = match self.leader_t0_s {
+            Some(_) => (
+                leader_velocity_mps(),
+                leader_start_m() + leader_velocity_mps() * flown_s,
+            ),
+            None => (Vector3::zeros(), leader_start_m()),
+        };
+        let leader = if given.leader_seen {
+            seen(k, p, v, Vector3::zeros())
+        } else {
+            unseen(k)
+        };
+        let status = given.leader.map(|(state, started)| PeerStatus {
+            frame: k.saturating_sub(given.status_age_frames),
+            state,
+            formation_started: started,
+            start_position_m: Some(leader_start_m()),
+            start_heading_rad: 0.0,
+            heading_rad: 0.0,
+        });
+        // The successor flies beside the leader, 0.7 m to its right, since the leader started.
+        let successor_m = given
+            .successor
+            .map(|_| seen(k, p + Vector3::new(0.0, 0.7, 0.0), v, Vector3::zeros()));
+        let successor_status = given.successor.map(|state| PeerStatus {
+            frame: k.saturating_sub(1),
+            state,
+            formation_started: true,
+            start_position_m: Some(leader_start_m()),
+            start_heading_rad: 0.0,
+            heading_rad: 0.0,
+        });
+        let own = match given.own {
+            Own::Ideal => Some(seen(
+                k,
+                self.pose.position,
+                self.pose.velocity,
+                self.pose.acceleration,
+            )),
+            Own::At(p) => Some(seen(
+                k,
+                Vector3::from(p),
+                Vector3::zeros(),
+                Vector3::zeros(),
+            )),
+            Own::Unseen => Some(unseen(k)),
+        };
+        let out = self.brain.step(&BrainInput {
+            frame: k,
+            time_s: t,
+            dt_s: DT_S,
+            own: own.as_ref(),
+            gyro_radps: None,
+            leader: Some(&leader),
+            leader_status: status.as_ref(),
+            successor: successor_m.as_ref(),
+            successor_status: successor_status.as_ref(),
+            swarm_ready: given.swarm_ready,
+        });
+        if out.tracking.is_some() {
+            self.pose = out.reference;
+        }
+        self.frame += 1;
+        out
+    }
+}
+
+/// One row: a brain, a script of `(frames, given)` phases, and the state expected at the end
+/// and, where given, the first frame in which it is reached and the states it goes through (each
+/// run of equal states once, in order).
+struct Row {
+    says: &'static str,
+    config: BrainConfig,
+    start_pose_m: [f64; 3],
+    script: Vec<(u32, Given)>,
+    ends_in: BrainState,
+    first_at_frame: Option<u64>,
+    through: Vec<BrainState>,
+}
+
+impl Row {
+    /// The states the row must go through, in order.
+    fn through(self, states: &[BrainState]) -> Self {
+        Self {
+            through: states.to_vec(),
+            ..self
+        }
+    }
+}
+
+/// Runs a row; returns every frame's state.
+fn run(row: &Row) -> Vec<BrainState> {
+    let mut driver = Driver::new(row.config.clone(), Vector3::from(row.start_pose_m));
+    let mut states = Vec::new();
+    for (frames, given) in &row.script {
+        for _ in 0..*frames {
+            states.push(driver.step(given).status.state);
+        }
+    }
+    states
+}
+
+fn check(rows: &[Row]) {
+    let mut failures = Vec::new();
+    for row in rows {
+        let states = run(row);
+        let last = states.last().copied();
+        let first = states
+            .iter()
+            .position(|s| *s == row.ends_in)
+            .map(|i| i as u64);
+        let mut runs = states.clone();
+        runs.dedup();
+        let ok = last == Some(row.ends_in)
+            && row.first_at_frame.is_none_or(|f| first == Some(f))
+            && (row.through.is_empty() || runs == row.through);
+        if !ok {
+            let trace: Vec<&str> = states.iter().map(|s| s.as_str()).collect();
+            failures.push(format!(
+                "{}: expected {} (first at frame {:?}, through {:?}), got {:?} (first at {:?}); states {:?}",
+                row.says,
+                row.ends_in.as_str(),
+                row.first_at_frame,
+                row.through,
+                last.map(|s| s.as_str()),
+                first,
+                trace
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Where a follower at offset `d` of [`follower_role`] starts (the leader's start, heading 0).
+const FOLLOWER_START_M: [f64; 3] = [-0.35, -0.35, -1.2];
+
+fn follower_with(handover: Option<Handover>) -> BrainConfig {
+    let mut config = config("f1", follower_role());
+    if let Role::Follower { handover: h, .. } = &mut config.role {
+        *h = handover;
+    }
+    config
+}
+
+fn follower_row(
+    says: &'static str,
+    script: Vec<(u32, Given)>,
+    ends_in: BrainState,
+    first_at_frame: Option<u64>,
+) -> Row {
+    Row {
+        says,
+        config: follower_with(None),
+        start_pose_m: FOLLOWER_START_M,
+        script,
+        ends_in,
+        first_at_frame,
+        through: Vec::new(),
+    }
+}
+
+/// Frames 0-2 the leader waits, 3-12 it flies (the follower triggers at frame 3).
+fn into_formation() -> Vec<(u32, Given)> {
+    vec![(3, Given::leader_waits()), (10, Given::leader_flies())]
+}
+
+fn then(mut script: Vec<(u32, Given)>, more: &[(u32, Given)]) -> Vec<(u32, Given)> {
+    script.extend_from_slice(more);
+    script
+}
+
+#[test]
+fn a_follower_goes_through_every_transition_as_the_table_says() {
+    use BrainState as S;
+    let flies = Given::leader_flies();
+    let rows = vec![
+        follower_row(
+            "a follower whose leader is silent waits",
+            vec![(5, Given::silent_leader())],
+            S::Waiting,
+            Some(0),
+        ),
+        follower_row(
+            "a follower at its initial reference while its leader waits is ready at once",
+            vec![(3, Given::leader_waits())],
+            S::Ready,
+            Some(0),
+        ),
+        follower_row(
+            "a follower 1 m from its initial reference waits",
+            vec![(5, Given::leader_waits().own(Own::At([0.65, -0.35, -1.2])))],
+            S::Waiting,
+            Some(0),
+        ),
+        follower_row(
+            "a ready follower flies in formation in the frame its leader's formation starts (35)",
+            into_formation(),
+            S::Formation,
+            Some(3),
+        ),
+        follower_row(
+            "a ready follower does not start while its leader is lost",
+            vec![
+                (3, Given::leader_waits()),
+                (3, Given::leader_waits().leader_unseen()),
+                (5, flies.leader_unseen()),
+            ],
+            S::Ready,
+            Some(0),
+        ),
+        follower_row(
+            "a ready follower starts with a leader unseen for 2 frames (under leader_lost_frames)",
+            vec![
+                (3, Given::leader_waits()),
+                (2, flies.leader_unseen()),
+                (5, flies),
+            ],
+            S::Formation,
+            Some(3),
+        ),
+        follower_row(
+            "a follower whose leader is unseen for 2 frames (under leader_lost_frames) flies on",
+            then(into_formation(), &[(2, flies.leader_unseen()), (5, flies)]),
+            S::Formation,
+            Some(3),
+        )
+        .through(&[S::Ready, S::Formation]),
+        follower_row(
+            "a follower whose leader is unseen for leader_lost_frames = 3 frames holds",
+            then(into_formation(), &[(3, flies.leader_unseen())]),
+            S::Hold,
+            Some(15),
+        ),
+        follower_row(
+            "a follower whose leader's status is older than status_stale_frames holds",
+            then(into_formation(), &[(1, flies.status_age(3))]),
+            S::Hold,
+            Some(13),
+        ),
+        follower_row(
+            "a follower whose leader lands holds",
+            then(into_formation(), &[(1, flies.leader_state(S::Landing))]),
+            S::Hold,
+            Some(13),
+        ),
+        follower_row(
+            "a follower whose leader fails holds",
+            then(into_formation(), &[(1, flies.leader_state(S::Failed))]),
+            S::Hold,
+            Some(13),
+        ),
+        follower_row(
+            "a holding follower rejoins (Section 2.6) once its leader is healthy for rejoin_frames = 10 frames",
+            then(
+                into_formation(),
+                &[(20, flies.leader_unseen()), (10, flies)],
+            ),
+            S::Rejoin,
+            Some(42),
+        )
+        .through(&[S::Ready, S::Formation, S::Hold, S::Rejoin]),
+        follower_row(
+            "a holding follower whose leader is healthy for 9 frames still holds",
+            then(into_formation(), &[(20, flies.leader_unseen()), (9, flies)]),
+            S::Hold,
+            Some(15),
+        ),
+        follower_row(
+            "a rejoining follower within e_max of its reference flies in formation again",
+            then(
+                into_formation(),
+                &[(20, flies.leader_unseen()), (20, flies)],
+            ),
+            S::Formation,
+            Some(3),
+        )
+        .through(&[S::Ready, S::Formation, S::Hold, S::Rejoin, S::Formation]),
+        follower_row(
+            "a follower that starts while its leader flies rejoins after rejoin_frames frames",
+            vec![(20, flies.own(Own::At([-1.0, -1.0, -1.2])))],
+            S::Rejoin,
+            Some(9),
+        )
+        .through(&[S::Waiting, S::Rejoin]),
+        follower_row(
+            "a follower that has seen its own pose fails when it is lost for own_lost_frames = 10 frames",
+            then(into_formation(), &[(10, flies.own(Own::Unseen))]),
+            S::Failed,
+            Some(22),
+        ),
+        follower_row(
+            "a failed follower whose own pose is back holds where it is",
+            then(
+                into_formation(),
+                &[(10, flies.own(Own::Unseen)), (1, flies)],
+            ),
+            S::Hold,
+            Some(23),
+        )
+        .through(&[S::Ready, S::Formation, S::Failed, S::Hold]),
+        follower_row(
+            "a follower that never saw its own pose waits rather than fails",
+            vec![(15, Given::leader_waits().own(Own::Unseen))],
+            S::Waiting,
+            Some(0),
+        ),
+        Row {
+            says: "a successor whose leader is lost in formation leads (hand-over)",
+            config: follower_with(Some(Handover::Successor)),
+            start_pose_m: FOLLOWER_START_M,
+            script: then(into_formation(), &[(3, flies.leader_unseen()), (20, flies)]),
+            ends_in: S::Leading,
+            first_at_frame: Some(15),
+            through: vec![S::Ready, S::Formation, S::Leading],
+        },
+        Row {
+            says: "a rejoining follower whose leader is lost holds, then rejoins its leading successor",
+            config: follower_with(Some(Handover::Rejoin {
+                successor: "f2".into(),
+                offset: FormationOffset {
+                    dx_m: 0.35,
+                    dy_m: -0.35,
+                    dz_m: 0.0,
+                },
+            })),
+            start_pose_m: FOLLOWER_START_M,
+            script: then(
+                into_formation(),
+                &[
+                    (3, flies.leader_unseen()),
+                    (10, flies.leader_unseen().successor(S::Leading)),
+                ],
+            ),
+            ends_in: S::Rejoin,
+            first_at_frame: Some(25),
+            through: vec![S::Ready, S::Formation, S::Hold, S::Rejoin],
+        },
+        Row {
+            says: "a rejoining follower does not rejoin a successor that does not lead",
+            config: follower_with(Some(Handover::Rejoin {
+                successor: "f2".into(),
+                offset: FormationOffset {
+                    dx_m: 0.35,
+                    dy_m: -0.35,
+                    dz_m: 0.0,
+                },
+            })),
+            start_pose_m: FOLLOWER_START_M,
+            script: then(
+                into_formation(),
+                &[
+                    (3, flies.leader_unseen()),
+                    (20, flies.leader_unseen().successor(S::Formation)),
+                ],
+            ),
+            ends_in: S::Hold,
+            first_at_frame: Some(15),
+            through: vec![S::Ready, S::Formation, S::Hold],
+        },
+    ];
+    check(&rows);
+}
+
+fn leader_row(
+    says: &'static str,
+    start_pose_m: [f64; 3],
+    script: Vec<(u32, Given)>,
+    ends_in: BrainState,
+    first_at_frame: Option<u64>,
+) -> Row {
+    Row {
+        says,
+        config: config("leader", waypoints_south()),
+        start_pose_m,
+        script,
+        ends_in,
+        first_at_frame,
+        through: Vec::new(),
+    }
+}
+
+#[test]
+fn a_leader_goes_through_every_transition_as_the_table_says() {
+    use BrainState as S;
+    let alone = Given::silent_leader();
+    let at_start = [0.0, 0.0, -1.5];
+    let rows = vec![
+        leader_row(
+            "a leader without its own pose waits",
+            at_start,
+            vec![(3, alone.own(Own::Unseen))],
+            S::Waiting,
+            Some(0),
+        ),
+        leader_row(
+            "a leader at its path's start is ready while the swarm is not",
+            at_start,
+            vec![(5, alone)],
+            S::Ready,
+            Some(0),
+        ),
+        leader_row(
+            "a leader 1 m from its path's start waits even with the swarm ready",
+            [1.0, 0.0, -1.5],
+            vec![(5, alone.own(Own::At([1.0, 0.0, -1.5])).swarm_ready())],
+            S::Waiting,
+            Some(0),
+        ),
+        leader_row(
+            "a ready leader starts its path when the swarm is ready: the trigger (35)",
+            at_start,
+            vec![(3, alone), (5, alone.swarm_ready())],
+            S::Formation,
+            Some(3),
+        ),
+        leader_row(
+            "a flying leader flies on when the swarm is no longer ready",
+            at_start,
+            vec![(3, alone), (1, alone.swarm_ready()), (5, alone)],
+            S::Formation,
+            Some(3),
+        ),
+        leader_row(
+            "a flying leader fails when its own pose is lost for own_lost_frames = 10 frames",
+            at_start,
+            vec![(3, alone.swarm_ready()), (10, alone.own(Own::Unseen))],
+            S::Failed,
+            Some(12),
+        ),
+        leader_row(
+            "a failed leader whose path has started flies on when its own pose is back",
+            at_start,
+            vec![
+                (3, alone.swarm_ready()),
+                (10, alone.own(Own::Unseen)),
+                (1, alone),
+            ],
+            S::Formation,
+            Some(0),
+        )
+        .through(&[S::Formation, S::Failed, S::Formation]),
+        leader_row(
+            "a failed leader whose path has not started waits again when its own pose is back",
+            [1.0, 0.0, -1.5],
+            vec![
+                (1, alone.own(Own::At([1.0, 0.0, -1.5]))),
+                (10, alone.own(Own::Unseen)),
+                (1, alone.own(Own::At([1.0, 0.0, -1.5]))),
+            ],
+            S::Waiting,
+            Some(0),
+        )
+        .through(&[S::Waiting, S::Failed, S::Waiting]),
+    ];
+    check(&rows);
+}
+
+#[test]
+fn a_leader_announces_that_its_formation_started_in_the_frame_of_the_trigger() {
+    let mut driver = Driver::new(
+        config("leader", waypoints_south()),
+        Vector3::new(0.0, 0.0, -1.5),
+    );
+    let ready = driver.step(&Given::silent_leader());
+    assert!(!ready.status.formation_started);
+    let trigger = driver.step(&Given::silent_leader().swarm_ready());
+    assert_eq!(trigger.status.state, BrainState::Formation);
+    assert!(trigger.status.formation_started);
+}
