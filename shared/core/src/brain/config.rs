@@ -1,16 +1,16 @@
 //! What a brain is built from ([`BrainConfig`], its [`Role`]) and why building one can fail
 //! ([`BrainError`]).
 
-use crate::estimator::EstimatorConfig;
+use crate::estimator::{EstimatorConfig, EstimatorError};
 use crate::firmware::ActuationMode;
-use crate::generator::{FormationOffset, GeneratorGains};
+use crate::generator::{FormationOffset, GeneratorError, GeneratorGains};
 use crate::handover::Handover;
 use crate::hold::HoldLimits;
 use crate::mocap::MeasurementModel;
 use crate::own_state::OwnStateConfig;
-use crate::paths::PathConfig;
-use crate::quadrotor::QuadrotorParams;
-use crate::tracking::TrackingGains;
+use crate::paths::{PathConfig, PathError};
+use crate::quadrotor::{QuadrotorParams, QuadrotorParamsError};
+use crate::tracking::{TrackingGains, TrackingGainsError};
 
 /// What a brain is.
 #[derive(Debug, Clone, PartialEq)]
@@ -67,19 +67,24 @@ pub struct BrainConfig {
     pub hold: HoldLimits,
 }
 
-/// Why a brain could not be built.
+/// Why a brain could not be built: the part of its configuration that is invalid, with the
+/// typed error of that part as its [`std::error::Error::source`].
 #[derive(Debug, Clone, PartialEq)]
 pub enum BrainError {
     /// The leader's path is invalid.
-    Path(String),
-    /// An estimator's settings are invalid.
-    Estimator(String),
+    Path(PathError),
+    /// The leader estimator's settings are invalid.
+    Estimator(EstimatorError),
     /// The generator's settings are invalid.
-    Generator(String),
+    Generator(GeneratorError),
+    /// The generator with the hand-over offset ([`Handover::Rejoin`]) is invalid.
+    HandoverGenerator(GeneratorError),
     /// The tracking gains are invalid.
-    Tracking(String),
+    Tracking(TrackingGainsError),
     /// The vehicle parameters are invalid.
-    Params(String),
+    Params(QuadrotorParamsError),
+    /// The hold's limits are invalid: what [`HoldLimits::validate`] says.
+    Hold(String),
 }
 
 impl std::fmt::Display for BrainError {
@@ -88,10 +93,23 @@ impl std::fmt::Display for BrainError {
             Self::Path(e) => write!(f, "path: {e}"),
             Self::Estimator(e) => write!(f, "estimator: {e}"),
             Self::Generator(e) => write!(f, "generator: {e}"),
+            Self::HandoverGenerator(e) => write!(f, "generator: hand-over offset: {e}"),
             Self::Tracking(e) => write!(f, "tracking: {e}"),
             Self::Params(e) => write!(f, "vehicle: {e}"),
+            Self::Hold(e) => write!(f, "vehicle: hold: {e}"),
         }
     }
 }
 
-impl std::error::Error for BrainError {}
+impl std::error::Error for BrainError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Path(e) => Some(e),
+            Self::Estimator(e) => Some(e),
+            Self::Generator(e) | Self::HandoverGenerator(e) => Some(e),
+            Self::Tracking(e) => Some(e),
+            Self::Params(e) => Some(e),
+            Self::Hold(_) => None,
+        }
+    }
+}

@@ -110,17 +110,14 @@ fn limits_of(config: &BrainConfig) -> Limits {
 impl Brain {
     /// Builds a brain for frames at `mocap_rate_hz`.
     pub fn new(config: BrainConfig, mocap_rate_hz: f64) -> Result<Self, BrainError> {
-        config
-            .params
-            .validate()
-            .map_err(|e| BrainError::Params(e.to_string()))?;
+        config.params.validate().map_err(BrainError::Params)?;
         let tracking = TrackingController::new(config.tracking, config.params)
-            .map_err(|e| BrainError::Tracking(e.to_string()))?;
+            .map_err(BrainError::Tracking)?;
         let own = OwnPose::new(&config);
         let role = match &config.role {
-            Role::Leader { path } => RoleState::Leader(LeaderBrain::new(
-                path.build().map_err(|e| BrainError::Path(e.to_string()))?,
-            )),
+            Role::Leader { path } => {
+                RoleState::Leader(LeaderBrain::new(path.build().map_err(BrainError::Path)?))
+            }
             Role::Follower {
                 offset,
                 generator,
@@ -128,15 +125,15 @@ impl Brain {
                 handover,
                 ..
             } => {
-                let main = TrajectoryGenerator::new(*generator, *offset)
-                    .map_err(|e| BrainError::Generator(e.to_string()))?;
+                let main =
+                    TrajectoryGenerator::new(*generator, *offset).map_err(BrainError::Generator)?;
                 let estimator = estimator
                     .build(mocap_rate_hz)
-                    .map_err(|e| BrainError::Estimator(e.to_string()))?;
+                    .map_err(BrainError::Estimator)?;
                 let handover_generator = match handover {
                     Some(Handover::Rejoin { offset, .. }) => Some(
                         TrajectoryGenerator::new(*generator, *offset)
-                            .map_err(|e| BrainError::Generator(format!("hand-over offset: {e}")))?,
+                            .map_err(BrainError::HandoverGenerator)?,
                     ),
                     _ => None,
                 };
@@ -148,10 +145,7 @@ impl Brain {
                 )))
             }
         };
-        config
-            .hold
-            .validate()
-            .map_err(|e| BrainError::Params(format!("hold: {e}")))?;
+        config.hold.validate().map_err(BrainError::Hold)?;
         Ok(Self {
             config,
             role,

@@ -858,3 +858,28 @@ fn a_leader_announces_that_its_formation_started_in_the_frame_of_the_trigger() {
     assert_eq!(trigger.status.state, BrainState::Formation);
     assert!(trigger.status.formation_started);
 }
+
+#[test]
+fn a_follower_with_d_x_zero_is_refused_with_the_generators_typed_error_as_source() {
+    let mut config = follower_with(None);
+    if let Role::Follower { offset, .. } = &mut config.role {
+        offset.dx_m = 0.0;
+    }
+    let e = Brain::new(config, 50.0).unwrap_err();
+    assert_eq!(
+        e,
+        BrainError::Generator(crate::generator::GeneratorError::ZeroLongitudinalOffset)
+    );
+    assert!(e.to_string().starts_with("generator: "), "{e}");
+    let source = std::error::Error::source(&e).expect("a source");
+    assert_eq!(e.to_string(), format!("generator: {source}"));
+}
+
+#[test]
+fn a_brain_with_invalid_hold_limits_is_refused_with_the_holds_message() {
+    let mut config = follower_with(None);
+    config.hold.max_jerk_mps3 = 0.0;
+    let e = Brain::new(config, 50.0).unwrap_err();
+    assert!(matches!(e, BrainError::Hold(_)), "{e:?}");
+    assert!(e.to_string().starts_with("vehicle: hold: "), "{e}");
+}
