@@ -4,15 +4,23 @@
 //! ```text
 //! e₁ = p - p_d,  e₂ = R v - ṗ_d                                   (43), (44)
 //! s = k₁ e₁ + k₂ e₂,   u* = -σ(s)                                 (49)
-//! T_d = m ‖g u₃ - p̈_d - u*‖                                       (47), sign: see below
-//! r₃d = (g u₃ - p̈_d - u*) / ‖g u₃ - p̈_d - u*‖                    (48)
+//! f = g u₃ - p̈_d - u*,  f_z ← max(f_z, f_min)                    (47), sign and bound: below
+//! T_d = m ‖f‖                                                     (47)
+//! r₃d = f / ‖f‖                                                   (48)
 //! T = r₃dᵀ r₃ T_d                                                 (57)
 //! δ = k₂ ∂σ/∂s (a σ(s) - b e₂) + (k₂ - b) σ(s) + c e₂             (60)
 //! ω_d = Rᵀ S(r₃d) ṙ₃d + S(u₃) Rᵀ (k₃ r₃d + (T_d/m) δ)             (66)
 //! e₃ = r₃ - r₃d,  e₄ = S(u₃)(ω - ω_d)                             (61), (67)
 //! τ = S(u₃)(k₄ e₄ + Rᵀ r₃d) - S(u₃)² ω̇_d + τ_z u₃,  τ_z = -k_z ω_z   (70), (72), see below
 //! m_ext = J τ + ω × J ω                                           (41)
+//! cos θ₃ = r₃ᵀ r₃d = 1 - ‖e₃‖²/2,  V₃ = V_σ + ‖e₃‖²/2                 (62), (63)
+//! W₃ = [σ(s)ᵀ e₂ᵀ] Q [σ(s)ᵀ e₂ᵀ]ᵀ + k₃ ‖S(r₃) r₃d‖²                   (65)
 //! ```
+//!
+//! Lemma 3's double integrator (52)-(53) with the saturated law (54) is (45)-(46) read per axis:
+//! `x₁ = e₁ᵢ`, `x₂ = e₂ᵢ`, `u = u*ᵢ` with `s = k₁ e₁ + k₂ e₂` (`s` in the code); `V₀` (55) per axis
+//! summed is `V_σ` (58), and the `Q₀` of the proof, per axis, is what
+//! [`TrackingOutput::v4_rate_predicted`] evaluates (`q_form` in [`TrackingController::compute`]).
 //!
 //! | paper | code |
 //! |---|---|
@@ -23,7 +31,9 @@
 //! | `V₄` (68) | [`TrackingOutput::v4`] |
 //!
 //! **Torque law.** (70) as printed, `τ = S(u₃)(k₄e₄ + ω̇_d + S(u₃)Rᵀr₃d) + τ_z u₃`, does not make
-//! (69) equal (71): substituting it leaves the terms `-e₄ᵀω̇_d - e₄ᵀS(u₃)ω̇_d - e₄ᵀS(u₃)Rᵀr₃d`.
+//! (69) equal (71): substituting it leaves the terms
+//! `-e₄ᵀω̇_d - e₄ᵀS(u₃)ω̇_d - e₄ᵀS(u₃)Rᵀr₃d + e₄ᵀRᵀr₃d` (with `S(u₃)² = -Π`, `S(u₃)³ = -S(u₃)`
+//! and `Π e₄ = e₄`).
 //! Solving (69) = (71) for the x-y part of τ (S(u₃) is invertible on the x-y plane, with inverse
 //! `-S(u₃)`) gives `Π(τ - ω̇_d) = S(u₃)(k₄ e₄ + Rᵀ r₃d)` with `Π = -S(u₃)²` the projection on x-y,
 //! which is the law implemented above. With it, `V̇₄ = -W₃ - k₄‖e₄‖²` exactly (71); the tests
@@ -33,6 +43,23 @@
 //! that is positive feedback: (46) holds only if `(T_d/m) r₃d = g u₃ - p̈_d - u*`, since
 //! `ė₂ = -(T/m) r₃ + g u₃ - p̈_d` (the line above (45)). We implement `- u*`; a vehicle below its
 //! reference then gets more thrust, not less, and (59) follows with `δ` of (60) unchanged.
+//! With this sign the condition (51) for `T_d > 0` reads `‖p̈_d + u*‖ < g` (then `f_z > 0`), not
+//! `‖p̈_d - u*‖ < g` as printed.
+//!
+//! **Thrust bound.** Nothing in the paper enforces (51): a follower's reference vertical
+//! acceleration (34) reaches `2K = 10 m/s²` downwards, and with `K = 5` the saturated term adds
+//! up to 5 m/s² more, so `f_z = g - p̈_d,z - u*_z` can reach zero or turn negative. There `T_d → 0`,
+//! `r₃d = f / ‖f‖` and `ṙ₃d = Π⊥ ḟ / ‖f‖` are ill-conditioned, and for `f_z < 0` (48) asks the
+//! vehicle to turn upside down. Where the reference is made, the controller therefore bounds the
+//! vertical part of the desired specific thrust from below, `f_z ≥ f_min`
+//! ([`TrackingGains::min_vertical_thrust_mps2`], default `0.2 g`): then `T_d ≥ m f_min`,
+//! `r₃d,z ≥ f_min/‖f‖ > 0` and `‖ṙ₃d‖ ≤ ‖ḟ‖ / f_min`. While it binds, `f_z` is constant, so the
+//! derivatives of `f` that enter `ṙ₃d` and `ω̇_d` have zero vertical part (they are the
+//! derivatives of the bounded `f`), the vehicle falls slower than its reference asks, and
+//! (46), (59) and (71) hold only up to the vertical shortfall `f_min - f_z`;
+//! [`TrackingOutput::thrust_bound_active`] says so. Where `f_z ≥ f_min` nothing changes, bit for
+//! bit (test): in the reference flights `f_z` stays above 8.8 m/s² (measured over section-3-3,
+//! section-4 and cascade-15 with the single-process simulator).
 //!
 //! **Lemma 3's a, b, c.** The proof of Lemma 3 needs `P₀ > 0`, `c = k₁` and `k₂ = a c / b`. The
 //! paper lists `c = 50` beside `k₁ = 0.5`, which breaks `c = k₁`: then `Q₀` has the off-diagonal
@@ -50,8 +77,9 @@
 //! reference is the virtual vehicle of [`crate::generator`]: its jerk omits the unknown rates of
 //! the generator's inputs and its snap is taken as zero (see
 //! [`crate::generator::TrajectoryGenerator::reference`]); the neglected snap enters `ω̇_d` as
-//! `Rᵀ S(r₃d) Π⊥ p_d⁽⁴⁾ / ‖f‖`, at most `|p_d⁽⁴⁾| / (g - ‖p̈_d - u*‖)` rad/s² by (51) (a bound,
-//! not a measurement; the virtual vehicle's snap itself is not computed).
+//! `Rᵀ S(r₃d) Π⊥ p_d⁽⁴⁾ / ‖f‖`, at most `|p_d⁽⁴⁾| / (g - ‖p̈_d + u*‖)` rad/s² under (51), and at
+//! most `|p_d⁽⁴⁾| / f_min` in any case by the thrust bound (a bound, not a measurement; the
+//! virtual vehicle's snap itself is not computed).
 //!
 //! **Body-rate variant (Section 4).** The Blade mQX takes thrust and angular velocity, and its
 //! firmware tracks the rates; the paper calls its controller "an adaptation" of Section 3.2
@@ -82,14 +110,21 @@ pub struct TrackingGains {
     pub k1: f64,
     /// `k₂` (1/s): velocity gain of (49). Paper: 1.5.
     pub k2: f64,
-    /// `k₃` (1/s²-like): pull of the thrust direction `r₃` to `r₃d` in (66). Paper: 10.
+    /// `k₃` (1/s): rate at which the thrust direction `r₃` is pulled to `r₃d` in (66) (it
+    /// multiplies the unit vector `r₃d` to give an angular velocity). Paper: 10.
     pub k3: f64,
     /// `k₄` (1/s): angular-velocity error gain of (70). Paper: 0.5.
     pub k4: f64,
     /// `k_z` (1/s): yaw-rate damping of (72). Paper: 1.
     pub kz: f64,
-    /// `K` (m/s²): saturation limit of `u*` (49); (51) asks `‖p̈_d - u*‖ < g`. Paper: 5.
+    /// `K` (m/s²): saturation limit of `u*` (49); (51), with the sign of `u*` corrected (module
+    /// doc), asks `‖p̈_d + u*‖ < g`. Paper: 5.
     pub saturation_limit: f64,
+    /// `f_min` (m/s²): smallest vertical part of the desired specific thrust
+    /// `f = (T_d/m) r₃d = g u₃ - p̈_d - u*`; a smaller `f_z` is raised to it, so that
+    /// `T_d ≥ m f_min` and `r₃d` stays well defined and upright (module doc, "Thrust bound").
+    /// Not in the paper, which assumes (51). Default `0.2 × 9.81`.
+    pub min_vertical_thrust_mps2: f64,
     /// `b` of `P₀` (56), in `(0, k₂)`; `a` and `c` follow from Lemma 3 (module doc).
     /// Default `k₂ / 2`.
     pub lyapunov_b: Option<f64>,
@@ -107,6 +142,7 @@ impl Default for TrackingGains {
             k4: 0.5,
             kz: 1.0,
             saturation_limit: 5.0,
+            min_vertical_thrust_mps2: 0.2 * 9.81,
             lyapunov_b: None,
             max_body_rate_radps: 3.0,
         }
@@ -159,6 +195,7 @@ impl TrackingGains {
             ("k4", self.k4),
             ("kz", self.kz),
             ("saturation_limit", self.saturation_limit),
+            ("min_vertical_thrust_mps2", self.min_vertical_thrust_mps2),
             ("max_body_rate_radps", self.max_body_rate_radps),
         ] {
             if !(value.is_finite() && value > 0.0) {
@@ -205,8 +242,14 @@ pub struct TrackingOutput {
     pub e4_radps: Vector3<f64>,
     /// `V₄` (68) with `V_σ` (58) and `V₃` (63).
     pub v4: f64,
-    /// `V̇₄` predicted by (71): `-W₃ - k₄ ‖e₄‖²` (valid in torque mode with an exact model).
+    /// `V̇₄` predicted by (71): `-W₃ - k₄ ‖e₄‖²` (valid in torque mode with an exact model and
+    /// the thrust bound inactive).
     pub v4_rate_predicted: f64,
+    /// Whether the thrust bound bound in this evaluation: `f_z = g - p̈_d,z - u*_z` was below
+    /// [`TrackingGains::min_vertical_thrust_mps2`] and was raised to it, i.e. (51) failed and
+    /// `T_d`, `r₃d` are those of the bounded `f` (module doc, "Thrust bound"). For status displays
+    /// and logs; `false` in nominal flight.
+    pub thrust_bound_active: bool,
 }
 
 /// The tracking controller of Section 3.2 for one vehicle.
@@ -265,7 +308,23 @@ impl TrackingController {
         let sig1 = sat.vector_slope(&s);
         let sig2 = sat.vector_curvature(&s);
         let ustar = -sig;
-        let f = u3 * g - pd.acceleration - ustar;
+        // (47)-(48) with the sign of u* corrected, and the thrust bound (module doc).
+        let f_unbounded = u3 * g - pd.acceleration - ustar;
+        let f_min = self.gains.min_vertical_thrust_mps2;
+        let thrust_bound_active = f_unbounded.z < f_min;
+        let f = if thrust_bound_active {
+            Vector3::new(f_unbounded.x, f_unbounded.y, f_min)
+        } else {
+            f_unbounded
+        };
+        // The bounded f has constant z: its derivatives have no vertical part.
+        let bound_rate = |x: Vector3<f64>| {
+            if thrust_bound_active {
+                Vector3::new(x.x, x.y, 0.0)
+            } else {
+                x
+            }
+        };
         let nf = f.norm().max(1e-9);
         let td = m * nf;
         let r3d = f / nf;
@@ -273,7 +332,7 @@ impl TrackingController {
         let a = -r3 * (thrust / m) + u3 * g - pd.acceleration; // ė₂
         let sdot = e2 * k1 + a * k2;
         let ustar_dot = -sig1.component_mul(&sdot);
-        let fdot = -pd.jerk - ustar_dot;
+        let fdot = bound_rate(-pd.jerk - ustar_dot);
         let r3d_dot = (fdot - r3d * r3d.dot(&fdot)) / nf;
         let delta = (sig * ca - e2 * cb).component_mul(&sig1) * k2 + sig * (k2 - cb) + e2 * cc;
         let h = r3d * k3 + delta * (td / m);
@@ -288,7 +347,7 @@ impl TrackingController {
         let sddot = a * k1 + a_dot * k2;
         let ustar_ddot =
             -(sig2.component_mul(&sdot).component_mul(&sdot) + sig1.component_mul(&sddot));
-        let fddot = -pd.snap - ustar_ddot;
+        let fddot = bound_rate(-pd.snap - ustar_ddot);
         let nf_dot = r3d.dot(&fdot);
         let r3d_ddot =
             (fddot - r3d_dot * r3d.dot(&fdot) - r3d * (r3d_dot.dot(&fdot) + r3d.dot(&fddot))) / nf
@@ -312,21 +371,23 @@ impl TrackingController {
         let tau = s_u3 * (e4 * k4 + q) - s_u3 * s_u3 * omega_d_dot + u3 * (-kz * w.z);
         let torque = self.inertia * tau + w.cross(&(self.inertia * w));
 
-        // Lyapunov: V_σ (58), V₃ (63), V₄ (68) and the predicted V̇₄ (71).
+        // Lyapunov: V_σ (58), V₃ (63) with 1 - cos θ₃ = ‖e₃‖²/2 (62), V₄ (68), the predicted
+        // V̇₄ (71) with W₃ (65).
         let e3 = r3 - r3d;
         let v_sigma = 0.5 * (ca * sig.dot(&sig) - 2.0 * cb * sig.dot(&e2) + cc * e2.dot(&e2))
             + sat.vector_integral(&s);
         let v4 = v_sigma + 0.5 * e3.dot(&e3) + 0.5 * e4.dot(&e4);
         let mut q_form = 0.0;
         for i in 0..3 {
-            // [σᵢ e₂ᵢ] Q₀ [σᵢ e₂ᵢ]ᵀ per axis, Q₀ of Lemma 3 with c = k₁.
+            // [σᵢ e₂ᵢ] Q₀ [σᵢ e₂ᵢ]ᵀ per axis: Lemma 3's (52)-(54) with x₁ = e₁ᵢ, x₂ = e₂ᵢ,
+            // Q₀ of its proof with c = k₁.
             let (x, y, d) = (sig[i], e2[i], sig1[i]);
             let q11 = k2 - cb + d * k2 * ca;
             let q12 = 0.5 * (cc - k1) - 0.5 * d * (k1 * ca + k2 * cb);
             let q22 = d * k1 * cb;
             q_form += q11 * x * x + 2.0 * q12 * x * y + q22 * y * y;
         }
-        let w3 = q_form + k3 * r3.cross(&r3d).norm_squared();
+        let w3 = q_form + k3 * r3.cross(&r3d).norm_squared(); // (65)
         TrackingOutput {
             thrust_n: thrust,
             desired_thrust_n: td,
@@ -343,6 +404,7 @@ impl TrackingController {
             e4_radps: e4,
             v4,
             v4_rate_predicted: -w3 - k4 * e4.norm_squared(),
+            thrust_bound_active,
         }
     }
 
@@ -353,5 +415,304 @@ impl TrackingController {
         let n = w.norm();
         let max = self.gains.max_body_rate_radps;
         (out.thrust_n, if n > max { w * (max / n) } else { w })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::paths::PathConfig;
+    use nalgebra::UnitQuaternion;
+
+    /// Every number of an output, in a fixed order.
+    fn flatten(o: &TrackingOutput) -> Vec<f64> {
+        let mut v = vec![o.thrust_n, o.desired_thrust_n, o.v4, o.v4_rate_predicted];
+        for x in [
+            o.r3d,
+            o.r3d_rate,
+            o.omega_d_radps,
+            o.omega_d_rate_radps2,
+            o.body_rate_feedforward_radps,
+            o.angular_acceleration_radps2,
+            o.torque_body_nm,
+            o.e1_m,
+            o.e2_mps,
+            o.e3,
+            o.e4_radps,
+        ] {
+            v.extend(x.iter());
+        }
+        v
+    }
+
+    /// Nominal cases: references and states of the kind the reference flights see, plus a
+    /// reference accelerating straight up at 2 g (`p̈_d,z = -2g`, NED), which needs a large
+    /// thrust and is far from the bound.
+    fn nominal_cases() -> Vec<(QuadrotorState, PathSample)> {
+        let path = PathConfig::Lemniscate32 {
+            height_m: -1.5,
+            center_m: [0.0, 0.0],
+        }
+        .build()
+        .unwrap_or_else(|e| panic!("{e:?}"));
+        let mut tilted = QuadrotorState::in_air(Vector3::new(1.9, 0.3, -1.2), 0.2, -0.1, 0.4);
+        tilted.velocity_mps = Vector3::new(0.3, -0.4, 0.1);
+        tilted.angular_velocity_radps = Vector3::new(0.5, -0.3, 0.2);
+        let upside_down = QuadrotorState::in_air(
+            Vector3::new(-5.0, 10.0, -10.0),
+            std::f64::consts::PI,
+            0.0,
+            0.0,
+        );
+        let floor = QuadrotorState::at_rest_on_floor(Vector3::new(-1.0, 0.48, 0.0), 0.0);
+        let mut on_ref = QuadrotorState::in_air(Vector3::new(0.0, 0.0, -1.0), 0.05, 0.02, 0.0);
+        on_ref.attitude = UnitQuaternion::from_euler_angles(0.05, 0.02, 0.0);
+        on_ref.velocity_mps = Vector3::new(0.0, 0.0, -1.0);
+        let g = 9.81;
+        let up_2g = PathSample {
+            position: Vector3::new(0.0, 0.0, -1.0),
+            velocity: Vector3::new(0.0, 0.0, -1.0),
+            acceleration: Vector3::new(0.0, 0.0, -2.0 * g),
+            jerk: Vector3::new(0.1, 0.0, 0.3),
+            snap: Vector3::new(0.0, 0.2, 0.0),
+        };
+        vec![
+            (tilted, path.sample(3.7)),
+            (upside_down, path.sample(0.0)),
+            (floor, PathSample::at_rest(Vector3::new(-1.0, 0.48, -1.6))),
+            (on_ref, up_2g),
+        ]
+    }
+
+    /// `flatten` of each of [`nominal_cases`], computed by the controller before the thrust bound
+    /// existed (commit fdbe53b), as `f64::to_bits`.
+    const GOLDEN: [[u64; 37]; 4] = [
+        [
+            0x3fefd3d9e5dbe47e,
+            0x3ff05b20ff5f704c,
+            0x4098ffbb67bcbfe6,
+            0xc09912153b47b180,
+            0x3fc1fe98db9d83bc,
+            0xbfa7f8b26290fdc6,
+            0x3fefa59253fa7c07,
+            0x3fac12ab780b9416,
+            0x3fd5742e9a4a61d9,
+            0x3f8089f246dc5506,
+            0x4044d17155566a71,
+            0x404338b1c12bbece,
+            0x3fa4f7f5591c8d1c,
+            0xc05c5125c301508b,
+            0x4051798fa16777d7,
+            0x3fbf6ae4db8dd27d,
+            0xbff409949f41fdeb,
+            0x400246594e46e93e,
+            0x3fa4f7f5591c8d1c,
+            0xc0573304be6fabd8,
+            0x40565ebcf0506ad7,
+            0xbfc999999999999a,
+            0xbfb7c57cb4ea9c25,
+            0x3fb6e1a04bb02550,
+            0xbf3a36e2eb1c432d,
+            0x3fe648578fd44f3a,
+            0xbfe5292a9d4de8dc,
+            0x3fd3333333333334,
+            0x3fe660c02a5720a2,
+            0xbfd0c7f6f672f2e4,
+            0x3fb999999999999a,
+            0xbfc3a08749cbef66,
+            0xbfc64e74de3c47a6,
+            0xbf8c3e7b43bad200,
+            0x40435f1827922534,
+            0xc044917155566a71,
+            0x0000000000000000,
+        ],
+        [
+            0xbfe455bb4068e35a,
+            0x3fe8ef127beb251c,
+            0x40b4a64854b8f207,
+            0xc0b4c3e8c5500528,
+            0xbfd7cb38f936b7e2,
+            0x3fdc619b1c4fcfaf,
+            0x3fea1901df127e33,
+            0x3fbe502a12d7ae49,
+            0xbfbfad77b1684678,
+            0x3fbf0b16180ffd0a,
+            0x4052260d8b065aab,
+            0xc051fd658d89d911,
+            0x3f7aa5ff106ca22c,
+            0x403290d2fb61a249,
+            0xc03192a0371097e8,
+            0x3f668eccc47bead9,
+            0x40125b688303dcd5,
+            0xc00ee022421ed9f8,
+            0x3f7aa5ff106ca22c,
+            0x404ba73a3eefcb6e,
+            0xc04af64c1b049275,
+            0x0000000000000000,
+            0x3fac5121050e202f,
+            0xbfab9bf3d1f033ab,
+            0x0000000000000000,
+            0xc01c000000000000,
+            0x4024000000000000,
+            0xc021000000000000,
+            0xbc81a62633145c07,
+            0xbfe0000000000000,
+            0x0000000000000000,
+            0x3fd7cb38f936b7e2,
+            0xbfdc619b1c4fcfb1,
+            0xbffd0c80ef893f1a,
+            0xc051fd658d89d911,
+            0xc052260d8b065aab,
+            0x0000000000000000,
+        ],
+        [
+            0x3ff0f71690222710,
+            0x3ff0f71690222710,
+            0x3ff06caca2b68fc3,
+            0xc004564c5417ab0b,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x3ff0000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x3ff999999999999a,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+        ],
+        [
+            0x400782870fb30562,
+            0x40078b4395810625,
+            0x3fc8cbc35422b889,
+            0xbfcc5182d5352f88,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x3ff0000000000000,
+            0xbfa10ea91c453d4b,
+            0x3fb32a07dd9d4fb5,
+            0x0000000000000000,
+            0xbfe2629b1cddeffa,
+            0xbfcdddea70ac2691,
+            0x3f2642580fd45360,
+            0xc06e3042143911fc,
+            0xc0582caf6781c43d,
+            0x3f39b85ebe803053,
+            0xbfe2629b1cddeffa,
+            0xbfcdddea70ac2691,
+            0x3f2642580fd45360,
+            0xc06e3b0cbabb65c4,
+            0xc058356e8a9ac99c,
+            0x0000000000000000,
+            0xbfcef4c9737005e8,
+            0xbfb8ca2b8ffaa996,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x0000000000000000,
+            0x3f9473fa8b038e1f,
+            0xbfa996dea2ff643c,
+            0xbf57bf9284e11a00,
+            0xbfcdddea70ac2691,
+            0x3fe2629b1cddeffa,
+            0x0000000000000000,
+        ],
+    ];
+
+    fn controller() -> TrackingController {
+        TrackingController::new(TrackingGains::default(), QuadrotorParams::default())
+            .unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// Away from the bound the controller computes, bit for bit, what it computed before the
+    /// bound existed (so the reference flights do not change).
+    #[test]
+    fn nominal_references_give_the_unbounded_output_bit_for_bit() {
+        let ctrl = controller();
+        for (i, (state, pd)) in nominal_cases().into_iter().enumerate() {
+            let out = ctrl.compute(&state, &pd);
+            assert!(!out.thrust_bound_active, "case {i}");
+            let bits: Vec<u64> = flatten(&out).iter().map(|x| x.to_bits()).collect();
+            assert_eq!(bits, GOLDEN[i].to_vec(), "case {i}");
+        }
+    }
+
+    /// A vehicle exactly on a reference that accelerates downwards (NED `+z`) at `g` (free fall:
+    /// `f = 0`) or at `2g` (`f = -g u₃`: (47)-(48) would turn the vehicle upside down), or at
+    /// `g - 1e-6` with a small horizontal part (`‖f‖ ≈ 1 cm/s²`, where `ṙ₃d = Π⊥ ḟ / ‖f‖` is
+    /// ill-conditioned). The bound keeps `f_z ≥ min_vertical_thrust_mps2`: `r₃d` is a unit vector
+    /// pointing down (upright vehicle), `T_d ≥ m f_min`, `ṙ₃d` and `ω̇_d` stay of the order of
+    /// the reference's jerk and snap over `f_min`.
+    #[test]
+    fn downward_references_beyond_g_are_bounded_and_well_conditioned() {
+        let ctrl = controller();
+        let g = 9.81;
+        let m = QuadrotorParams::default().mass_kg;
+        let f_min = 0.2 * g;
+        for pdd in [
+            Vector3::new(0.0, 0.0, g),
+            Vector3::new(0.0, 0.0, 2.0 * g),
+            Vector3::new(0.01, 0.0, g - 1e-6),
+        ] {
+            let pd = PathSample {
+                position: Vector3::new(0.0, 0.0, -1.0),
+                velocity: Vector3::zeros(),
+                acceleration: pdd,
+                jerk: Vector3::new(1.0, 1.0, 1.0),
+                snap: Vector3::new(1.0, -1.0, 1.0),
+            };
+            let state = QuadrotorState::in_air(pd.position, 0.0, 0.0, 0.0);
+            let out = ctrl.compute(&state, &pd);
+            assert!(out.thrust_bound_active, "{pdd}: the bound did not report");
+            assert!(
+                (out.r3d.norm() - 1.0).abs() < 1e-12,
+                "{pdd}: |r3d| = {}",
+                out.r3d.norm()
+            );
+            assert!(out.r3d.z > 0.0, "{pdd}: r3d = {} (upside down)", out.r3d);
+            assert!(
+                out.desired_thrust_n >= m * f_min * (1.0 - 1e-12),
+                "{pdd}: T_d = {} N",
+                out.desired_thrust_n
+            );
+            let jerk_bound = 3f64.sqrt() / f_min;
+            assert!(
+                out.r3d_rate.norm() <= jerk_bound,
+                "{pdd}: |r3d_rate| = {} > {jerk_bound}",
+                out.r3d_rate.norm()
+            );
+            assert!(
+                out.omega_d_rate_radps2.iter().all(|x| x.is_finite())
+                    && out.omega_d_rate_radps2.norm() < 1e3,
+                "{pdd}: omega_d_rate = {}",
+                out.omega_d_rate_radps2
+            );
+        }
     }
 }
