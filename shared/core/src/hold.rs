@@ -2,23 +2,40 @@
 //! state of [`crate::brain`]).
 //!
 //! At hold entry (time `t₀`) the vehicle is at `p₀` with velocity `v₀` and acceleration `a₀`.
-//! The reference is the quintic, per axis,
+//! The reference is, per axis, the polynomial of degree 8 in `τ = t - t₀ ∈ [0, T]` (the degree-9
+//! polynomial with the ten conditions below, whose τ⁹ term vanishes for this `p_s`)
 //!
 //! ```text
-//! p_d(t) = c₀ + c₁ τ + c₂ τ² + c₃ τ³ + c₄ τ⁴ + c₅ τ⁵,   τ = t - t₀ ∈ [0, T]
-//! p_d(0) = p₀,  ṗ_d(0) = v₀,  p̈_d(0) = a₀            (continuous with the vehicle at entry)
-//! p_d(T) = p_s, ṗ_d(T) = 0,   p̈_d(T) = 0              (at rest at the stopping point)
-//! p_s    = p₀ + v₀ T/2 + a₀ T²/12
+//! p_d(0) = p₀,  ṗ_d(0) = v₀,  p̈_d(0) = a₀,  p⃛_d(0) = 0,  p_d⁽⁴⁾(0) = 0   (continuous with the vehicle at entry)
+//! p_d(T) = p_s, ṗ_d(T) = p̈_d(T) = p⃛_d(T) = p_d⁽⁴⁾(T) = 0              (at rest at the stopping point)
+//! p_s    = p₀ + v₀ T/2 + 3 a₀ T²/28
 //! ```
 //!
-//! and `p_d(t) = p_s` at rest after `T`. With this `p_s` the quintic's τ⁵ term vanishes and the
-//! velocity is the cubic Hermite blend `v₀ h₀₀(τ/T) + T a₀ h₁₀(τ/T)` (the smoothstep from `v₀` to
-//! rest when `a₀ = 0`): it never reverses, so the vehicle brakes along its motion and stops
-//! `v₀ T/2` ahead, i.e. at `p₀ + v₀‖v₀‖/(2 ā)` with `ā = ‖v₀‖/T` the mean deceleration.
-//! The duration `T` is the shortest, from `1.5 ‖v₀‖ / a_max` (the smoothstep's peak
-//! deceleration is 1.5 times its mean) up, for which the sampled `‖p̈_d‖ ≤ a_max` and
-//! `‖p⃛_d‖ ≤ j_max` ([`HoldLimits`]); an entry acceleration above `a_max` is scaled down to it
-//! (the only case where the reference's acceleration jumps at entry).
+//! and `p_d(t) = p_s` at rest after `T`, so the reference is C⁴ at its end (Theorem 4 asks
+//! `p_d ∈ C⁴`; the quintic this replaces had a jerk jump of `2(T a₀ + 3 v₀)/T²` there, 5.3 m/s³
+//! from 0.5 m/s). In `x = τ/T` the velocity is
+//!
+//! ```text
+//! ṗ_d = (1 - x)⁴ (α + β x + γ x² + δ x³),
+//! α = v₀,  β = T a₀ + 4 v₀,  γ = 4β - 6α,  δ = 4α - 6β + 4γ
+//! ```
+//!
+//! (`(1 - x)⁴` gives the four zero derivatives at the end, `β, γ, δ` the acceleration `a₀` and the
+//! zero jerk and snap at the start). For `a₀ = 0` it is `v₀ (1 - S₇(x))`, `S₇ = 35x⁴ - 84x⁵ +
+//! 70x⁶ - 20x⁷` the degree-7 smoothstep: it never reverses, so the vehicle brakes along its motion
+//! and stops `v₀ T/2` ahead (mean deceleration `‖v₀‖/T`). Its peak deceleration is
+//! `(35/16) ‖v₀‖/T` (at `x = 1/2`) and its peak jerk `(84√5/25) ‖v₀‖/T² ≈ 7.513 ‖v₀‖/T²` (at
+//! `x = (5 ± √5)/10`), so the shortest `T` within [`HoldLimits`] is
+//! `max((35/16) ‖v₀‖/a_max, √(7.513 ‖v₀‖/j_max), 0.2 s)`. From 0.5 m/s with the defaults
+//! (`a_max = 1`, `j_max = 6`) the deceleration binds: `T = 1.094 s`, the stop is `0.273 m` on,
+//! the peak jerk 3.1 m/s³ (the quintic: 0.75 s, 0.19 m, but a jerk jump at the end). With
+//! `a₀ ≠ 0` the peaks no longer scale with `T`; `T` is then found numerically: the shortest
+//! (to 1e-9 relative, on a 5 % grid refined by bisection) from the lower bound
+//! `(35/16) ‖v₀‖/(1.59375 a_max)` up for which the sampled `‖p̈_d‖ ≤ a_max` and
+//! `‖p⃛_d‖ ≤ j_max`. An entry acceleration above `a_max` is scaled down to it (the only case
+//! where the reference's acceleration jumps at entry). At entry the reference's jerk and snap
+//! are zero: the brain hands over the vehicle's position and velocity and the last reference
+//! acceleration, not a jerk or snap to match.
 //!
 //! The tracking controller of Section 3.2 needs the reference up to its 4th derivative (Theorem 4
 //! asks `p_d ∈ C⁴`): [`HoldProfile::sample`] gives all of them analytically. The paper itself
@@ -38,6 +55,7 @@
 //! );
 //! let end = h.sample(10.0 + h.duration_s() + 1.0);
 //! assert_eq!(end.velocity, Vector3::zeros());
+//! assert!((h.duration_s() - 1.09375).abs() < 1e-12);
 //! assert!((end.position.x - 0.5 * h.duration_s() / 2.0).abs() < 1e-12);
 //! ```
 
@@ -50,7 +68,7 @@ use serde::{Deserialize, Serialize};
 #[serde(deny_unknown_fields, default)]
 pub struct HoldLimits {
     /// `a_max`: largest reference acceleration, m/s². Default 1.0 (a 0.5 m/s follower stops in
-    /// 0.75 s, 0.19 m on).
+    /// 1.09 s, 0.27 m on).
     pub max_deceleration_mps2: f64,
     /// `j_max`: largest reference jerk, m/s³. Default 6.0.
     pub max_jerk_mps3: f64,
@@ -84,14 +102,26 @@ impl HoldLimits {
 const MIN_DURATION_S: f64 = 0.2;
 /// Samples per profile for the bound check.
 const CHECK_SAMPLES: usize = 200;
+/// Peak of `|S₇'|` over `[0, 1]` (at `x = 1/2`): the peak deceleration is this times `‖v₀‖/T`.
+const PEAK_DECELERATION_FACTOR: f64 = 35.0 / 16.0;
+/// Peak of `|S₇''|` over `[0, 1]` (at `x = (5 ± √5)/10`), `84√5/25`: the peak jerk is this
+/// times `‖v₀‖/T²`.
+const PEAK_JERK_FACTOR: f64 = 84.0 * 2.236_067_977_499_79 / 25.0;
+/// `|r'(1/2)|` for the `a₀` shape `r = (1 - x)⁴ (x + 4x² + 10x³)` (`|r'| ≤ 1` on `[0, 1]`): with
+/// `‖a₀‖ ≤ a_max` no `T < (35/16) ‖v₀‖ / ((1 + this) a_max)` keeps `‖p̈_d(T/2)‖ ≤ a_max`.
+const A0_SHAPE_SLOPE_AT_HALF: f64 = 0.59375;
+/// Relative tolerance of the duration search and of the limit check.
+const DURATION_TOLERANCE: f64 = 1e-9;
+/// Number of coefficients: degree 8.
+const N_COEFFS: usize = 9;
 
 /// One braking reference (module doc).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HoldProfile {
     t0_s: f64,
     duration_s: f64,
-    /// `c₀ … c₅`, NED, m/sᵏ.
-    c: [Vector3<f64>; 6],
+    /// `c₀ … c₈` of `p_d = Σ cₖ τᵏ`, NED, m/sᵏ.
+    c: [Vector3<f64>; N_COEFFS],
 }
 
 impl HoldProfile {
@@ -120,23 +150,46 @@ impl HoldProfile {
             a0 *= a_max / a0.norm();
         }
         let speed = v0.norm();
-        // Smoothstep bounds: peak |a| = 1.5 |v0| / T, peak |j| = 6 |v0| / T².
-        let mut t = (1.5 * speed / a_max)
-            .max((6.0 * speed / j_max).sqrt())
-            .max(MIN_DURATION_S);
-        let mut profile = Self::through(p0_m, v0, a0, t, t0_s);
-        for _ in 0..200 {
-            let (a_peak, j_peak) = profile.peaks();
-            if a_peak <= a_max * (1.0 + 1e-9) && j_peak <= j_max * (1.0 + 1e-9) {
+        let t_accel = PEAK_DECELERATION_FACTOR * speed / a_max;
+        let t_jerk = (PEAK_JERK_FACTOR * speed / j_max).sqrt();
+        if a0 == Vector3::zeros() {
+            // The peaks scale exactly with T (module doc).
+            let t = t_accel.max(t_jerk).max(MIN_DURATION_S);
+            return Self::through(p0_m, v0, a0, t, t0_s);
+        }
+        let within = |t: f64| {
+            let (a_peak, j_peak) = Self::through(p0_m, v0, a0, t, t0_s).peaks();
+            a_peak <= a_max * (1.0 + DURATION_TOLERANCE)
+                && j_peak <= j_max * (1.0 + DURATION_TOLERANCE)
+        };
+        // From the lower bound up on a 5 % grid, then bisection between the last grid point
+        // outside the limits and the first within.
+        let mut hi = (t_accel / (1.0 + A0_SHAPE_SLOPE_AT_HALF)).max(MIN_DURATION_S);
+        let mut lo = hi;
+        let mut found = within(hi);
+        for _ in 0..400 {
+            if found {
                 break;
             }
-            t *= 1.05;
-            profile = Self::through(p0_m, v0, a0, t, t0_s);
+            lo = hi;
+            hi *= 1.05;
+            found = within(hi);
         }
-        profile
+        if found && lo < hi {
+            while hi - lo > DURATION_TOLERANCE * hi {
+                let mid = 0.5 * (lo + hi);
+                if within(mid) {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+        }
+        Self::through(p0_m, v0, a0, hi, t0_s)
     }
 
-    /// The quintic from `(p₀, v₀, a₀)` to rest at `p₀ + v₀ T/2 + a₀ T²/12` over `T`.
+    /// The polynomial from `(p₀, v₀, a₀)`, with zero jerk and snap, to rest at
+    /// `p₀ + v₀ T/2 + 3 a₀ T²/28` over `T` (module doc).
     fn through(
         p0: Vector3<f64>,
         v0: Vector3<f64>,
@@ -145,15 +198,31 @@ impl HoldProfile {
         t0_s: f64,
     ) -> Self {
         let t = duration_s;
-        let h = v0 * (t / 2.0) + a0 * (t * t / 12.0); // p_s - p₀
-        // The standard quintic with end velocity and acceleration zero.
-        let c3 = (h * 20.0 - v0 * (12.0 * t) - a0 * (3.0 * t * t)) / (2.0 * t.powi(3));
-        let c4 = (h * -30.0 + v0 * (16.0 * t) + a0 * (3.0 * t * t)) / (2.0 * t.powi(4));
-        let c5 = (h * 12.0 - v0 * (6.0 * t) - a0 * (t * t)) / (2.0 * t.powi(5));
+        let alpha = v0;
+        let beta = a0 * t + v0 * 4.0;
+        let gamma = beta * 4.0 - alpha * 6.0;
+        let delta = alpha * 4.0 - beta * 6.0 + gamma * 4.0;
+        // ṗ_d = Σ bₖ xᵏ = (1 - 4x + 6x² - 4x³ + x⁴)(α + βx + γx² + δx³), x = τ/T.
+        let quartic = [1.0, -4.0, 6.0, -4.0, 1.0];
+        let cubic = [alpha, beta, gamma, delta];
+        let mut b = [Vector3::zeros(); N_COEFFS - 1];
+        for (i, q) in quartic.iter().enumerate() {
+            for (j, p) in cubic.iter().enumerate() {
+                b[i + j] += p * *q;
+            }
+        }
+        // p_d = p₀ + Σ bₖ τᵏ⁺¹ / ((k + 1) Tᵏ).
+        let mut c = [Vector3::zeros(); N_COEFFS];
+        c[0] = p0;
+        let mut t_pow = 1.0;
+        for (k, bk) in b.iter().enumerate() {
+            c[k + 1] = bk / ((k + 1) as f64 * t_pow);
+            t_pow *= t;
+        }
         Self {
             t0_s,
             duration_s,
-            c: [p0, v0, a0 / 2.0, c3, c4, c5],
+            c,
         }
     }
 
@@ -166,19 +235,27 @@ impl HoldProfile {
             })
     }
 
+    /// The polynomial and its first four derivatives at `τ` (Horner).
     fn eval(&self, tau: f64) -> PathSample {
-        let [c0, c1, c2, c3, c4, c5] = self.c;
-        let t = tau;
+        // d-th derivative: Σ_{k ≥ d} k!/(k-d)! cₖ τ^{k-d}.
+        let derivative = |d: usize| {
+            let mut acc = Vector3::zeros();
+            for k in (d..N_COEFFS).rev() {
+                let falling: f64 = ((k - d + 1)..=k).map(|i| i as f64).product();
+                acc = acc * tau + self.c[k] * falling;
+            }
+            acc
+        };
         PathSample {
-            position: c0 + (c1 + (c2 + (c3 + (c4 + c5 * t) * t) * t) * t) * t,
-            velocity: c1 + (c2 * 2.0 + (c3 * 3.0 + (c4 * 4.0 + c5 * (5.0 * t)) * t) * t) * t,
-            acceleration: c2 * 2.0 + (c3 * 6.0 + (c4 * 12.0 + c5 * (20.0 * t)) * t) * t,
-            jerk: c3 * 6.0 + (c4 * 24.0 + c5 * (60.0 * t)) * t,
-            snap: c4 * 24.0 + c5 * (120.0 * t),
+            position: derivative(0),
+            velocity: derivative(1),
+            acceleration: derivative(2),
+            jerk: derivative(3),
+            snap: derivative(4),
         }
     }
 
-    /// The reference at time `t_s`: the quintic on `[t₀, t₀ + T]`, the entry state before, at
+    /// The reference at time `t_s`: the polynomial on `[t₀, t₀ + T]`, the entry state before, at
     /// rest at the stopping point after.
     pub fn sample(&self, t_s: f64) -> PathSample {
         let tau = t_s - self.t0_s;
@@ -229,6 +306,10 @@ mod tests {
             assert!((s.position - p0).norm() < 1e-12);
             assert!((s.velocity - v0).norm() < 1e-12);
             assert!((s.acceleration - a0c).norm() < 1e-12);
+            assert!(s.jerk.norm() < 1e-12 && s.snap.norm() < 1e-12);
+            let t = h.duration_s();
+            let p_s = p0 + v0 * (t / 2.0) + a0c * (3.0 * t * t / 28.0);
+            assert!((h.stop_position_m() - p_s).norm() < 1e-12);
             let end = h.eval(h.duration_s());
             assert!(end.velocity.norm() < 1e-9, "{v0} {a0}: {}", end.velocity);
             assert!(end.acceleration.norm() < 1e-9);
@@ -270,16 +351,130 @@ mod tests {
         }
     }
 
+    /// `T` and `p_s` from 0.5 m/s with the default limits: the acceleration bound binds,
+    /// `T = (35/16) |v₀| / a_max` (the degree-7 velocity's peak deceleration is 35/16 of its mean)
+    /// and the vehicle stops `|v₀| T / 2` on.
     #[test]
     fn stopping_point_and_duration_from_the_deceleration() {
         let limits = HoldLimits::default();
         let v0 = Vector3::new(0.5, 0.0, 0.0);
         let h = HoldProfile::braking(Vector3::zeros(), v0, Vector3::zeros(), &limits, 0.0);
-        // T = 1.5 |v| / a_max; p_s = p + v |v| / (2 ā), ā = |v| / T.
-        assert!((h.duration_s() - 0.75).abs() < 1e-12);
-        let a_mean = v0.norm() / h.duration_s();
-        let expected = v0 * v0.norm() / (2.0 * a_mean);
-        assert!((h.stop_position_m() - expected).norm() < 1e-12);
+        println!(
+            "from 0.5 m/s: T = {} s, stop {} m on",
+            h.duration_s(),
+            h.stop_position_m().x
+        );
+        assert!((h.duration_s() - 35.0 / 16.0 * 0.5).abs() < 1e-12);
+        assert!((h.stop_position_m() - v0 * (h.duration_s() / 2.0)).norm() < 1e-12);
+        assert!((h.duration_s() - 1.09375).abs() < 1e-12);
+        assert!((h.stop_position_m().x - 0.2734375).abs() < 1e-12);
+    }
+
+    /// The left limits at the end of the brake of velocity, acceleration, jerk and snap (analytic)
+    /// equal the rest that follows (zero): the reference is C⁴ at its end, as Theorem 4 assumes.
+    #[test]
+    fn every_derivative_up_to_snap_vanishes_at_the_end() {
+        let limits = HoldLimits::default();
+        for (v0, a0) in cases() {
+            let h = HoldProfile::braking(Vector3::new(1.0, 2.0, -1.5), v0, a0, &limits, 0.0);
+            let left = h.eval(h.duration_s());
+            let right = h.sample(h.duration_s());
+            for (name, l, r) in [
+                ("position", left.position, right.position),
+                ("velocity", left.velocity, right.velocity),
+                ("acceleration", left.acceleration, right.acceleration),
+                ("jerk", left.jerk, right.jerk),
+                ("snap", left.snap, right.snap),
+            ] {
+                assert!(
+                    (l - r).norm() < 1e-9,
+                    "{v0} {a0}: {name} jumps by {} at the end",
+                    (l - r).norm()
+                );
+            }
+        }
+    }
+
+    /// The same by finite differences of the sampled reference across the end: the backward
+    /// difference of each derivative (position to jerk) over the last `h = 1e-4` s matches the
+    /// forward one over the first `h` of the rest (zero) to within `h` times the next derivative.
+    #[test]
+    fn finite_differences_across_the_end_are_continuous() {
+        let limits = HoldLimits::default();
+        let e = 1e-4;
+        for (v0, a0) in cases() {
+            let h = HoldProfile::braking(Vector3::zeros(), v0, a0, &limits, 2.0);
+            let t_end = 2.0 + h.duration_s();
+            let (before, at, after) = (h.sample(t_end - e), h.sample(t_end), h.sample(t_end + e));
+            let parts = |s: &PathSample| [s.position, s.velocity, s.acceleration, s.jerk];
+            let names = ["velocity", "acceleration", "jerk", "snap"];
+            for k in 0..4 {
+                let backward = (parts(&at)[k] - parts(&before)[k]) / e;
+                let forward = (parts(&after)[k] - parts(&at)[k]) / e;
+                assert!(
+                    (backward - forward).norm() < 0.05,
+                    "{v0} {a0}: {} jumps by {} at the end (finite differences)",
+                    names[k],
+                    (backward - forward).norm()
+                );
+            }
+        }
+    }
+
+    /// Limits on many entry states (a fixed pseudo-random set: speeds to 3 m/s, entry
+    /// accelerations to 2 m/s², also beyond `a_max`), each sampled 2000 times, and the duration the
+    /// shortest one within 1 % (1 % shorter breaks a limit).
+    #[test]
+    fn limits_hold_on_many_entry_states_and_the_duration_is_the_shortest() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut uniform = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for limits in [
+            HoldLimits::default(),
+            HoldLimits {
+                max_deceleration_mps2: 0.3,
+                max_jerk_mps3: 1.0,
+            },
+            HoldLimits {
+                max_deceleration_mps2: 3.0,
+                max_jerk_mps3: 2.0,
+            },
+        ] {
+            for _ in 0..200 {
+                let v0 = Vector3::new(uniform(), uniform(), uniform()) * 1.7;
+                let a0 = Vector3::new(uniform(), uniform(), uniform()) * 1.2;
+                let h = HoldProfile::braking(Vector3::zeros(), v0, a0, &limits, 0.0);
+                let (mut a_peak, mut j_peak) = (0.0f64, 0.0f64);
+                for i in 0..=2000 {
+                    let s = h.sample(h.duration_s() * i as f64 / 2000.0);
+                    a_peak = a_peak.max(s.acceleration.norm());
+                    j_peak = j_peak.max(s.jerk.norm());
+                }
+                let a_max = limits.max_deceleration_mps2;
+                let j_max = limits.max_jerk_mps3;
+                assert!(a_peak <= a_max * 1.001, "{v0} {a0}: |a| = {a_peak}");
+                assert!(j_peak <= j_max * 1.001, "{v0} {a0}: |j| = {j_peak}");
+                if h.duration_s() > MIN_DURATION_S * 1.01 {
+                    let a0c = if a0.norm() > a_max {
+                        a0 * (a_max / a0.norm())
+                    } else {
+                        a0
+                    };
+                    let shorter =
+                        HoldProfile::through(Vector3::zeros(), v0, a0c, h.duration_s() * 0.99, 0.0);
+                    let (a_s, j_s) = shorter.peaks();
+                    assert!(
+                        a_s > a_max || j_s > j_max,
+                        "{v0} {a0}: T = {} is not the shortest",
+                        h.duration_s()
+                    );
+                }
+            }
+        }
     }
 
     #[test]
