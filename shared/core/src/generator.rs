@@ -205,7 +205,10 @@ pub struct GeneratorErrors {
     pub e_z_m: f64,
     /// `ė_z`, m/s.
     pub e_z_rate_mps: f64,
-    /// `ψ_r = ψ - ψ_L` (27) wrapped to (-π, π], rad; 0 when the leader is not moving.
+    /// `ψ_r = ψ - ψ_L` (27) wrapped to (-π, π], rad; 0 when the leader is not moving. The zero
+    /// dynamics behind it, the equilibrium `[u r]ᵀ = Γ⁻¹ Rᵀ ṗ_L` of (24) (printed `[u ψ]ᵀ`; from
+    /// (8) with `e₁ = ė₁ = 0` the second component is the yaw rate `r`) and (26), are not
+    /// computed: (20) reaches them by itself, and only `ψ_r` is reported.
     pub psi_r_rad: f64,
 }
 
@@ -321,8 +324,9 @@ pub fn trigger(start_errors_m: impl IntoIterator<Item = f64>, e_max_m: f64) -> b
 }
 
 /// The Lyapunov function `V₃` of (18) with the disturbance `b = 0`:
-/// `V₃ = ‖e₁‖²/(2k₁) + ‖e₂‖²/(2k₂) + k₃‖ξ‖²/(2k₂)`. Theorem 1: along (21)-(23),
-/// `V̇₃ = -e₁ᵀσ(e₁) + e₁ᵀe₂ - ‖e₂‖² ≤ 0` once `‖e₂‖ ≤ (√2/2) K`.
+/// `V₃ = ‖e₁‖²/(2k₁) + ‖e₂‖²/(2k₂) + k₃‖ξ‖²/(2k₂)`: `V₁ = ‖e₁‖²/(2k₁)` (9) is the first term,
+/// `V₂ = V₁ + ‖e₂‖²/(2k₂)` (13) the first two, and (18) adds the integral term. Theorem 1: along
+/// (21)-(23), `V̇₃ = -e₁ᵀσ(e₁) + e₁ᵀe₂ - ‖e₂‖² ≤ 0` once `‖e₂‖ ≤ (√2/2) K`.
 pub fn lyapunov_v3(errors: &GeneratorErrors, xi: &Vector2<f64>, gains: &GeneratorGains) -> f64 {
     errors.e1_m.norm_squared() / (2.0 * gains.k1)
         + errors.e2.norm_squared() / (2.0 * gains.k2)
