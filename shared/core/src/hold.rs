@@ -408,13 +408,12 @@ mod tests {
             let (before, at, after) = (h.sample(t_end - e), h.sample(t_end), h.sample(t_end + e));
             let parts = |s: &PathSample| [s.position, s.velocity, s.acceleration, s.jerk];
             let names = ["velocity", "acceleration", "jerk", "snap"];
-            for k in 0..4 {
+            for (k, name) in names.iter().enumerate() {
                 let backward = (parts(&at)[k] - parts(&before)[k]) / e;
                 let forward = (parts(&after)[k] - parts(&at)[k]) / e;
                 assert!(
                     (backward - forward).norm() < 0.05,
-                    "{v0} {a0}: {} jumps by {} at the end (finite differences)",
-                    names[k],
+                    "{v0} {a0}: {name} jumps by {} at the end (finite differences)",
                     (backward - forward).norm()
                 );
             }
