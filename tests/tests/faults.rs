@@ -615,7 +615,8 @@ fn the_leader_lost_for_good_and_its_successor_leads() {
     assert!(along > 0.6 * speed_0, "f1 did not fly on: {along} m in 1 s");
     assert!(speed_5 > 0.5 * speed_0, "f1 slowed down: {speed_5} m/s");
     // f2 braked: during its hold its speed never rose, and it came (nearly) to rest if the hold
-    // lasted longer than the braking reference (1.09 s from 0.5 m/s at 1 m/s², 55 frames).
+    // lasted longer than the braking reference (1.33 s from the 0.64 m/s f2 flies at entry, at
+    // 1 m/s²: 70 frames).
     let hold_end = s.traces["f2"]
         .statuses
         .iter()
@@ -632,7 +633,7 @@ fn the_leader_lost_for_good_and_its_successor_leads() {
         speed(hold_end)
     );
     assert!(peak <= entry + 0.05, "f2 sped up in its hold: {peak} m/s");
-    if hold_end >= hold + 55 {
+    if hold_end >= hold + 70 {
         assert!(
             speed(hold_end) < 0.1,
             "f2 still moving at the end of its hold"

@@ -2,13 +2,13 @@
 //! state of [`crate::brain`]).
 //!
 //! At hold entry (time `t₀`) the vehicle is at `p₀` with velocity `v₀` and acceleration `a₀`.
-//! The reference is, per axis, the polynomial of degree 8 in `τ = t - t₀ ∈ [0, T]` (the degree-9
-//! polynomial with the ten conditions below, whose τ⁹ term vanishes for this `p_s`)
+//! The reference is, per axis, the polynomial of degree 7 in `τ = t - t₀ ∈ [0, T]` (the degree-8
+//! polynomial with the nine conditions below, whose τ⁸ term vanishes for this `p_s`)
 //!
 //! ```text
-//! p_d(0) = p₀,  ṗ_d(0) = v₀,  p̈_d(0) = a₀,  p⃛_d(0) = 0,  p_d⁽⁴⁾(0) = 0   (continuous with the vehicle at entry)
-//! p_d(T) = p_s, ṗ_d(T) = p̈_d(T) = p⃛_d(T) = p_d⁽⁴⁾(T) = 0              (at rest at the stopping point)
-//! p_s    = p₀ + v₀ T/2 + 3 a₀ T²/28
+//! p_d(0) = p₀,  ṗ_d(0) = v₀,  p̈_d(0) = a₀,  p⃛_d(0) = 0        (continuous with the vehicle at entry)
+//! p_d(T) = p_s, ṗ_d(T) = p̈_d(T) = p⃛_d(T) = p_d⁽⁴⁾(T) = 0     (at rest at the stopping point)
+//! p_s    = p₀ + (3/7) v₀ T + a₀ T²/14
 //! ```
 //!
 //! and `p_d(t) = p_s` at rest after `T`, so the reference is C⁴ at its end (Theorem 4 asks
@@ -16,26 +16,32 @@
 //! from 0.5 m/s). In `x = τ/T` the velocity is
 //!
 //! ```text
-//! ṗ_d = (1 - x)⁴ (α + β x + γ x² + δ x³),
-//! α = v₀,  β = T a₀ + 4 v₀,  γ = 4β - 6α,  δ = 4α - 6β + 4γ
+//! ṗ_d = (1 - x)⁴ (α + β x + γ x²),   α = v₀,  β = T a₀ + 4 v₀,  γ = 4β - 6α
 //! ```
 //!
-//! (`(1 - x)⁴` gives the four zero derivatives at the end, `β, γ, δ` the acceleration `a₀` and the
-//! zero jerk and snap at the start). For `a₀ = 0` it is `v₀ (1 - S₇(x))`, `S₇ = 35x⁴ - 84x⁵ +
-//! 70x⁶ - 20x⁷` the degree-7 smoothstep: it never reverses, so the vehicle brakes along its motion
-//! and stops `v₀ T/2` ahead (mean deceleration `‖v₀‖/T`). Its peak deceleration is
-//! `(35/16) ‖v₀‖/T` (at `x = 1/2`) and its peak jerk `(84√5/25) ‖v₀‖/T² ≈ 7.513 ‖v₀‖/T²` (at
-//! `x = (5 ± √5)/10`), so the shortest `T` within [`HoldLimits`] is
-//! `max((35/16) ‖v₀‖/a_max, √(7.513 ‖v₀‖/j_max), 0.2 s)`. From 0.5 m/s with the defaults
-//! (`a_max = 1`, `j_max = 6`) the deceleration binds: `T = 1.094 s`, the stop is `0.273 m` on,
-//! the peak jerk 3.1 m/s³ (the quintic: 0.75 s, 0.19 m, but a jerk jump at the end). With
-//! `a₀ ≠ 0` the peaks no longer scale with `T`; `T` is then found numerically: the shortest
+//! (`(1 - x)⁴` gives the four zero derivatives at the end, `β` the acceleration `a₀` and `γ` the
+//! zero jerk at the start). For `a₀ = 0` it is `v₀ (1 - x)⁴ (1 + 4x + 10x²)`: it never reverses, so
+//! the vehicle brakes along its motion and stops `(3/7) v₀ T` ahead. Its deceleration is
+//! `60 x² (1 - x)³ ‖v₀‖/T`, peak `2.0736 ‖v₀‖/T` at `x = 2/5`, and its jerk
+//! `60 x (1 - x)² (5x - 2) ‖v₀‖/T²`, peak `8.1345 ‖v₀‖/T²` at `x = (4 - √6)/10`, so the shortest
+//! `T` within [`HoldLimits`] is `max(2.0736 ‖v₀‖/a_max, √(8.1345 ‖v₀‖/j_max), 0.2 s)`. From
+//! 0.5 m/s with the defaults (`a_max = 1`, `j_max = 6`) the deceleration binds: `T = 1.037 s`,
+//! the stop is `0.222 m` on, the peak jerk 3.8 m/s³ (the quintic: 0.75 s, 0.19 m).
+//!
+//! The jerk at entry is zero and the snap is left free. Making the snap zero too (degree 8,
+//! velocity `(1 - x)⁴` times a cubic) gives `T = 1.094 s` and `0.273 m` from 0.5 m/s, and keeps
+//! the entry acceleration `a₀` on for longer: in the hand-over test of `tests/tests/faults.rs`
+//! the holding follower sped up from 0.640 to 0.688 m/s before braking (0.643 to 0.658 with
+//! this brake, 0.640 to 0.648 with the quintic).
+//! The entry is a switch anyway (the reference jumps from the generator's to the vehicle's
+//! position, velocity and the last reference acceleration; no jerk or snap is handed over), so
+//! C⁴ is asked of the brake itself and its end, not of the entry.
+//!
+//! With `a₀ ≠ 0` the peaks no longer scale with `T`; `T` is then found numerically: the shortest
 //! (to 1e-9 relative, on a 5 % grid refined by bisection) from the lower bound
-//! `(35/16) ‖v₀‖/(1.59375 a_max)` up for which the sampled `‖p̈_d‖ ≤ a_max` and
-//! `‖p⃛_d‖ ≤ j_max`. An entry acceleration above `a_max` is scaled down to it (the only case
-//! where the reference's acceleration jumps at entry). At entry the reference's jerk and snap
-//! are zero: the brain hands over the vehicle's position and velocity and the last reference
-//! acceleration, not a jerk or snap to match.
+//! `2.0736 ‖v₀‖/(1.35424 a_max)` up for which the sampled `‖p̈_d‖ ≤ a_max` and `‖p⃛_d‖ ≤ j_max`.
+//! An entry acceleration above `a_max` is scaled down to it (the only case where the reference's
+//! acceleration jumps at entry).
 //!
 //! The tracking controller of Section 3.2 needs the reference up to its 4th derivative (Theorem 4
 //! asks `p_d ∈ C⁴`): [`HoldProfile::sample`] gives all of them analytically. The paper itself
@@ -55,8 +61,8 @@
 //! );
 //! let end = h.sample(10.0 + h.duration_s() + 1.0);
 //! assert_eq!(end.velocity, Vector3::zeros());
-//! assert!((h.duration_s() - 1.09375).abs() < 1e-12);
-//! assert!((end.position.x - 0.5 * h.duration_s() / 2.0).abs() < 1e-12);
+//! assert!((h.duration_s() - 2.0736 * 0.5).abs() < 1e-12);
+//! assert!((end.position.x - 3.0 / 7.0 * 0.5 * h.duration_s()).abs() < 1e-12);
 //! ```
 
 use crate::paths::PathSample;
@@ -68,7 +74,7 @@ use serde::{Deserialize, Serialize};
 #[serde(deny_unknown_fields, default)]
 pub struct HoldLimits {
     /// `a_max`: largest reference acceleration, m/s². Default 1.0 (a 0.5 m/s follower stops in
-    /// 1.09 s, 0.27 m on).
+    /// 1.04 s, 0.22 m on).
     pub max_deceleration_mps2: f64,
     /// `j_max`: largest reference jerk, m/s³. Default 6.0.
     pub max_jerk_mps3: f64,
@@ -102,25 +108,27 @@ impl HoldLimits {
 const MIN_DURATION_S: f64 = 0.2;
 /// Samples per profile for the bound check.
 const CHECK_SAMPLES: usize = 200;
-/// Peak of `|S₇'|` over `[0, 1]` (at `x = 1/2`): the peak deceleration is this times `‖v₀‖/T`.
-const PEAK_DECELERATION_FACTOR: f64 = 35.0 / 16.0;
-/// Peak of `|S₇''|` over `[0, 1]` (at `x = (5 ± √5)/10`), `84√5/25`: the peak jerk is this
-/// times `‖v₀‖/T²`.
-const PEAK_JERK_FACTOR: f64 = 84.0 * 2.236_067_977_499_79 / 25.0;
-/// `|r'(1/2)|` for the `a₀` shape `r = (1 - x)⁴ (x + 4x² + 10x³)` (`|r'| ≤ 1` on `[0, 1]`): with
-/// `‖a₀‖ ≤ a_max` no `T < (35/16) ‖v₀‖ / ((1 + this) a_max)` keeps `‖p̈_d(T/2)‖ ≤ a_max`.
-const A0_SHAPE_SLOPE_AT_HALF: f64 = 0.59375;
+/// `q = (1 - x)⁴ (1 + 4x + 10x²)`, the velocity shape for `a₀ = 0`: peak of `|q'| = 60 x² (1 - x)³`
+/// over `[0, 1]` (at `x = 2/5`, `6480/3125`); the peak deceleration is this times `‖v₀‖/T`.
+const PEAK_DECELERATION_FACTOR: f64 = 2.0736;
+/// Peak of `|q''| = |60 x (1 - x)² (5x - 2)|` over `[0, 1]` (at `x = (4 - √6)/10`); the peak jerk
+/// is this times `‖v₀‖/T²`.
+const PEAK_JERK_FACTOR: f64 = 8.134_530_459_215_554;
+/// `|r'(2/5)|` for the `a₀` shape `r = (1 - x)⁴ (x + 4x²)`, `r' = (1 - x)³ (1 + 3x - 24x²)`
+/// (`|r'| ≤ 1` on `[0, 1]`): with `‖a₀‖ ≤ a_max` no `T < 2.0736 ‖v₀‖ / ((1 + this) a_max)` keeps
+/// `‖p̈_d(2T/5)‖ ≤ a_max`.
+const A0_SHAPE_SLOPE_AT_PEAK: f64 = 0.35424;
 /// Relative tolerance of the duration search and of the limit check.
 const DURATION_TOLERANCE: f64 = 1e-9;
-/// Number of coefficients: degree 8.
-const N_COEFFS: usize = 9;
+/// Number of coefficients: degree 7.
+const N_COEFFS: usize = 8;
 
 /// One braking reference (module doc).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HoldProfile {
     t0_s: f64,
     duration_s: f64,
-    /// `c₀ … c₈` of `p_d = Σ cₖ τᵏ`, NED, m/sᵏ.
+    /// `c₀ … c₇` of `p_d = Σ cₖ τᵏ`, NED, m/sᵏ.
     c: [Vector3<f64>; N_COEFFS],
 }
 
@@ -164,7 +172,7 @@ impl HoldProfile {
         };
         // From the lower bound up on a 5 % grid, then bisection between the last grid point
         // outside the limits and the first within.
-        let mut hi = (t_accel / (1.0 + A0_SHAPE_SLOPE_AT_HALF)).max(MIN_DURATION_S);
+        let mut hi = (t_accel / (1.0 + A0_SHAPE_SLOPE_AT_PEAK)).max(MIN_DURATION_S);
         let mut lo = hi;
         let mut found = within(hi);
         for _ in 0..400 {
@@ -188,8 +196,8 @@ impl HoldProfile {
         Self::through(p0_m, v0, a0, hi, t0_s)
     }
 
-    /// The polynomial from `(p₀, v₀, a₀)`, with zero jerk and snap, to rest at
-    /// `p₀ + v₀ T/2 + 3 a₀ T²/28` over `T` (module doc).
+    /// The polynomial from `(p₀, v₀, a₀)`, with zero jerk, to rest at
+    /// `p₀ + (3/7) v₀ T + a₀ T²/14` over `T` (module doc).
     fn through(
         p0: Vector3<f64>,
         v0: Vector3<f64>,
@@ -201,13 +209,12 @@ impl HoldProfile {
         let alpha = v0;
         let beta = a0 * t + v0 * 4.0;
         let gamma = beta * 4.0 - alpha * 6.0;
-        let delta = alpha * 4.0 - beta * 6.0 + gamma * 4.0;
-        // ṗ_d = Σ bₖ xᵏ = (1 - 4x + 6x² - 4x³ + x⁴)(α + βx + γx² + δx³), x = τ/T.
+        // ṗ_d = Σ bₖ xᵏ = (1 - 4x + 6x² - 4x³ + x⁴)(α + βx + γx²), x = τ/T.
         let quartic = [1.0, -4.0, 6.0, -4.0, 1.0];
-        let cubic = [alpha, beta, gamma, delta];
+        let quadratic = [alpha, beta, gamma];
         let mut b = [Vector3::zeros(); N_COEFFS - 1];
         for (i, q) in quartic.iter().enumerate() {
-            for (j, p) in cubic.iter().enumerate() {
+            for (j, p) in quadratic.iter().enumerate() {
                 b[i + j] += p * *q;
             }
         }
@@ -306,9 +313,9 @@ mod tests {
             assert!((s.position - p0).norm() < 1e-12);
             assert!((s.velocity - v0).norm() < 1e-12);
             assert!((s.acceleration - a0c).norm() < 1e-12);
-            assert!(s.jerk.norm() < 1e-12 && s.snap.norm() < 1e-12);
+            assert!(s.jerk.norm() < 1e-12);
             let t = h.duration_s();
-            let p_s = p0 + v0 * (t / 2.0) + a0c * (3.0 * t * t / 28.0);
+            let p_s = p0 + v0 * (3.0 / 7.0 * t) + a0c * (t * t / 14.0);
             assert!((h.stop_position_m() - p_s).norm() < 1e-12);
             let end = h.eval(h.duration_s());
             assert!(end.velocity.norm() < 1e-9, "{v0} {a0}: {}", end.velocity);
@@ -352,8 +359,8 @@ mod tests {
     }
 
     /// `T` and `p_s` from 0.5 m/s with the default limits: the acceleration bound binds,
-    /// `T = (35/16) |v₀| / a_max` (the degree-7 velocity's peak deceleration is 35/16 of its mean)
-    /// and the vehicle stops `|v₀| T / 2` on.
+    /// `T = 2.0736 |v₀| / a_max` (the velocity shape's peak deceleration) and the vehicle stops
+    /// `(3/7) |v₀| T` on.
     #[test]
     fn stopping_point_and_duration_from_the_deceleration() {
         let limits = HoldLimits::default();
@@ -364,10 +371,13 @@ mod tests {
             h.duration_s(),
             h.stop_position_m().x
         );
-        assert!((h.duration_s() - 35.0 / 16.0 * 0.5).abs() < 1e-12);
-        assert!((h.stop_position_m() - v0 * (h.duration_s() / 2.0)).norm() < 1e-12);
-        assert!((h.duration_s() - 1.09375).abs() < 1e-12);
-        assert!((h.stop_position_m().x - 0.2734375).abs() < 1e-12);
+        assert!((h.duration_s() - 1.0368).abs() < 1e-12);
+        assert!((h.stop_position_m() - v0 * (3.0 / 7.0 * h.duration_s())).norm() < 1e-12);
+        assert!((h.stop_position_m().x - 0.2221714285714286).abs() < 1e-12);
+        // The deceleration limit is reached (so no shorter T would do), the jerk's is not.
+        let (a_peak, j_peak) = h.peaks();
+        assert!((a_peak - 1.0).abs() < 1e-12, "{a_peak}");
+        assert!(j_peak < 6.0, "{j_peak}");
     }
 
     /// The left limits at the end of the brake of velocity, acceleration, jerk and snap (analytic)
