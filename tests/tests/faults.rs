@@ -516,7 +516,7 @@ fn distance_deviation(rec: &Recording, a: &str, b: &str, expected_m: f64, n: usi
 /// moved on by at least half the leader's last speed times 1 s along the leader's last
 /// velocity). f2 holds within 3 frames, braking (its speed never rises and falls by at least
 /// 0.1 m/s), switches to f1 and is back in formation with it (generator error < 5 cm) within
-/// 260 frames of the leader's last status (README: 219-224 measured; 15 % margin), at the
+/// 295 frames of the leader's last status (measured 255 with the C⁴ hold brake; 15 % margin), at the
 /// hand-over offset (0.35, -0.35 - 0.35, 0): 0.78 m from
 /// f1 horizontally, within 10 cm, and at its height within 10 cm, over the last 5 s. The leader
 /// restarted then (plant and brain) is not re-adopted: f1 leads on and f2 stays in formation
@@ -553,7 +553,7 @@ fn the_leader_lost_for_good_and_its_successor_leads() {
         hold <= last + 3,
         "f2 held at {hold}, leader's last status {last}"
     );
-    let back = s.run_until(260 - (s.frame - last), |s| {
+    let back = s.run_until(295 - (s.frame - last), |s| {
         is_in(s, "f2", BrainState::Formation, 0.05)
     });
     assert!(back, "f2 not back in formation with f1: {:?}", s.states());
