@@ -22,7 +22,8 @@ use std::time::{Duration, Instant};
 use iceoryx2::config::Config;
 use iceoryx2::prelude::{CallbackProgression, Node, NodeState, SemanticString, ipc};
 
-use super::{Bus, CleanupReport, DiscoverError, TopicKind, list_topics_counted};
+use crate::discovery::list_topics_counted;
+use crate::{Bus, DiscoverError, TopicKind};
 
 /// Longest time between two full listings while the service folder looks unchanged (a safety
 /// net only: a complete listing of an unchanged folder finds nothing new).
@@ -215,8 +216,17 @@ fn dir_fingerprint(dir: &std::path::Path) -> Option<(u64, usize)> {
     Some((fingerprint, files))
 }
 
+/// What [`Bus::cleanup_dead_nodes`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CleanupReport {
+    /// Dead nodes whose resources were removed.
+    pub cleaned: u64,
+    /// Dead nodes that could not be cleaned up (permissions, or another process is on it).
+    pub failed: u64,
+}
+
 /// Removes the stale resources of every dead node in the namespace of `iox`.
-pub(super) fn cleanup_dead_nodes(iox: &Config) -> CleanupReport {
+pub(crate) fn cleanup_dead_nodes(iox: &Config) -> CleanupReport {
     let mut report = CleanupReport::default();
     let _ = Node::<ipc::Service>::list(iox, |state| {
         if let NodeState::Dead(dead) = state {

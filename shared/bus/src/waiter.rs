@@ -21,7 +21,7 @@ use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::prelude::ipc;
 use iceoryx2_bb_posix::file_descriptor::FileDescriptorBased;
 
-use super::{Message, Subscriber};
+use crate::{Message, Subscriber};
 
 /// Most subscribers one [`Waiter`] can watch: four times the largest swarm the project targets
 /// (256 vehicles), so a mocap emulator can watch every plant's truth.

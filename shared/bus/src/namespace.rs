@@ -1,0 +1,196 @@
+//! A swarm's namespace: its iceoryx2 `global.prefix`, its root folder and the iceoryx2
+//! [`Config`] built from both, and the names of its files in the flat `/dev/shm`.
+//!
+//! Two swarms never share a prefix or a root folder, so they never see each other's services.
+//!
+//! ```
+//! use echelon_bus::{namespace_prefix, namespace_root_in};
+//!
+//! # fn main() -> Result<(), echelon_bus::NameError> {
+//! assert_eq!(namespace_prefix("lab")?, "e.lab.");
+//! assert_eq!(
+//!     namespace_root_in(std::path::Path::new("/tmp/echelon"), "lab")?,
+//!     std::path::PathBuf::from("/tmp/echelon/lab")
+//! );
+//! # Ok(())
+//! # }
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use iceoryx2::config::Config;
+use iceoryx2::prelude::{FileName, SemanticString};
+
+use crate::node::BusOpenError;
+use crate::{NameError, validate_name};
+
+/// Environment variable naming the folder under which every swarm's root folder is made.
+pub const ROOT_ENV: &str = "ECHELON_IOX_ROOT";
+/// Folder under which every swarm's root folder is made when [`ROOT_ENV`] is not set.
+///
+/// Short on purpose: see [`MAX_ROOT_DIR_LEN`].
+pub const DEFAULT_ROOT_BASE: &str = "/tmp/echelon";
+/// Longest root folder path (with its trailing '/'), bytes: iceoryx2 puts each listener's
+/// Unix socket at `<root>/<prefix><port id, up to 39 digits>.ev`, and `sun_path` holds 107
+/// bytes plus its NUL. With the default base, every valid swarm name fits.
+pub const MAX_ROOT_DIR_LEN: usize = 107 - 15 - 39 - EVENT_SUFFIX.len();
+/// Suffix of the listeners' Unix sockets (iceoryx2's default `.event`, shortened).
+const EVENT_SUFFIX: &str = ".ev";
+/// Where POSIX shared memory lives on Linux (flat: only the prefix separates swarms there).
+pub const SHM_DIR: &str = "/dev/shm";
+
+/// Swarm names up to this length appear verbatim in the iceoryx2 prefix; longer ones hashed.
+pub const READABLE_PREFIX_MAX: usize = 12;
+
+/// FNV-1a, 64 bit: stable across builds and processes.
+fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// `v` in base 36, lower case (at most 13 digits for a u64).
+fn base36(mut v: u64) -> String {
+    const DIGITS: &[u8; 36] = b"0123456789abcdefghijklmnopqrstuvwxyz";
+    let mut out = Vec::with_capacity(13);
+    loop {
+        out.push(DIGITS[(v % 36) as usize]);
+        v /= 36;
+        if v == 0 {
+            break;
+        }
+    }
+    out.reverse();
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+/// The iceoryx2 `global.prefix` of a swarm: `e.<swarm>.` for names of at most
+/// [`READABLE_PREFIX_MAX`] characters, else `e<h>.` with `h` the base-36 FNV-1a hash of the
+/// name (at most 15 characters either way).
+///
+/// Why short: iceoryx2 names a listener's Unix socket `<root>/<prefix><port id><suffix>` and a
+/// socket path holds at most 107 bytes. Why prefix-free: '.' cannot appear in a swarm name or a
+/// hash, so no swarm's prefix is a prefix of another's, and a prefix match in the flat
+/// `/dev/shm` selects exactly one swarm's files.
+pub fn namespace_prefix(swarm: &str) -> Result<String, NameError> {
+    validate_name(swarm)?;
+    if swarm.len() <= READABLE_PREFIX_MAX {
+        Ok(format!("e.{swarm}."))
+    } else {
+        Ok(format!("e{}.", base36(fnv1a64(swarm.as_bytes()))))
+    }
+}
+
+/// The folder under which swarm root folders are made: `$ECHELON_IOX_ROOT` if set and not
+/// empty, else [`DEFAULT_ROOT_BASE`].
+pub fn root_base_from_env() -> PathBuf {
+    match std::env::var_os(ROOT_ENV) {
+        Some(v) if !v.is_empty() => PathBuf::from(v),
+        _ => PathBuf::from(DEFAULT_ROOT_BASE),
+    }
+}
+
+/// The iceoryx2 root folder of a swarm under `base`: `<base>/<swarm>/`.
+pub fn namespace_root_in(base: &Path, swarm: &str) -> Result<PathBuf, NameError> {
+    validate_name(swarm)?;
+    Ok(base.join(swarm))
+}
+/// The iceoryx2 config of a swarm's namespace rooted at `<base>/<swarm>/`.
+pub(crate) fn swarm_config(
+    base: &Path,
+    swarm: &str,
+) -> Result<(Config, PathBuf, String), BusOpenError> {
+    let prefix = namespace_prefix(swarm).map_err(BusOpenError::InvalidSwarmName)?;
+    let root = namespace_root_in(base, swarm).map_err(BusOpenError::InvalidSwarmName)?;
+    let invalid_root = || BusOpenError::InvalidRoot { root: root.clone() };
+    let root_str = root.to_str().ok_or_else(invalid_root)?;
+    if !root.is_absolute() {
+        return Err(invalid_root());
+    }
+    let root_dir = format!("{}/", root_str.trim_end_matches('/'));
+    if root_dir.len() > MAX_ROOT_DIR_LEN {
+        return Err(BusOpenError::RootTooLong {
+            root: root.clone(),
+            max: MAX_ROOT_DIR_LEN,
+        });
+    }
+    let iox_root = iceoryx2::prelude::Path::new(root_dir.as_bytes()).map_err(|_| invalid_root())?;
+    let iox_prefix = FileName::new(prefix.as_bytes()).map_err(|_| BusOpenError::InvalidPrefix {
+        prefix: prefix.clone(),
+    })?;
+
+    let mut config = Config::default();
+    config.global.set_root_path(&iox_root);
+    config.global.prefix = iox_prefix;
+    config.global.service.event_connection_suffix = FileName::new(EVENT_SUFFIX.as_bytes())
+        .map_err(|_| BusOpenError::InvalidPrefix {
+            prefix: EVENT_SUFFIX.to_string(),
+        })?;
+    // Clean-up of dead nodes on node creation/destruction and service open stays on (default).
+    Ok((config, root, prefix))
+}
+
+/// Names of the files of `swarm`'s prefix in `/dev/shm` (for checks and tests).
+pub fn shm_files_of(swarm: &str) -> Result<Vec<String>, NameError> {
+    let prefix = namespace_prefix(swarm)?;
+    let mut names: Vec<String> = std::fs::read_dir(SHM_DIR)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str().map(str::to_string))
+        .filter(|n| n.starts_with(prefix.as_str()))
+        .collect();
+    names.sort();
+    Ok(names)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{MAX_NAME_LEN, TopicKind, service_name};
+
+    #[test]
+    fn names() {
+        assert!(validate_name("swarm-1_a").is_ok());
+        assert_eq!(validate_name(""), Err(NameError::Empty));
+        assert!(matches!(
+            validate_name("a.b"),
+            Err(NameError::InvalidCharacter { character: '.', .. })
+        ));
+        assert!(matches!(
+            validate_name(&"x".repeat(33)),
+            Err(NameError::TooLong { .. })
+        ));
+        assert!(validate_name(&"x".repeat(32)).is_ok());
+        let e = validate_name("a/b").err().map(|e| e.to_string());
+        assert!(e.is_some_and(|s| s.contains("\"a/b\"")));
+    }
+
+    #[test]
+    fn kinds_round_trip() {
+        for k in TopicKind::ALL {
+            assert_eq!(k.as_str().parse::<TopicKind>(), Ok(k));
+        }
+        assert!("bogus".parse::<TopicKind>().is_err());
+        assert_eq!(service_name("s", "v1", TopicKind::Cmd), "s/v1/cmd");
+    }
+
+    #[test]
+    fn prefixes_are_prefix_free() {
+        let a = namespace_prefix("a").ok();
+        let ab = namespace_prefix("a_b").ok();
+        assert_eq!(a.as_deref(), Some("e.a."));
+        assert!(a.zip(ab).is_some_and(|(a, ab)| !ab.starts_with(&a)));
+        let long = namespace_prefix(&"z".repeat(32)).unwrap_or_default();
+        let long2 = namespace_prefix(&"z".repeat(31)).unwrap_or_default();
+        assert!(long.starts_with('e') && !long.starts_with("e.") && long.ends_with('.'));
+        assert!(long.len() <= 15 && long != long2);
+        assert_eq!(base36(u64::MAX).len(), 13);
+        // the default base fits every valid swarm name
+        let longest_root_dir = format!("{DEFAULT_ROOT_BASE}/{}/", "x".repeat(MAX_NAME_LEN));
+        assert!(longest_root_dir.len() <= MAX_ROOT_DIR_LEN);
+    }
+}

@@ -1,0 +1,241 @@
+//! [`Bus`]: one process's node in a swarm's namespace, and the opening of the swarm's services
+//! with their sizing ([`Qos`]) and retries.
+
+use core::fmt;
+use std::path::{Path, PathBuf};
+
+use iceoryx2::config::Config;
+use iceoryx2::node::NodeCreationFailure;
+use iceoryx2::prelude::{Node, NodeBuilder, NodeName, ServiceName, SignalHandlingMode, ipc};
+use iceoryx2::service::builder::event::EventOpenOrCreateError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+
+use crate::housekeeping::{self, CleanupReport};
+use crate::namespace::swarm_config;
+use crate::permissions::make_management_file_private;
+use crate::qos::EVENT_ID_MAX;
+use crate::retry::{event_open_is_transient, pubsub_open_is_transient, retry_transient};
+use crate::{
+    Message, NameError, Qos, ROOT_ENV, TopicKind, root_base_from_env, service_name, validate_name,
+};
+
+/// Why [`Bus::open`] failed.
+#[derive(Debug)]
+pub enum BusOpenError {
+    /// The swarm name is invalid.
+    InvalidSwarmName(NameError),
+    /// The node name is not a valid iceoryx2 node name (at most 128 bytes).
+    InvalidNodeName {
+        /// The offending node name.
+        name: String,
+    },
+    /// The swarm's root folder is not a valid iceoryx2 path (absolute, UTF-8, short enough).
+    InvalidRoot {
+        /// The offending folder.
+        root: PathBuf,
+    },
+    /// The swarm's root folder path is too long for iceoryx2's Unix sockets.
+    RootTooLong {
+        /// The offending folder.
+        root: PathBuf,
+        /// The longest allowed folder path, bytes ([`MAX_ROOT_DIR_LEN`](crate::MAX_ROOT_DIR_LEN)).
+        max: usize,
+    },
+    /// The swarm's prefix is not a valid iceoryx2 file name.
+    InvalidPrefix {
+        /// The offending prefix.
+        prefix: String,
+    },
+    /// iceoryx2 could not create the node.
+    NodeCreation {
+        /// The swarm.
+        swarm: String,
+        /// The node name.
+        node: String,
+        /// What iceoryx2 said.
+        source: NodeCreationFailure,
+    },
+}
+
+impl fmt::Display for BusOpenError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::InvalidSwarmName(e) => write!(f, "invalid swarm name: {e}"),
+            Self::InvalidNodeName { name } => write!(f, "invalid node name {name:?}"),
+            Self::InvalidRoot { root } => {
+                write!(f, "invalid iceoryx2 root folder {}", root.display())
+            }
+            Self::RootTooLong { root, max } => write!(
+                f,
+                "iceoryx2 root folder {} is too long for Unix socket paths (at most {max} bytes; \
+                 set {ROOT_ENV} to a shorter folder or use a shorter swarm name)",
+                root.display()
+            ),
+            Self::InvalidPrefix { prefix } => write!(f, "invalid iceoryx2 prefix {prefix:?}"),
+            Self::NodeCreation {
+                swarm,
+                node,
+                source,
+            } => write!(
+                f,
+                "cannot create node {node:?} in swarm {swarm:?}: {source:?}"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for BusOpenError {}
+
+/// One process's connection to a swarm's bus: an iceoryx2 node in the swarm's namespace.
+///
+/// Dropping it (after its ports) releases the node's resources. Not `Send`-shareable across
+/// threads for its ports (`ipc::Service` ports are not `Send`).
+pub struct Bus {
+    node: Node<ipc::Service>,
+    config: Config,
+    swarm: String,
+    root: PathBuf,
+    prefix: String,
+}
+
+impl fmt::Debug for Bus {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Bus")
+            .field("swarm", &self.swarm)
+            .field("node", &self.node.name().as_str())
+            .field("root", &self.root)
+            .field("prefix", &self.prefix)
+            .finish()
+    }
+}
+
+impl Bus {
+    /// Opens the bus of `swarm` as node `node_name`, in the root folder under
+    /// [`root_base_from_env`] (`$ECHELON_IOX_ROOT` or `/tmp/echelon`).
+    pub fn open(swarm: &str, node_name: &str) -> Result<Bus, BusOpenError> {
+        Self::open_in(&root_base_from_env(), swarm, node_name)
+    }
+
+    /// Opens the bus of `swarm` as node `node_name`, with the swarm's root folder
+    /// `<base>/<swarm>/` (`base` must be absolute).
+    pub fn open_in(base: &Path, swarm: &str, node_name: &str) -> Result<Bus, BusOpenError> {
+        // iceoryx2 warns that no config file was loaded (the wait set reads the global config,
+        // which is built in code here): keep its log to errors unless IOX2_LOG_LEVEL says more.
+        iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+        let (config, root, prefix) = swarm_config(base, swarm)?;
+        let name = NodeName::new(node_name).map_err(|_| BusOpenError::InvalidNodeName {
+            name: node_name.to_string(),
+        })?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(&config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|source| BusOpenError::NodeCreation {
+                swarm: swarm.to_string(),
+                node: node_name.to_string(),
+                source,
+            })?;
+        make_management_file_private(swarm);
+        Ok(Bus {
+            node,
+            config,
+            swarm: swarm.to_string(),
+            root,
+            prefix,
+        })
+    }
+
+    /// The swarm's name.
+    pub fn swarm(&self) -> &str {
+        &self.swarm
+    }
+
+    /// The swarm's iceoryx2 root folder.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// The swarm's iceoryx2 `global.prefix`.
+    pub fn prefix(&self) -> &str {
+        &self.prefix
+    }
+
+    /// The iceoryx2 config of the swarm's namespace.
+    pub fn iceoryx2_config(&self) -> &Config {
+        &self.config
+    }
+
+    /// The underlying iceoryx2 node (for anything this module does not wrap).
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
+    pub(crate) fn names(
+        &self,
+        vehicle: &str,
+        kind: TopicKind,
+    ) -> Result<(String, ServiceName), (Option<NameError>, String)> {
+        validate_name(vehicle).map_err(|e| (Some(e), String::new()))?;
+        let service = service_name(&self.swarm, vehicle, kind);
+        match ServiceName::new(&service) {
+            Ok(name) => Ok((service, name)),
+            Err(_) => Err((None, service)),
+        }
+    }
+
+    pub(crate) fn open_event(
+        &self,
+        name: &ServiceName,
+        qos: Qos,
+    ) -> Result<
+        iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
+        EventOpenOrCreateError,
+    > {
+        retry_transient(
+            || {
+                self.node
+                    .service_builder(name)
+                    .event()
+                    .max_notifiers(qos.max_notifiers)
+                    .max_listeners(qos.max_listeners)
+                    .max_nodes(qos.max_nodes)
+                    .event_id_max_value(EVENT_ID_MAX)
+                    .open_or_create()
+            },
+            event_open_is_transient,
+        )
+    }
+
+    pub(crate) fn open_pubsub<T: Message>(
+        &self,
+        name: &ServiceName,
+        qos: Qos,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+        PublishSubscribeOpenOrCreateError,
+    > {
+        retry_transient(
+            || {
+                self.node
+                    .service_builder(name)
+                    .publish_subscribe::<T>()
+                    .history_size(qos.history)
+                    .subscriber_max_buffer_size(qos.subscriber_buffer)
+                    .max_publishers(qos.max_publishers)
+                    .max_subscribers(qos.max_subscribers)
+                    .max_nodes(qos.max_nodes)
+                    .enable_safe_overflow(true)
+                    .open_or_create()
+            },
+            pubsub_open_is_transient,
+        )
+    }
+
+    /// Removes the stale resources of the swarm's dead nodes (processes killed without clean-up)
+    /// now, without waiting. iceoryx2 also does it when a node is created or dropped and when a
+    /// service is opened; a long-lived process calls this now and then.
+    pub fn cleanup_dead_nodes(&self) -> CleanupReport {
+        housekeeping::cleanup_dead_nodes(&self.config)
+    }
+}

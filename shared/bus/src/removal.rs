@@ -1,0 +1,154 @@
+//! Removal of a swarm's namespace (its root folder and its `/dev/shm` files) once every
+//! process of the swarm has exited.
+
+use core::fmt;
+use std::path::{Path, PathBuf};
+
+use iceoryx2::node::NodeListFailure;
+use iceoryx2::prelude::{CallbackProgression, Node, NodeState, ipc};
+
+use crate::namespace::swarm_config;
+use crate::{BusOpenError, NameError, SHM_DIR, namespace_prefix, root_base_from_env};
+
+/// Why [`remove_swarm_namespace`] failed.
+#[derive(Debug)]
+pub enum NamespaceRemoveError {
+    /// The swarm name is invalid.
+    InvalidSwarmName(NameError),
+    /// The swarm's config could not be built.
+    Config(BusOpenError),
+    /// The swarm's nodes could not be listed.
+    ListNodes {
+        /// The swarm.
+        swarm: String,
+        /// What iceoryx2 said.
+        source: NodeListFailure,
+    },
+    /// Some node of the swarm is still alive: nothing was removed.
+    NodesAlive {
+        /// The swarm.
+        swarm: String,
+        /// How many nodes are alive.
+        alive: usize,
+    },
+    /// The root folder could not be removed.
+    RemoveRoot {
+        /// The folder.
+        root: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// `/dev/shm` could not be read.
+    ReadShm {
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// A shared-memory file of the swarm could not be removed.
+    RemoveShm {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+}
+
+impl fmt::Display for NamespaceRemoveError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::InvalidSwarmName(e) => write!(f, "invalid swarm name: {e}"),
+            Self::Config(e) => write!(f, "{e}"),
+            Self::ListNodes { swarm, source } => {
+                write!(f, "cannot list the nodes of swarm {swarm:?}: {source:?}")
+            }
+            Self::NodesAlive { swarm, alive } => write!(
+                f,
+                "swarm {swarm:?} still has {alive} live node(s): not removing its namespace"
+            ),
+            Self::RemoveRoot { root, source } => {
+                write!(f, "cannot remove {}: {source}", root.display())
+            }
+            Self::ReadShm { source } => write!(f, "cannot read {SHM_DIR}: {source}"),
+            Self::RemoveShm { path, source } => {
+                write!(f, "cannot remove {}: {source}", path.display())
+            }
+        }
+    }
+}
+
+impl std::error::Error for NamespaceRemoveError {}
+
+/// What [`remove_swarm_namespace`] removed.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct NamespaceRemoval {
+    /// The root folder existed and was removed.
+    pub root_removed: bool,
+    /// Files of the swarm's prefix removed from `/dev/shm`.
+    pub shm_files_removed: Vec<PathBuf>,
+}
+
+/// Deletes a swarm's namespace under [`root_base_from_env`]: see [`remove_namespace_in`].
+pub fn remove_swarm_namespace(swarm: &str) -> Result<NamespaceRemoval, NamespaceRemoveError> {
+    remove_namespace_in(&root_base_from_env(), swarm)
+}
+
+/// Deletes the namespace of `swarm` rooted under `base`, once every process of it has exited:
+/// the root folder `<base>/<swarm>/`, then the `/dev/shm` files of its prefix (including the
+/// `..._node..global_mgmt` file iceoryx2 leaves behind even on a clean exit). Only files of
+/// the swarm's own prefix are touched.
+///
+/// Refuses (removing nothing) while a node of the swarm is alive. Nodes of killed processes
+/// are fine: their files go with the folder.
+pub fn remove_namespace_in(
+    base: &Path,
+    swarm: &str,
+) -> Result<NamespaceRemoval, NamespaceRemoveError> {
+    let prefix = namespace_prefix(swarm).map_err(NamespaceRemoveError::InvalidSwarmName)?;
+    let (config, root, _) = swarm_config(base, swarm).map_err(NamespaceRemoveError::Config)?;
+    let mut removal = NamespaceRemoval::default();
+
+    if root.exists() {
+        let mut alive = 0usize;
+        Node::<ipc::Service>::list(&config, |state| {
+            if matches!(state, NodeState::Alive(_)) {
+                alive += 1;
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(|source| NamespaceRemoveError::ListNodes {
+            swarm: swarm.to_string(),
+            source,
+        })?;
+        if alive > 0 {
+            return Err(NamespaceRemoveError::NodesAlive {
+                swarm: swarm.to_string(),
+                alive,
+            });
+        }
+        std::fs::remove_dir_all(&root).map_err(|source| NamespaceRemoveError::RemoveRoot {
+            root: root.clone(),
+            source,
+        })?;
+        removal.root_removed = true;
+    }
+
+    let entries = match std::fs::read_dir(SHM_DIR) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(removal),
+        Err(source) => return Err(NamespaceRemoveError::ReadShm { source }),
+    };
+    for entry in entries {
+        let entry = entry.map_err(|source| NamespaceRemoveError::ReadShm { source })?;
+        let name = entry.file_name();
+        let Some(name) = name.to_str() else { continue };
+        if !name.starts_with(prefix.as_str()) {
+            continue;
+        }
+        let path = entry.path();
+        match std::fs::remove_file(&path) {
+            Ok(()) => removal.shm_files_removed.push(path),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(source) => return Err(NamespaceRemoveError::RemoveShm { path, source }),
+        }
+    }
+    Ok(removal)
+}

@@ -1,0 +1,281 @@
+//! [`Subscriber`]: receives one topic's samples, checks them and counts what it rejects;
+//! opened with [`Bus::subscriber`].
+
+use core::fmt;
+use std::rc::Rc;
+
+use iceoryx2::port::listener::{Listener, ListenerCreateError};
+use iceoryx2::port::subscriber::SubscriberCreateError;
+use iceoryx2::prelude::ipc;
+use iceoryx2::service::builder::event::EventOpenOrCreateError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+
+use crate::filter::{FrameFilter, Verdict};
+use crate::{Bus, Message, NameError, TopicKind, qos_of};
+
+/// Why [`Bus::subscriber`] failed.
+#[derive(Debug)]
+pub enum SubscriberOpenError {
+    /// The vehicle name is invalid.
+    InvalidVehicleName(NameError),
+    /// The payload type does not travel on this kind of topic.
+    WrongPayload {
+        /// The requested kind.
+        kind: TopicKind,
+        /// The payload's type name.
+        payload: &'static str,
+    },
+    /// The service name is not a valid iceoryx2 service name.
+    InvalidServiceName {
+        /// The offending name.
+        service: String,
+    },
+    /// The publish-subscribe service could not be opened or created.
+    Service {
+        /// The service.
+        service: String,
+        /// What iceoryx2 said (e.g. `IncompatibleTypes` for another payload type).
+        source: PublishSubscribeOpenOrCreateError,
+    },
+    /// The paired event service could not be opened or created.
+    EventService {
+        /// The service.
+        service: String,
+        /// What iceoryx2 said.
+        source: EventOpenOrCreateError,
+    },
+    /// The subscriber port could not be created (e.g. too many subscribers).
+    Port {
+        /// The service.
+        service: String,
+        /// What iceoryx2 said.
+        source: SubscriberCreateError,
+    },
+    /// The listener port could not be created.
+    Listener {
+        /// The service.
+        service: String,
+        /// What iceoryx2 said.
+        source: ListenerCreateError,
+    },
+}
+
+impl fmt::Display for SubscriberOpenError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::InvalidVehicleName(e) => write!(f, "invalid vehicle name: {e}"),
+            Self::WrongPayload { kind, payload } => {
+                write!(f, "payload {payload} does not travel on {kind} topics")
+            }
+            Self::InvalidServiceName { service } => {
+                write!(f, "invalid iceoryx2 service name {service:?}")
+            }
+            Self::Service { service, source } => {
+                write!(f, "cannot open service {service:?}: {source:?}")
+            }
+            Self::EventService { service, source } => {
+                write!(f, "cannot open event service {service:?}: {source:?}")
+            }
+            Self::Port { service, source } => {
+                write!(f, "cannot create a subscriber on {service:?}: {source:?}")
+            }
+            Self::Listener { service, source } => {
+                write!(f, "cannot create a listener on {service:?}: {source:?}")
+            }
+        }
+    }
+}
+
+impl std::error::Error for SubscriberOpenError {}
+
+impl Bus {
+    /// A subscriber of `T` on `<swarm>/<vehicle>/<kind>` (opened or created with [`Qos`](crate::Qos)),
+    /// with its listener for a [`Waiter`](crate::Waiter).
+    pub fn subscriber<T: Message>(
+        &self,
+        vehicle: &str,
+        kind: TopicKind,
+    ) -> Result<Subscriber<T>, SubscriberOpenError> {
+        if T::KIND != kind {
+            return Err(SubscriberOpenError::WrongPayload {
+                kind,
+                payload: T::TYPE_NAME,
+            });
+        }
+        let (service, name) = self.names(vehicle, kind).map_err(|e| match e {
+            (Some(e), _) => SubscriberOpenError::InvalidVehicleName(e),
+            (None, service) => SubscriberOpenError::InvalidServiceName { service },
+        })?;
+        let qos = qos_of(kind);
+        let pubsub =
+            self.open_pubsub::<T>(&name, qos)
+                .map_err(|source| SubscriberOpenError::Service {
+                    service: service.clone(),
+                    source,
+                })?;
+        let event =
+            self.open_event(&name, qos)
+                .map_err(|source| SubscriberOpenError::EventService {
+                    service: service.clone(),
+                    source,
+                })?;
+        let port = pubsub
+            .subscriber_builder()
+            .buffer_size(qos.subscriber_buffer)
+            .create()
+            .map_err(|source| SubscriberOpenError::Port {
+                service: service.clone(),
+                source,
+            })?;
+        let listener =
+            event
+                .listener_builder()
+                .create()
+                .map_err(|source| SubscriberOpenError::Listener {
+                    service: service.clone(),
+                    source,
+                })?;
+        Ok(Subscriber {
+            port,
+            service_factory: pubsub,
+            listener: Rc::new(listener),
+            service,
+            counters: RxCounters::default(),
+            filter: FrameFilter::default(),
+        })
+    }
+}
+
+/// What a [`Subscriber`] received and rejected so far.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RxCounters {
+    /// Samples taken from the port, accepted or not.
+    pub received: u64,
+    /// Rejected: a non-finite number in a floating-point field.
+    pub rejected_nonfinite: u64,
+    /// Rejected: the frame number went backwards (and was not a restart).
+    pub rejected_backwards: u64,
+    /// Rejected: from a publisher that a restarted publisher has replaced.
+    pub rejected_superseded: u64,
+    /// Accepted restarts: the frame number dropped to a much lower value (see [`Subscriber`]).
+    pub restarts: u64,
+    /// iceoryx2 receive failures (the drain stopped there).
+    pub receive_errors: u64,
+}
+
+impl RxCounters {
+    /// Samples accepted.
+    pub fn accepted(&self) -> u64 {
+        self.received - self.rejected()
+    }
+    /// Samples rejected, for any reason.
+    pub fn rejected(&self) -> u64 {
+        self.rejected_nonfinite + self.rejected_backwards + self.rejected_superseded
+    }
+}
+
+/// Receives `T` from one topic, with receive-side checks.
+///
+/// Checks, in order, on every sample taken from the port:
+/// 1. every floating-point field finite, else `rejected_nonfinite`;
+/// 2. not from a publisher that a newer one replaced, else `rejected_superseded`;
+/// 3. the frame number does not go backwards: equal frames are accepted (a plant publishes
+///    several truths per motion-capture frame). A lower frame is accepted as a **restart**
+///    (`restarts`) when it comes from a publisher port not seen before (a restarted process:
+///    the previous port is then remembered as superseded), or, from the same port, when it is
+///    at most half the last accepted frame (the frame source itself restarted, e.g. the mocap
+///    emulator was restarted and counts from 0 again). Any other lower frame is
+///    `rejected_backwards`.
+///
+/// The subscriber's queue holds [`Qos::subscriber_buffer`](crate::Qos::subscriber_buffer) samples; older ones are overwritten
+/// (safe overflow): the newest matters.
+pub struct Subscriber<T: Message> {
+    port: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    service_factory:
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    pub(crate) listener: Rc<Listener<ipc::Service>>,
+    service: String,
+    counters: RxCounters,
+    filter: FrameFilter,
+}
+
+impl<T: Message> fmt::Debug for Subscriber<T> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Subscriber")
+            .field("service", &self.service)
+            .field("counters", &self.counters)
+            .finish()
+    }
+}
+
+impl<T: Message> Subscriber<T> {
+    /// Takes one sample off the port and checks it: `None` when the queue is empty,
+    /// `Some(None)` for a rejected sample.
+    fn next_checked(&mut self) -> Option<Option<T>> {
+        let (value, origin) = match self.port.receive() {
+            Ok(Some(sample)) => (*sample.payload(), sample.origin().value()),
+            Ok(None) => return None,
+            Err(_) => {
+                self.counters.receive_errors += 1;
+                return None;
+            }
+        };
+        self.counters.received += 1;
+        if !value.is_finite() {
+            self.counters.rejected_nonfinite += 1;
+            return Some(None);
+        }
+        match self.filter.check(origin, value.frame()) {
+            Verdict::Accept => Some(Some(value)),
+            Verdict::Restart => {
+                self.counters.restarts += 1;
+                Some(Some(value))
+            }
+            Verdict::Backwards => {
+                self.counters.rejected_backwards += 1;
+                Some(None)
+            }
+            Verdict::Superseded => {
+                self.counters.rejected_superseded += 1;
+                Some(None)
+            }
+        }
+    }
+
+    /// Drains the queue and returns the newest accepted sample, if any arrived.
+    pub fn latest(&mut self) -> Option<T> {
+        let mut newest = None;
+        while let Some(checked) = self.next_checked() {
+            if checked.is_some() {
+                newest = checked;
+            }
+        }
+        newest
+    }
+
+    /// Drains the queue, calling `f` with every accepted sample, oldest first.
+    pub fn drain(&mut self, mut f: impl FnMut(T)) {
+        while let Some(checked) = self.next_checked() {
+            if let Some(value) = checked {
+                f(value);
+            }
+        }
+    }
+
+    /// How many publishers the topic has now, dead processes' included until they are cleaned
+    /// up (a shared-memory read, no system call).
+    pub fn publishers(&self) -> usize {
+        use iceoryx2::service::port_factory::PortFactory as _;
+        self.service_factory.dynamic_config().number_of_publishers()
+    }
+
+    /// What this subscriber received and rejected so far.
+    pub fn counters(&self) -> RxCounters {
+        self.counters
+    }
+
+    /// The service name `<swarm>/<vehicle>/<kind>`.
+    pub fn service_name(&self) -> &str {
+        &self.service
+    }
+}
