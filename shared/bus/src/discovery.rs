@@ -8,6 +8,7 @@ use iceoryx2::prelude::{CallbackProgression, ipc};
 use iceoryx2::service::Service as _;
 use iceoryx2::service::ServiceListError;
 
+use crate::error::Words;
 use crate::{Bus, TopicKind, validate_name};
 
 /// Why [`Bus::discover_vehicles`] failed.
@@ -26,13 +27,23 @@ impl fmt::Display for DiscoverError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::List { swarm, source } => {
-                write!(f, "cannot list the services of swarm {swarm:?}: {source:?}")
+                write!(
+                    f,
+                    "cannot list the services of swarm {swarm:?}: {}",
+                    Words(source)
+                )
             }
         }
     }
 }
 
-impl std::error::Error for DiscoverError {}
+impl std::error::Error for DiscoverError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::List { source, .. } => Some(source),
+        }
+    }
+}
 
 impl Bus {
     /// The vehicles that have a `kind` topic in this swarm, sorted, from iceoryx2's service
@@ -98,4 +109,28 @@ pub(crate) fn list_topics_counted(
     found.sort();
     found.dedup();
     Ok((found, services))
+}
+
+#[cfg(test)]
+mod tests {
+    use std::error::Error as _;
+
+    use super::*;
+
+    #[test]
+    fn list_error_is_a_sentence_with_its_cause() {
+        let e = DiscoverError::List {
+            swarm: "lab".into(),
+            source: ServiceListError::InsufficientPermissions,
+        };
+        assert_eq!(
+            e.to_string(),
+            "cannot list the services of swarm \"lab\": insufficient permissions"
+        );
+        assert_eq!(
+            e.source()
+                .and_then(|s| s.downcast_ref::<ServiceListError>()),
+            Some(&ServiceListError::InsufficientPermissions)
+        );
+    }
 }

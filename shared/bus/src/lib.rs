@@ -21,7 +21,7 @@
 //! One job per file: `namespace` (prefix, root folder, iceoryx2 config), `qos` (sizing),
 //! `node` ([`Bus`]), `retry` (transient failures of opening a service), `discovery`,
 //! `permissions` (private files), `signals` (signal set-up), `publisher`, `subscriber`,
-//! `filter` (the frame check), `waiter`, `housekeeping` (a thread for discovery and dead-node
+//! `filter` (the frame check), `error` (iceoryx2's errors in words), `waiter`, `housekeeping` (a thread for discovery and dead-node
 //! clean-up), `removal` (deleting a swarm's namespace). Everything public is re-exported here.
 //!
 //! ```
@@ -60,6 +60,7 @@ pub use echelon_messages::topic::{CLOCK_SOURCE, ParseTopicKindError, TopicKind, 
 pub use echelon_messages::{Message, monotonic_ns};
 
 mod discovery;
+mod error;
 mod filter;
 mod housekeeping;
 mod namespace;

@@ -10,6 +10,7 @@ use iceoryx2::prelude::{Node, NodeBuilder, NodeName, ServiceName, SignalHandling
 use iceoryx2::service::builder::event::EventOpenOrCreateError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 
+use crate::error::Words;
 use crate::housekeeping::{self, CleanupReport};
 use crate::namespace::swarm_config;
 use crate::permissions::make_management_file_private;
@@ -78,13 +79,25 @@ impl fmt::Display for BusOpenError {
                 source,
             } => write!(
                 f,
-                "cannot create node {node:?} in swarm {swarm:?}: {source:?}"
+                "cannot create node {node:?} in swarm {swarm:?}: {}",
+                Words(source)
             ),
         }
     }
 }
 
-impl std::error::Error for BusOpenError {}
+impl std::error::Error for BusOpenError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::InvalidSwarmName(e) => Some(e),
+            Self::NodeCreation { source, .. } => Some(source),
+            Self::InvalidNodeName { .. }
+            | Self::InvalidRoot { .. }
+            | Self::RootTooLong { .. }
+            | Self::InvalidPrefix { .. } => None,
+        }
+    }
+}
 
 /// One process's connection to a swarm's bus: an iceoryx2 node in the swarm's namespace.
 ///
@@ -237,5 +250,47 @@ impl Bus {
     /// service is opened; a long-lived process calls this now and then.
     pub fn cleanup_dead_nodes(&self) -> CleanupReport {
         housekeeping::cleanup_dead_nodes(&self.config)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::error::Error as _;
+
+    use super::*;
+
+    #[test]
+    fn node_creation_error_is_a_sentence_with_its_cause() {
+        let e = BusOpenError::NodeCreation {
+            swarm: "lab".into(),
+            node: "mocap".into(),
+            source: NodeCreationFailure::InsufficientPermissions,
+        };
+        assert_eq!(
+            e.to_string(),
+            "cannot create node \"mocap\" in swarm \"lab\": insufficient permissions"
+        );
+        assert_eq!(
+            e.source()
+                .and_then(|s| s.downcast_ref::<NodeCreationFailure>()),
+            Some(&NodeCreationFailure::InsufficientPermissions)
+        );
+    }
+
+    #[test]
+    fn an_invalid_swarm_name_is_the_source() {
+        let e = Bus::open_in(Path::new("/tmp/echelon-unit"), "a.b", "n").err();
+        assert!(matches!(e, Some(BusOpenError::InvalidSwarmName(_))));
+        let source = e
+            .as_ref()
+            .and_then(|e| e.source())
+            .and_then(|s| s.downcast_ref::<NameError>());
+        assert!(matches!(
+            source,
+            Some(NameError::InvalidCharacter { character: '.', .. })
+        ));
+        let e = Bus::open_in(Path::new("relative"), "lab", "n").err();
+        assert!(matches!(e, Some(BusOpenError::InvalidRoot { .. })));
+        assert!(e.and_then(|e| e.source().map(|_| ())).is_none());
     }
 }

@@ -11,6 +11,7 @@ use iceoryx2::prelude::ipc;
 use iceoryx2::service::builder::event::EventOpenOrCreateError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 
+use crate::error::Words;
 use crate::{Bus, Message, NameError, TopicKind, monotonic_ns, qos_of};
 
 /// Why [`Bus::publisher`] failed.
@@ -71,22 +72,45 @@ impl fmt::Display for PublisherOpenError {
                 write!(f, "invalid iceoryx2 service name {service:?}")
             }
             Self::Service { service, source } => {
-                write!(f, "cannot open service {service:?}: {source:?}")
+                write!(f, "cannot open service {service:?}: {}", Words(source))
             }
             Self::EventService { service, source } => {
-                write!(f, "cannot open event service {service:?}: {source:?}")
+                write!(
+                    f,
+                    "cannot open event service {service:?}: {}",
+                    Words(source)
+                )
             }
             Self::Port { service, source } => {
-                write!(f, "cannot create a publisher on {service:?}: {source:?}")
+                write!(
+                    f,
+                    "cannot create a publisher on {service:?}: {}",
+                    Words(source)
+                )
             }
             Self::Notifier { service, source } => {
-                write!(f, "cannot create a notifier on {service:?}: {source:?}")
+                write!(
+                    f,
+                    "cannot create a notifier on {service:?}: {}",
+                    Words(source)
+                )
             }
         }
     }
 }
 
-impl std::error::Error for PublisherOpenError {}
+impl std::error::Error for PublisherOpenError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::InvalidVehicleName(e) => Some(e),
+            Self::Service { source, .. } => Some(source),
+            Self::EventService { source, .. } => Some(source),
+            Self::Port { source, .. } => Some(source),
+            Self::Notifier { source, .. } => Some(source),
+            Self::WrongPayload { .. } | Self::InvalidServiceName { .. } => None,
+        }
+    }
+}
 
 impl Bus {
     /// A publisher of `T` on `<swarm>/<vehicle>/<kind>` (opened or created with [`Qos`](crate::Qos)).
@@ -180,22 +204,39 @@ impl fmt::Display for PublishError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Loan { service, source } => {
-                write!(f, "cannot loan a sample on {service:?}: {source:?}")
+                write!(f, "cannot loan a sample on {service:?}: {}", Words(source))
             }
             Self::Send { service, source } => {
-                write!(f, "cannot send a sample on {service:?}: {source:?}")
+                write!(f, "cannot send a sample on {service:?}: {}", Words(source))
             }
             Self::Notify { service, source } => {
-                write!(f, "sent on {service:?} but cannot notify: {source:?}")
+                write!(
+                    f,
+                    "sent on {service:?} but cannot wake its listeners: {}",
+                    Words(source)
+                )
             }
             Self::Connections { service, source } => {
-                write!(f, "cannot update connections of {service:?}: {source:?}")
+                write!(
+                    f,
+                    "cannot connect to the subscribers of {service:?}: {}",
+                    Words(source)
+                )
             }
         }
     }
 }
 
-impl std::error::Error for PublishError {}
+impl std::error::Error for PublishError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Loan { source, .. } => Some(source),
+            Self::Send { source, .. } => Some(source),
+            Self::Notify { source, .. } => Some(source),
+            Self::Connections { source, .. } => Some(source),
+        }
+    }
+}
 
 /// Publishes `T` on one topic and wakes its listeners.
 pub struct Publisher<T: Message> {
@@ -274,5 +315,74 @@ impl<T: Message> Publisher<T> {
     /// The service name `<swarm>/<vehicle>/<kind>`.
     pub fn service_name(&self) -> &str {
         &self.service
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::error::Error as _;
+
+    use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
+
+    use super::*;
+
+    #[test]
+    fn open_error_names_the_service_and_the_cause_in_words() {
+        let cause = PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+            PublishSubscribeOpenError::IncompatibleTypes,
+        );
+        let e = PublisherOpenError::Service {
+            service: "lab/v1/pose".into(),
+            source: cause,
+        };
+        let text = e.to_string();
+        assert!(
+            text.starts_with("cannot open service \"lab/v1/pose\": incompatible types"),
+            "{text}"
+        );
+        assert!(!text.contains("::"), "{text}");
+        assert_eq!(
+            e.source()
+                .and_then(|s| s.downcast_ref::<PublishSubscribeOpenOrCreateError>()),
+            Some(&cause)
+        );
+        let e = PublisherOpenError::Port {
+            service: "lab/v1/pose".into(),
+            source: PublisherCreateError::ExceedsMaxSupportedPublishers,
+        };
+        assert_eq!(
+            e.to_string(),
+            "cannot create a publisher on \"lab/v1/pose\": exceeds max supported publishers"
+        );
+        assert!(
+            e.source()
+                .and_then(|s| s.downcast_ref::<PublisherCreateError>())
+                .is_some()
+        );
+    }
+
+    #[test]
+    fn publish_error_keeps_the_iceoryx2_error_as_source() {
+        let e = PublishError::Send {
+            service: "lab/v1/cmd".into(),
+            source: SendError::LoanError(LoanError::OutOfMemory),
+        };
+        assert_eq!(
+            e.to_string(),
+            "cannot send a sample on \"lab/v1/cmd\": out of memory"
+        );
+        assert_eq!(
+            e.source().and_then(|s| s.downcast_ref::<SendError>()),
+            Some(&SendError::LoanError(LoanError::OutOfMemory))
+        );
+        let e = PublishError::Notify {
+            service: "lab/v1/cmd".into(),
+            source: NotifierNotifyError::EventIdOutOfBounds,
+        };
+        assert_eq!(
+            e.to_string(),
+            "sent on \"lab/v1/cmd\" but cannot wake its listeners: event id out of bounds"
+        );
+        assert!(e.source().is_some());
     }
 }

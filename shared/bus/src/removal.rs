@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use iceoryx2::node::NodeListFailure;
 use iceoryx2::prelude::{CallbackProgression, Node, NodeState, ipc};
 
+use crate::error::Words;
 use crate::namespace::swarm_config;
 use crate::{BusOpenError, NameError, SHM_DIR, namespace_prefix, root_base_from_env};
 
@@ -58,7 +59,11 @@ impl fmt::Display for NamespaceRemoveError {
             Self::InvalidSwarmName(e) => write!(f, "invalid swarm name: {e}"),
             Self::Config(e) => write!(f, "{e}"),
             Self::ListNodes { swarm, source } => {
-                write!(f, "cannot list the nodes of swarm {swarm:?}: {source:?}")
+                write!(
+                    f,
+                    "cannot list the nodes of swarm {swarm:?}: {}",
+                    Words(source)
+                )
             }
             Self::NodesAlive { swarm, alive } => write!(
                 f,
@@ -75,7 +80,19 @@ impl fmt::Display for NamespaceRemoveError {
     }
 }
 
-impl std::error::Error for NamespaceRemoveError {}
+impl std::error::Error for NamespaceRemoveError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::InvalidSwarmName(e) => Some(e),
+            Self::Config(e) => Some(e),
+            Self::ListNodes { source, .. } => Some(source),
+            Self::NodesAlive { .. } => None,
+            Self::RemoveRoot { source, .. } => Some(source),
+            Self::ReadShm { source } => Some(source),
+            Self::RemoveShm { source, .. } => Some(source),
+        }
+    }
+}
 
 /// What [`remove_swarm_namespace`] removed.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -151,4 +168,63 @@ pub fn remove_namespace_in(
         }
     }
     Ok(removal)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::error::Error as _;
+
+    use super::*;
+
+    #[test]
+    fn remove_errors_keep_the_os_error_as_source() {
+        let e = NamespaceRemoveError::RemoveRoot {
+            root: PathBuf::from("/tmp/echelon/lab"),
+            source: std::io::Error::from(std::io::ErrorKind::PermissionDenied),
+        };
+        assert!(
+            e.to_string()
+                .starts_with("cannot remove /tmp/echelon/lab: ")
+        );
+        let kind = e
+            .source()
+            .and_then(|s| s.downcast_ref::<std::io::Error>())
+            .map(std::io::Error::kind);
+        assert_eq!(kind, Some(std::io::ErrorKind::PermissionDenied));
+        let e = NamespaceRemoveError::ListNodes {
+            swarm: "lab".into(),
+            source: NodeListFailure::InsufficientPermissions,
+        };
+        assert_eq!(
+            e.to_string(),
+            "cannot list the nodes of swarm \"lab\": insufficient permissions"
+        );
+        assert_eq!(
+            e.source().and_then(|s| s.downcast_ref::<NodeListFailure>()),
+            Some(&NodeListFailure::InsufficientPermissions)
+        );
+        let alive = NamespaceRemoveError::NodesAlive {
+            swarm: "lab".into(),
+            alive: 2,
+        };
+        assert!(alive.source().is_none());
+    }
+
+    #[test]
+    fn an_invalid_swarm_name_is_refused_with_its_cause() {
+        let e = remove_namespace_in(Path::new("/tmp/echelon-unit"), "a/b").err();
+        assert!(matches!(e, Some(NamespaceRemoveError::InvalidSwarmName(_))));
+        assert!(
+            e.as_ref()
+                .and_then(|e| e.source())
+                .and_then(|s| s.downcast_ref::<NameError>())
+                .is_some()
+        );
+        let e = remove_namespace_in(Path::new("relative"), "lab").err();
+        let source = e
+            .as_ref()
+            .and_then(|e| e.source())
+            .and_then(|s| s.downcast_ref::<BusOpenError>());
+        assert!(matches!(source, Some(BusOpenError::InvalidRoot { .. })));
+    }
 }

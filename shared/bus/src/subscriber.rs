@@ -10,6 +10,7 @@ use iceoryx2::prelude::ipc;
 use iceoryx2::service::builder::event::EventOpenOrCreateError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 
+use crate::error::Words;
 use crate::filter::{FrameFilter, Verdict};
 use crate::{Bus, Message, NameError, TopicKind, qos_of};
 
@@ -71,22 +72,45 @@ impl fmt::Display for SubscriberOpenError {
                 write!(f, "invalid iceoryx2 service name {service:?}")
             }
             Self::Service { service, source } => {
-                write!(f, "cannot open service {service:?}: {source:?}")
+                write!(f, "cannot open service {service:?}: {}", Words(source))
             }
             Self::EventService { service, source } => {
-                write!(f, "cannot open event service {service:?}: {source:?}")
+                write!(
+                    f,
+                    "cannot open event service {service:?}: {}",
+                    Words(source)
+                )
             }
             Self::Port { service, source } => {
-                write!(f, "cannot create a subscriber on {service:?}: {source:?}")
+                write!(
+                    f,
+                    "cannot create a subscriber on {service:?}: {}",
+                    Words(source)
+                )
             }
             Self::Listener { service, source } => {
-                write!(f, "cannot create a listener on {service:?}: {source:?}")
+                write!(
+                    f,
+                    "cannot create a listener on {service:?}: {}",
+                    Words(source)
+                )
             }
         }
     }
 }
 
-impl std::error::Error for SubscriberOpenError {}
+impl std::error::Error for SubscriberOpenError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::InvalidVehicleName(e) => Some(e),
+            Self::Service { source, .. } => Some(source),
+            Self::EventService { source, .. } => Some(source),
+            Self::Port { source, .. } => Some(source),
+            Self::Listener { source, .. } => Some(source),
+            Self::WrongPayload { .. } | Self::InvalidServiceName { .. } => None,
+        }
+    }
+}
 
 impl Bus {
     /// A subscriber of `T` on `<swarm>/<vehicle>/<kind>` (opened or created with [`Qos`](crate::Qos)),
@@ -277,5 +301,34 @@ impl<T: Message> Subscriber<T> {
     /// The service name `<swarm>/<vehicle>/<kind>`.
     pub fn service_name(&self) -> &str {
         &self.service
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::error::Error as _;
+
+    use super::*;
+
+    #[test]
+    fn open_error_names_the_port_and_keeps_the_cause() {
+        let e = SubscriberOpenError::Port {
+            service: "lab/mocap/frame".into(),
+            source: SubscriberCreateError::ExceedsMaxSupportedSubscribers,
+        };
+        assert_eq!(
+            e.to_string(),
+            "cannot create a subscriber on \"lab/mocap/frame\": exceeds max supported subscribers"
+        );
+        assert_eq!(
+            e.source()
+                .and_then(|s| s.downcast_ref::<SubscriberCreateError>()),
+            Some(&SubscriberCreateError::ExceedsMaxSupportedSubscribers)
+        );
+        let e = SubscriberOpenError::WrongPayload {
+            kind: TopicKind::Pose,
+            payload: "Command",
+        };
+        assert!(e.source().is_none());
     }
 }

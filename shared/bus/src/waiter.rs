@@ -21,6 +21,7 @@ use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::prelude::ipc;
 use iceoryx2_bb_posix::file_descriptor::FileDescriptorBased;
 
+use crate::error::Words;
 use crate::{Message, Subscriber};
 
 /// Most subscribers one [`Waiter`] can watch: four times the largest swarm the project targets
@@ -103,7 +104,13 @@ impl fmt::Display for WaiterCreateError {
     }
 }
 
-impl std::error::Error for WaiterCreateError {}
+impl std::error::Error for WaiterCreateError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Epoll(e) => Some(e),
+        }
+    }
+}
 
 /// Why [`Waiter::attach`] failed.
 #[derive(Debug)]
@@ -136,7 +143,14 @@ impl fmt::Display for AttachError {
     }
 }
 
-impl std::error::Error for AttachError {}
+impl std::error::Error for AttachError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Full { .. } => None,
+            Self::Epoll { source, .. } => Some(source),
+        }
+    }
+}
 
 /// Why [`Waiter::wait`] failed.
 #[derive(Debug)]
@@ -160,13 +174,21 @@ impl fmt::Display for WaitError {
             Self::NoAttachments => write!(f, "cannot wait: nothing attached to the waiter"),
             Self::Epoll(e) => write!(f, "wait failed (epoll_pwait2): {e}"),
             Self::Drain { index, source } => {
-                write!(f, "cannot drain listener {index}: {source:?}")
+                write!(f, "cannot drain listener {index}: {}", Words(source))
             }
         }
     }
 }
 
-impl std::error::Error for WaitError {}
+impl std::error::Error for WaitError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::NoAttachments => None,
+            Self::Epoll(e) => Some(e),
+            Self::Drain { source, .. } => Some(source),
+        }
+    }
+}
 
 /// Blocks until one of several subscribers is notified, a timeout passes, or a signal arrives.
 ///
@@ -312,6 +334,38 @@ impl Waiter {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn errors_keep_their_cause() {
+        use std::error::Error as _;
+        let e = WaitError::Drain {
+            index: 3,
+            source: ListenerWaitError::InterruptSignal,
+        };
+        assert_eq!(e.to_string(), "cannot drain listener 3: interrupt signal");
+        assert_eq!(
+            e.source()
+                .and_then(|s| s.downcast_ref::<ListenerWaitError>()),
+            Some(&ListenerWaitError::InterruptSignal)
+        );
+        let e = AttachError::Epoll {
+            service: "lab/v1/pose".into(),
+            source: std::io::Error::from_raw_os_error(libc::EBADF),
+        };
+        assert_eq!(
+            e.source()
+                .and_then(|s| s.downcast_ref::<std::io::Error>())
+                .and_then(std::io::Error::raw_os_error),
+            Some(libc::EBADF)
+        );
+        assert!(WaitError::NoAttachments.source().is_none());
+        let e = WaiterCreateError::Epoll(std::io::Error::from_raw_os_error(libc::EMFILE));
+        assert!(
+            e.to_string()
+                .starts_with("cannot create a wait set (epoll_create1): ")
+        );
+        assert!(e.source().is_some());
+    }
 
     #[test]
     fn fired_set() {
