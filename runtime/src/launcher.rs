@@ -194,7 +194,7 @@ pub fn run(args: EchelonArgs) -> Result<(), RunError> {
         EchelonCommand::Clean { swarm } => {
             check_name(&swarm).map_err(|m| RunError::Usage(format!("--swarm: {m}")))?;
             remove_swarm_namespace(&swarm)
-                .map(|r| eprintln!("echelon: removed swarm {swarm:?}: {r:?}"))
+                .map(|r| eprintln!("echelon: swarm {swarm:?}: {r}"))
                 .map_err(|e| RunError::failed(&format!("cleaning swarm {swarm:?}"), e))
         }
         EchelonCommand::Scenarios => {

@@ -97,10 +97,45 @@ impl std::error::Error for NamespaceRemoveError {
 /// What [`remove_swarm_namespace`] removed.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct NamespaceRemoval {
+    /// The swarm's root folder (`<base>/<swarm>`), removed or not.
+    pub root: PathBuf,
+    /// The swarm's iceoryx2 prefix (`e.<swarm>.`, see [`namespace_prefix`]): the files of the
+    /// swarm in `/dev/shm` start with it.
+    pub prefix: String,
     /// The root folder existed and was removed.
     pub root_removed: bool,
     /// Files of the swarm's prefix removed from `/dev/shm`.
     pub shm_files_removed: Vec<PathBuf>,
+}
+
+impl NamespaceRemoval {
+    /// True when there was nothing to remove.
+    pub fn is_empty(&self) -> bool {
+        !self.root_removed && self.shm_files_removed.is_empty()
+    }
+}
+
+/// A sentence for a user: "removed /tmp/echelon/lab/ and 12 shared-memory files
+/// (/dev/shm/e.lab.*)", or "nothing to remove (no /tmp/echelon/lab/, no /dev/shm/e.lab.*)".
+impl fmt::Display for NamespaceRemoval {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let root = self.root.display();
+        let shm = format_args!("{SHM_DIR}/{}*", self.prefix);
+        let files = self.shm_files_removed.len();
+        let plural = if files == 1 { "" } else { "s" };
+        match (self.root_removed, files) {
+            (false, 0) => write!(f, "nothing to remove (no {root}/, no {shm})"),
+            (true, 0) => write!(f, "removed {root}/ (no {shm})"),
+            (true, _) => write!(
+                f,
+                "removed {root}/ and {files} shared-memory file{plural} ({shm})"
+            ),
+            (false, _) => write!(
+                f,
+                "removed {files} shared-memory file{plural} ({shm}; no {root}/)"
+            ),
+        }
+    }
 }
 
 /// Deletes a swarm's namespace under [`root_base_from_env`]: see [`remove_namespace_in`].
@@ -121,7 +156,11 @@ pub fn remove_namespace_in(
 ) -> Result<NamespaceRemoval, NamespaceRemoveError> {
     let prefix = namespace_prefix(swarm).map_err(NamespaceRemoveError::InvalidSwarmName)?;
     let (config, root, _) = swarm_config(base, swarm).map_err(NamespaceRemoveError::Config)?;
-    let mut removal = NamespaceRemoval::default();
+    let mut removal = NamespaceRemoval {
+        root: root.clone(),
+        prefix: prefix.clone(),
+        ..NamespaceRemoval::default()
+    };
 
     if root.exists() {
         let mut alive = 0usize;
@@ -208,6 +247,55 @@ mod tests {
             alive: 2,
         };
         assert!(alive.source().is_none());
+    }
+
+    #[test]
+    fn removal_reads_as_a_sentence() {
+        let mut removal = NamespaceRemoval {
+            root: PathBuf::from("/tmp/echelon/lab"),
+            prefix: "e.lab.".into(),
+            ..NamespaceRemoval::default()
+        };
+        assert!(removal.is_empty());
+        assert_eq!(
+            removal.to_string(),
+            "nothing to remove (no /tmp/echelon/lab/, no /dev/shm/e.lab.*)"
+        );
+        removal.root_removed = true;
+        assert_eq!(
+            removal.to_string(),
+            "removed /tmp/echelon/lab/ (no /dev/shm/e.lab.*)"
+        );
+        removal.shm_files_removed = (0..12)
+            .map(|i| PathBuf::from(format!("/dev/shm/e.lab.{i}.data")))
+            .collect();
+        assert_eq!(
+            removal.to_string(),
+            "removed /tmp/echelon/lab/ and 12 shared-memory files (/dev/shm/e.lab.*)"
+        );
+        removal.root_removed = false;
+        removal.shm_files_removed.truncate(1);
+        assert!(!removal.is_empty());
+        assert_eq!(
+            removal.to_string(),
+            "removed 1 shared-memory file (/dev/shm/e.lab.*; no /tmp/echelon/lab/)"
+        );
+    }
+
+    #[test]
+    fn removing_a_swarm_that_never_ran_removes_nothing() {
+        let base = std::env::temp_dir().join("echelon-bus-unit-removal");
+        let swarm = format!("never-{}", std::process::id());
+        let removal = remove_namespace_in(&base, &swarm).ok();
+        assert!(removal.as_ref().is_some_and(NamespaceRemoval::is_empty));
+        assert_eq!(
+            removal.map(|r| r.to_string()),
+            Some(format!(
+                "nothing to remove (no {}/, no /dev/shm/{}*)",
+                base.join(&swarm).display(),
+                namespace_prefix(&swarm).unwrap_or_default()
+            ))
+        );
     }
 
     #[test]

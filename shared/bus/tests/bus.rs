@@ -460,6 +460,18 @@ fn namespace_cleanup_leaves_nothing() -> TestResult {
     }
     let removal = remove_namespace_in(&base(), &swarm)?;
     assert!(removal.root_removed);
+    assert_eq!(removal.root, root);
+    // what `echelon clean` prints
+    let files = removal.shm_files_removed.len();
+    assert!(files > 0);
+    assert_eq!(
+        removal.to_string(),
+        format!(
+            "removed {}/ and {files} shared-memory files (/dev/shm/{}*)",
+            root.display(),
+            removal.prefix
+        )
+    );
     assert!(!root.exists(), "{} still exists", root.display());
     assert_eq!(echelon_bus::shm_files_of(&swarm)?, Vec::<String>::new());
     Ok(())
