@@ -540,7 +540,7 @@ pub fn peer(a: &PeerArgs) -> Result<(), String> {
     if let Some(c) = a.cpu {
         pin_to(c).map_err(|e| format!("pinning: {e}"))?;
     }
-    let missing = |what: &str| format!("hop-peer --transport {:?} needs --{what}", a.transport);
+    let missing = |what: &str| format!("hop-peer --transport {} needs --{what}", a.transport.arg());
     match a.transport {
         Transport::Bus => bus_peer(a.swarm.as_deref().ok_or_else(|| missing("swarm"))?, a.total),
         Transport::Uds => fd_peer(a.fd.ok_or_else(|| missing("fd"))?),

@@ -197,7 +197,10 @@ fn run(cli: Cli) -> Result<(), String> {
             })?;
             print!("{}", report::real_time_table("real-time scale", &runs));
             print!("{}", report::cost_table(&runs));
-            println!("largest swarm at 50 Hz: {best:?}");
+            match best {
+                Some(n) => println!("largest swarm at 50 Hz: {n} vehicles"),
+                None => println!("largest swarm at 50 Hz: none (no size held 50 Hz)"),
+            }
             Ok(())
         }
         Cmd::Lockstep {
@@ -261,7 +264,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 }
                 for p in &placements {
                     eprintln!(
-                        "echelon-bench: lockstep, {n} vehicles, {lockstep_sim_s} sim s, cpus {p:?}"
+                        "echelon-bench: lockstep, {n} vehicles, {lockstep_sim_s} sim s, cpus {p}"
                     );
                     match swarm::lockstep(&env, n, lockstep_sim_s, p) {
                         Ok(x) => r.lockstep.push(x),

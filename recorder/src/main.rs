@@ -80,7 +80,7 @@ fn main() -> ExitCode {
     match run_recorder_with(&config, &stop, ready) {
         Ok(stats) => {
             eprintln!(
-                "echelon-recorder: {} messages on {} topics into {} ({:?}; last frame {}, {} acknowledgements, {} rejected)",
+                "echelon-recorder: {} messages on {} topics into {} ({}; last frame {}, {} acknowledgements, {} rejected)",
                 stats.written.messages,
                 stats.topics,
                 config.out.display(),

@@ -92,6 +92,17 @@ pub enum StopReason {
     ClockSilent,
 }
 
+/// Why the recorder stopped, in words ("stopped by a signal").
+impl std::fmt::Display for StopReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Stopped => "stopped by a signal",
+            Self::DurationReached => "the duration was reached",
+            Self::ClockSilent => "the clock fell silent after the duration",
+        })
+    }
+}
+
 /// What [`run_recorder`] did.
 #[derive(Debug, Clone)]
 pub struct RecorderStats {

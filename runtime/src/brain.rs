@@ -497,11 +497,11 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
                 // The mocap is the clock: without frames a brain can do nothing but say so. Its
                 // plant's failsafe lands the vehicle in real time; lockstep simply pauses.
                 if !mocap_silent
-                    && last_frame.is_some()
+                    && let Some(last) = last_frame
                     && last_tick_wall.elapsed() > Duration::from_secs(1)
                 {
                     eprintln!(
-                        "{name}: no motion-capture frame for 1 s (last frame {last_frame:?}): waiting for the mocap emulator"
+                        "{name}: no motion-capture frame for 1 s (last frame {last}): waiting for the mocap emulator"
                     );
                     mocap_silent = true;
                     // Off the frame path (there are no frames): remove what dead processes left.

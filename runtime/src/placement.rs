@@ -33,6 +33,25 @@ pub enum CpuPlacement {
     Cpus(Vec<usize>),
 }
 
+/// The placement as `--cpus` takes it: `auto`, `all` or CPU numbers (`0,1`).
+impl fmt::Display for CpuPlacement {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Auto => f.write_str("auto"),
+            Self::All => f.write_str("all"),
+            Self::Cpus(cpus) => {
+                for (i, c) in cpus.iter().enumerate() {
+                    if i > 0 {
+                        f.write_str(",")?;
+                    }
+                    write!(f, "{c}")?;
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
 /// A `--cpus` value that is neither `auto`, `all` nor a list of CPU numbers.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ParsePlacementError(String);
@@ -144,5 +163,13 @@ mod tests {
         );
         assert_eq!(auto.resolve(ClockMode::RealTime, 1), None);
         assert_eq!(CpuPlacement::All.resolve(ClockMode::Lockstep, 1), None);
+    }
+
+    #[test]
+    fn displays_as_cpus_takes_it() {
+        for text in ["auto", "all", "1", "0,1"] {
+            let placement: Result<CpuPlacement, _> = text.parse();
+            assert_eq!(placement.map(|p| p.to_string()).as_deref(), Ok(text));
+        }
     }
 }
