@@ -58,7 +58,7 @@ impl Frames {
                 let initialised: Vec<Reference> = t
                     .reference
                     .iter()
-                    .filter(|r| r.generator_on == 1 || r.position_ned_m != [0.0; 3])
+                    .filter(|r| r.generator_is_on() || r.position_ned_m != [0.0; 3])
                     .copied()
                     .collect();
                 Aligned {

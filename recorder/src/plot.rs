@@ -378,7 +378,7 @@ impl Cast {
     fn generator_running(&self) -> bool {
         self.followers
             .iter()
-            .any(|&i| self.references(i).any(|r| r.generator_on == 1))
+            .any(|&i| self.references(i).any(|r| r.generator_is_on()))
     }
 }
 
@@ -619,7 +619,7 @@ fn height_figure(cast: &Cast, path: &Path, title: &str) -> Result<(), RecordingE
 
 fn generator_figure(cast: &Cast, path: &Path, title: &str) -> Result<(), RecordingError> {
     let running = cast.generator_running();
-    let pick = |r: &&Reference| !running || r.generator_on == 1;
+    let pick = |r: &&Reference| !running || r.generator_is_on();
     let series = |f: fn(&Reference) -> f64| -> Vec<Line> {
         cast.followers
             .iter()

@@ -34,12 +34,12 @@ pub struct VehicleTrack {
 }
 
 impl VehicleTrack {
-    /// Whether this vehicle is a follower: its status says so (role 1); without statuses, whether
-    /// it published generator references.
+    /// Whether this vehicle is a follower: its status says so ([`echelon_messages::Role::Follower`]); without
+    /// statuses, whether it published generator references.
     pub fn is_follower(&self) -> bool {
         match self.status.first() {
-            Some(s) => s.role == 1,
-            None => self.reference.iter().any(|r| r.generator_on == 1),
+            Some(s) => s.is_follower(),
+            None => self.reference.iter().any(Reference::generator_is_on),
         }
     }
 }

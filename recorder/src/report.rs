@@ -126,7 +126,7 @@ pub fn report(rec: &Recording) -> Result<Report, RecordingError> {
                     tracking_error_m: v
                         .tracking_error(k)
                         .or_else(|| status.map(|s| s.tracking_error_m)),
-                    formation_started: status.is_some_and(|s| s.formation_started == 1),
+                    formation_started: status.is_some_and(|s| s.formation_has_started()),
                     state: status
                         .and_then(|s| s.brain_state().ok())
                         .unwrap_or(BrainState::Waiting)

@@ -645,12 +645,14 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                         Some(VehicleSample {
                             position_m: t.position(),
                             on_ground: t.has(Truth::ON_GROUND),
-                            virtual_heading_rad: r.filter(|_| s.role == 1).map(|r| r.heading_rad),
+                            virtual_heading_rad: r
+                                .filter(|_| s.is_follower())
+                                .map(|r| r.heading_rad),
                             tracking_error_m: r.map(|r| {
                                 (t.position() - nalgebra::Vector3::from(r.ref_position_ned_m))
                                     .norm()
                             }),
-                            formation_started: s.formation_started == 1,
+                            formation_started: s.formation_has_started(),
                             state: state.as_str(),
                         })
                     })

@@ -58,7 +58,7 @@ fn a_plant_started_late_is_picked_up_and_its_vehicle_joins() {
             f2_frame = s.frame;
         });
         leader.drain(|s| {
-            if s.formation_started == 1 && trigger_frame.is_none() {
+            if s.formation_has_started() && trigger_frame.is_none() {
                 trigger_frame = Some(s.frame);
             }
         });

@@ -337,6 +337,11 @@ impl Pose {
     pub const fn is_tracked(&self) -> bool {
         self.tracked != 0
     }
+    /// True when the velocity, acceleration and angular-velocity fields carry measurements
+    /// (`rates_valid`; any nonzero byte, as [`Pose::is_tracked`]).
+    pub const fn has_rates(&self) -> bool {
+        self.rates_valid != 0
+    }
     /// Position in {I}, m.
     pub fn position(&self) -> Vector3<f64> {
         vec3(self.position_ned_m)
@@ -536,6 +541,10 @@ pub struct Reference {
 }
 
 impl Reference {
+    /// True when the generator runs (`generator_on`; any nonzero byte).
+    pub const fn generator_is_on(&self) -> bool {
+        self.generator_on != 0
+    }
     /// True when every floating-point field is finite.
     pub const fn is_finite(&self) -> bool {
         self.time_s.is_finite()
@@ -725,6 +734,19 @@ impl Status {
     pub fn brain_role(&self) -> Result<Role, InvalidRole> {
         Role::try_from(self.role)
     }
+    /// True when the role byte says follower.
+    pub fn is_follower(&self) -> bool {
+        self.brain_role() == Ok(Role::Follower)
+    }
+    /// True once the trigger (35) has fired (`formation_started`; any nonzero byte).
+    pub const fn formation_has_started(&self) -> bool {
+        self.formation_started != 0
+    }
+    /// The start reference (`start_position_ned_m`, `start_heading_rad`), when `has_start` says
+    /// it is valid (any nonzero byte).
+    pub const fn has_start_reference(&self) -> bool {
+        self.has_start != 0
+    }
 }
 
 impl Default for Status {
@@ -808,6 +830,28 @@ impl_message!(Tick, TopicKind::Frame, "echelon::Tick.v1");
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn flag_bytes_and_the_role_decode() {
+        let mut s = Status::default();
+        assert!(!s.is_follower() && !s.formation_has_started() && !s.has_start_reference());
+        s.role = Role::Follower as u8;
+        s.formation_started = 1;
+        s.has_start = 1;
+        assert!(s.is_follower() && s.formation_has_started() && s.has_start_reference());
+        s.role = 7;
+        assert!(!s.is_follower());
+        assert_eq!(s.brain_role(), Err(InvalidRole(7)));
+        let mut p = Pose::default();
+        assert!(!p.is_tracked() && !p.has_rates());
+        p.tracked = 1;
+        p.rates_valid = 1;
+        assert!(p.is_tracked() && p.has_rates());
+        let mut r = Reference::default();
+        assert!(!r.generator_is_on());
+        r.generator_on = 1;
+        assert!(r.generator_is_on());
+    }
 
     #[test]
     fn layouts_have_no_implicit_padding() {

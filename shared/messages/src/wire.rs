@@ -76,11 +76,11 @@ pub fn pose_of(m: &Measurement) -> Pose {
 
 /// The measurement in a pose payload.
 pub fn measurement_of(p: &Pose) -> Measurement {
-    let rates = p.rates_valid == 1;
+    let rates = p.has_rates();
     Measurement {
         frame: p.frame,
         time_s: p.time_s,
-        tracked: p.tracked == 1,
+        tracked: p.is_tracked(),
         position_m: vec3(p.position_ned_m),
         attitude: crate::quat_from_wxyz(p.attitude_wxyz),
         velocity_mps: rates.then(|| vec3(p.velocity_ned_mps)),
@@ -162,8 +162,10 @@ pub fn peer_of(s: &Status) -> PeerStatus {
     PeerStatus {
         frame: s.frame,
         state: BrainState::try_from(s.state).unwrap_or(BrainState::Failed),
-        formation_started: s.formation_started == 1,
-        start_position_m: (s.has_start == 1).then(|| vec3(s.start_position_ned_m)),
+        formation_started: s.formation_has_started(),
+        start_position_m: s
+            .has_start_reference()
+            .then(|| vec3(s.start_position_ned_m)),
         start_heading_rad: s.start_heading_rad,
         heading_rad: s.heading_rad,
     }
