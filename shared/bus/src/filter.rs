@@ -4,7 +4,7 @@
 /// How many replaced publishers a subscriber remembers (to reject their leftovers).
 const SUPERSEDED_MEMORY: usize = 4;
 
-/// The receive-side frame check of a [`Subscriber`].
+/// The receive-side frame check of a [`Subscriber`](crate::Subscriber).
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct FrameFilter {
     /// (publisher id, frame) of the last accepted sample.

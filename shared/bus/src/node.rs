@@ -184,6 +184,8 @@ impl Bus {
         &self.node
     }
 
+    /// The service name `<swarm>/<vehicle>/<kind>`, checked: `Err((Some(e), _))` for an invalid
+    /// vehicle name, `Err((None, service))` for a name iceoryx2 refuses.
     pub(crate) fn names(
         &self,
         vehicle: &str,
@@ -197,6 +199,8 @@ impl Bus {
         }
     }
 
+    /// Opens or creates the event service paired with a topic, sized by `qos`, retrying races
+    /// with other processes ([`retry_transient`]).
     pub(crate) fn open_event(
         &self,
         name: &ServiceName,
@@ -220,6 +224,8 @@ impl Bus {
         )
     }
 
+    /// Opens or creates a topic's publish-subscribe service, sized by `qos` (safe overflow on),
+    /// retrying races with other processes ([`retry_transient`]).
     pub(crate) fn open_pubsub<T: Message>(
         &self,
         name: &ServiceName,
