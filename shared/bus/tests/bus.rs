@@ -464,10 +464,11 @@ fn namespace_cleanup_leaves_nothing() -> TestResult {
     // what `echelon clean` prints
     let files = removal.shm_files_removed.len();
     assert!(files > 0);
+    let plural = if files == 1 { "" } else { "s" };
     assert_eq!(
         removal.to_string(),
         format!(
-            "removed {}/ and {files} shared-memory files (/dev/shm/{}*)",
+            "removed {}/ and {files} shared-memory file{plural} (/dev/shm/{}*)",
             root.display(),
             removal.prefix
         )
