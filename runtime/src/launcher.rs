@@ -194,7 +194,7 @@ pub fn run(args: EchelonArgs) -> Result<(), RunError> {
         EchelonCommand::Clean { swarm } => {
             check_name(&swarm).map_err(|m| RunError::Usage(format!("--swarm: {m}")))?;
             remove_swarm_namespace(&swarm)
-                .map(|r| eprintln!("echelon: removed swarm {swarm:?}: {r:?}"))
+                .map(|r| eprintln!("echelon: swarm {swarm:?}: {r}"))
                 .map_err(|e| RunError::failed(&format!("cleaning swarm {swarm:?}"), e))
         }
         EchelonCommand::Scenarios => {
@@ -645,12 +645,14 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                         Some(VehicleSample {
                             position_m: t.position(),
                             on_ground: t.has(Truth::ON_GROUND),
-                            virtual_heading_rad: r.filter(|_| s.role == 1).map(|r| r.heading_rad),
+                            virtual_heading_rad: r
+                                .filter(|_| s.is_follower())
+                                .map(|r| r.heading_rad),
                             tracking_error_m: r.map(|r| {
                                 (t.position() - nalgebra::Vector3::from(r.ref_position_ned_m))
                                     .norm()
                             }),
-                            formation_started: s.formation_started == 1,
+                            formation_started: s.formation_has_started(),
                             state: state.as_str(),
                         })
                     })

@@ -460,6 +460,19 @@ fn namespace_cleanup_leaves_nothing() -> TestResult {
     }
     let removal = remove_namespace_in(&base(), &swarm)?;
     assert!(removal.root_removed);
+    assert_eq!(removal.root, root);
+    // what `echelon clean` prints
+    let files = removal.shm_files_removed.len();
+    assert!(files > 0);
+    let plural = if files == 1 { "" } else { "s" };
+    assert_eq!(
+        removal.to_string(),
+        format!(
+            "removed {}/ and {files} shared-memory file{plural} (/dev/shm/{}*)",
+            root.display(),
+            removal.prefix
+        )
+    );
     assert!(!root.exists(), "{} still exists", root.display());
     assert_eq!(echelon_bus::shm_files_of(&swarm)?, Vec::<String>::new());
     Ok(())
