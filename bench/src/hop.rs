@@ -34,7 +34,9 @@ pub enum Transport {
 }
 
 impl Transport {
+    /// Every transport, in the order the benchmark runs and reports them.
     pub const ALL: [Transport; 4] = [Self::Bus, Self::Uds, Self::Udp, Self::Futex];
+    /// Human-readable name used in the report (e.g. `"udp loopback"`).
     pub fn name(self) -> &'static str {
         match self {
             Self::Bus => "echelon bus (iceoryx2)",
@@ -63,6 +65,7 @@ pub struct Placement {
 }
 
 impl Placement {
+    /// Human-readable description for the report: same or different vCPUs, with both numbers.
     pub fn label(&self) -> String {
         if self.ping_cpu == self.peer_cpu {
             format!("same vCPU ({} and {})", self.ping_cpu, self.peer_cpu)
@@ -75,8 +78,11 @@ impl Placement {
 /// One transport at one placement: one-way latency = half the round trip, µs.
 #[derive(Debug, Clone, Serialize)]
 pub struct HopResult {
+    /// The transport measured.
     pub transport: Transport,
+    /// The vCPUs the pinging process and the peer were pinned to.
     pub placement: Placement,
+    /// One-way latency (half of each timed round trip) over the timed round trips, µs.
     pub one_way_us: Summary,
 }
 
@@ -519,18 +525,28 @@ fn futex_peer(path: &Path, total: u32) -> Result<(), String> {
 /// The peer side (`echelon-bench hop-peer`).
 #[derive(Debug, Clone, clap::Args)]
 pub struct PeerArgs {
+    /// The transport to answer on.
     #[arg(long, value_enum)]
     pub transport: Transport,
+    /// vCPU to pin the peer to; unpinned if absent.
     #[arg(long)]
     pub cpu: Option<usize>,
+    /// Sequence number of the last ping (warm-up plus timed round trips); the peer exits after
+    /// answering it.
     #[arg(long)]
     pub total: u64,
+    /// Bus swarm (iceoryx2 namespace) to open, for `--transport bus`.
     #[arg(long)]
     pub swarm: Option<String>,
+    /// Inherited file descriptor of the peer's end of the seqpacket socket pair, for
+    /// `--transport uds`.
     #[arg(long)]
     pub fd: Option<i32>,
+    /// UDP port on 127.0.0.1 the pinging process listens on, for `--transport udp`.
     #[arg(long)]
     pub port: Option<u16>,
+    /// Shared-memory file (under /dev/shm) holding the futex words and payloads, for
+    /// `--transport futex`.
     #[arg(long)]
     pub shm: Option<PathBuf>,
 }

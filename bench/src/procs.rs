@@ -7,7 +7,9 @@ use std::time::{Duration, Instant};
 
 /// One started process.
 pub struct Proc {
+    /// Name given at start (e.g. `"hop-peer"`), used in listings and exit reports.
     pub label: String,
+    /// The running (or exited, not yet reaped) child process.
     pub child: Child,
 }
 
@@ -27,6 +29,7 @@ fn signal(pid: u32, sig: i32) {
 }
 
 impl Procs {
+    /// An empty set: no processes started yet.
     pub fn new() -> Self {
         Self::default()
     }

@@ -12,22 +12,34 @@ use std::sync::Once;
 /// The machine of a run.
 #[derive(Debug, Clone, Serialize, Default)]
 pub struct Machine {
+    /// CPU model name from `/proc/cpuinfo` (`model name`); empty if not found.
     pub cpu_model: String,
+    /// vCPUs available to this process (`std::thread::available_parallelism`); 0 if unknown.
     pub vcpus: usize,
+    /// Total memory (`MemTotal` of `/proc/meminfo`), GiB.
     pub mem_gib: f64,
+    /// Linux kernel release (`/proc/sys/kernel/osrelease`).
     pub kernel: String,
+    /// Date of the run, UTC, `YYYY-MM-DD`.
     pub date_utc: String,
 }
 
 /// Everything one `echelon-bench all` measured.
 #[derive(Debug, Clone, Serialize, Default)]
 pub struct Results {
+    /// The machine the benchmarks ran on.
     pub machine: Machine,
+    /// The command line of the run, arguments joined by spaces.
     pub command: String,
+    /// One-hop latency, one entry per transport and placement.
     pub hop: Vec<HopResult>,
+    /// Real-time mocap-frame-to-command runs, one per swarm size that ran (failures: `errors`).
     pub frame_to_command: Vec<RealTimeResult>,
+    /// The real-time runs of the scale search, in the order tried.
     pub scale: Vec<RealTimeResult>,
+    /// Largest swarm size of the scale search that held 50 Hz; `None` if none did.
     pub largest_real_time_swarm: Option<usize>,
+    /// Lockstep-speed runs, one per swarm size and CPU placement that ran (failures: `errors`).
     pub lockstep: Vec<LockstepResult>,
     /// Runs that failed (the rest still ran), with why.
     pub errors: Vec<String>,

@@ -7,10 +7,15 @@ use serde::Serialize;
 pub struct Summary {
     /// Sample size.
     pub n: usize,
+    /// Median (nearest-rank 50th percentile); NaN for an empty sample.
     pub p50: f64,
+    /// Nearest-rank 99th percentile; NaN for an empty sample.
     pub p99: f64,
+    /// Nearest-rank 99.9th percentile; NaN for an empty sample.
     pub p999: f64,
+    /// Largest value; NaN for an empty sample.
     pub max: f64,
+    /// Arithmetic mean; NaN for an empty sample.
     pub mean: f64,
 }
 

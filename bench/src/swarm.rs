@@ -27,12 +27,15 @@ pub const RATE_HZ: f64 = 50.0;
 /// One vehicle of a generated swarm.
 #[derive(Debug, Clone)]
 pub struct Vehicle {
+    /// The vehicle's name in the scenario and on the bus (`l<i>`, `f<i>a`, `f<i>b`, `x<j>`).
     pub name: String,
     /// `None` for a leader.
     pub leader: Option<String>,
     /// A leader's followers (its `--wait-for`).
     pub followers: Vec<String>,
+    /// Initial position (`initial_position_m`), NED, m; z = 0 puts it on the floor.
     pub position: [f64; 3],
+    /// A follower's `d = [d_x d_y d_z]` of (7), (33) (`offset_m`), m; unused (zero) for a leader.
     pub offset: [f64; 3],
     /// A leader's lemniscate centre.
     pub center: [f64; 2],
@@ -136,7 +139,9 @@ pub fn scenario_toml(name: &str, vehicles: &[Vehicle], clock: &str) -> String {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Clock {
+    /// The mocap ticks at 50 Hz on the wall clock (`clock = "real_time"`).
     RealTime,
+    /// The mocap is the clock master and runs as fast as the processes allow (`"lockstep"`).
     Lockstep,
 }
 
@@ -158,6 +163,8 @@ impl Clock {
 /// Where the binaries are and where logs go.
 #[derive(Debug, Clone)]
 pub struct Env {
+    /// Directory holding the binaries a swarm starts (`mocap-emulator`, `plant-proc`,
+    /// `leader-proc`, `follower-proc`).
     pub bins: PathBuf,
     /// Scenario and logs of every run go into `<work>/<swarm>/` (removed after a clean run).
     pub work: PathBuf,
@@ -172,27 +179,38 @@ pub struct Cost {
     pub cpu_total_pct: f64,
     /// `cpu_total_pct` per vehicle.
     pub cpu_per_vehicle_pct: f64,
-    /// CPU % of one vCPU by kind: mocap, one plant (mean), one leader brain, one follower brain.
+    /// CPU of the mocap process, % of one vCPU.
     pub cpu_mocap_pct: f64,
+    /// CPU of one plant process (mean over the plants), % of one vCPU.
     pub cpu_plant_pct: f64,
+    /// CPU of one leader brain (mean over the leaders), % of one vCPU.
     pub cpu_leader_pct: f64,
+    /// CPU of one follower brain (mean over the followers), % of one vCPU; NaN if there is none.
     pub cpu_follower_pct: f64,
     /// The whole machine's busy share over the window, % of one vCPU (others' load included).
     pub machine_busy_pct: f64,
-    /// Mean VmRSS / RssAnon / RssShmem per process kind, KiB: [mocap, plant, leader, follower].
+    /// Mean VmRSS (resident memory) per process kind, KiB: [mocap, plant, leader, follower].
     pub rss_kib: [u64; 4],
+    /// Mean RssAnon (anonymous resident memory) per process kind, KiB: [mocap, plant, leader,
+    /// follower].
     pub rss_anon_kib: [u64; 4],
+    /// Mean RssShmem (resident shared memory, e.g. the bus's mappings) per process kind, KiB:
+    /// [mocap, plant, leader, follower].
     pub rss_shmem_kib: [u64; 4],
-    /// The swarm's files in /dev/shm: count, apparent bytes, allocated bytes.
+    /// Number of the swarm's files in /dev/shm.
     pub shm_files: usize,
+    /// Apparent size (sum of file lengths) of the swarm's files in /dev/shm, bytes.
     pub shm_bytes: u64,
+    /// Allocated size (512-byte blocks × 512) of the swarm's files in /dev/shm, bytes.
     pub shm_allocated_bytes: u64,
 }
 
 /// A real-time run: mocap frame to command, and whether 50 Hz held.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct RealTimeResult {
+    /// Vehicles in the swarm.
     pub vehicles: usize,
+    /// Wall-clock length of the measuring window (after start-up and a second of settling), s.
     pub window_s: f64,
     /// Clock frames published in the window.
     pub frames: u64,
@@ -208,24 +226,31 @@ pub struct RealTimeResult {
     pub late_mocap_frames: u64,
     /// Worst lateness of a frame against the mocap's schedule, ms.
     pub worst_mocap_lateness_ms: f64,
-    /// Sum over brains of the window's increase in Status::frames_missed / frames_late.
+    /// Sum over brains of the window's increase in `Status::frames_missed`.
     pub brain_frames_missed: u64,
+    /// Sum over brains of the window's increase in `Status::frames_late`.
     pub brain_frames_late: u64,
     /// True when every count above is zero.
     pub held_rate: bool,
+    /// CPU time and memory of the swarm's processes over the window.
     pub cost: Cost,
 }
 
 /// A lockstep run.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct LockstepResult {
+    /// Vehicles in the swarm.
     pub vehicles: usize,
+    /// Simulated time between the first and the last clock tick measured, s.
     pub sim_s: f64,
+    /// Wall time between the same two ticks, from their wall-clock stamps, s.
     pub wall_s: f64,
     /// Simulated seconds per wall second.
     pub speed: f64,
     /// Plants the mocap dropped from its barrier (its log's "silent" lines).
     pub barrier_drops: usize,
+    /// CPU time and memory of the swarm's processes; the CPU figures are rescaled to per
+    /// simulated second (the memory and `machine_busy_pct` are not).
     pub cost: Cost,
     /// Where the processes ran: "all" (unpinned) or the CPU list they were pinned to.
     pub cpus: String,

@@ -40,7 +40,9 @@ static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// A running swarm under test.
 pub struct FaultSwarm {
+    /// The scenario the swarm flies (every process reads the same one).
     pub scenario: Scenario,
+    /// The MCAP file the swarm's recorder writes (`recording.mcap` in the test's folder).
     pub recording: PathBuf,
     procs: BTreeMap<String, (usize, &'static str, Vec<String>)>,
     ack: Publisher<Tick>,
@@ -48,6 +50,7 @@ pub struct FaultSwarm {
     waiter: Waiter,
     statuses: BTreeMap<String, Subscriber<Status>>,
     bus: Bus,
+    /// What the observer saw of each brain, by vehicle name (filled as statuses arrive).
     pub traces: BTreeMap<String, BrainTrace>,
     /// The newest clock frame seen.
     pub frame: u64,

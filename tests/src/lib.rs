@@ -60,6 +60,7 @@ pub fn unique_swarm(tag: &str) -> String {
 pub struct TempDir(pub PathBuf);
 
 impl TempDir {
+    /// Creates `echelon-test-<tag>-<pid>-<n>` under the system's temporary folder.
     pub fn new(tag: &str) -> Self {
         static N: AtomicU32 = AtomicU32::new(0);
         let p = std::env::temp_dir().join(format!(
@@ -70,6 +71,7 @@ impl TempDir {
         std::fs::create_dir_all(&p).expect("temp dir");
         Self(p)
     }
+    /// The folder's path.
     pub fn path(&self) -> &Path {
         &self.0
     }
@@ -95,7 +97,10 @@ struct Proc {
 /// after two seconds, reaps them all, removes the swarm's namespace, and, if the test is
 /// panicking, prints every command with its status and log.
 pub struct Swarm {
+    /// The swarm's bus name (iceoryx2 namespace), unique per process and test; passed as
+    /// `--swarm`.
     pub name: String,
+    /// The test's folder: every process's log (`<label>.log`) and any files the test writes.
     pub dir: TempDir,
     procs: Vec<Proc>,
 }
@@ -218,7 +223,9 @@ impl Drop for Swarm {
 
 /// The result of `echelon run`.
 pub struct Run {
+    /// Exit status, stdout and stderr of the `echelon run` process.
     pub output: Output,
+    /// The summary the launcher wrote (`--summary FILE`), parsed.
     pub summary: RunSummary,
     /// The summary exactly as the launcher wrote it (`--summary FILE`).
     pub summary_json: String,

@@ -85,14 +85,28 @@ pub trait LeaderEstimator: Send + fmt::Debug {
 #[derive(Debug, Clone, PartialEq)]
 pub enum EstimatorError {
     /// `field` holds a NaN or infinite `value`.
-    NotFinite { field: &'static str, value: f64 },
+    NotFinite {
+        /// The field's path as the configuration spells it (e.g. `kalman.position_sigma_m`).
+        field: &'static str,
+        /// The offending value.
+        value: f64,
+    },
     /// `field` must be strictly positive but holds `value`.
-    NotPositive { field: &'static str, value: f64 },
+    NotPositive {
+        /// The field's path as the configuration spells it (e.g. `sample_rate_hz`).
+        field: &'static str,
+        /// The offending value (zero or negative).
+        value: f64,
+    },
     /// `field` holds `value` taps, outside `minimum..=maximum`.
     TapsOutOfRange {
+        /// The field's path as the configuration spells it (e.g. `moving_average.taps`).
         field: &'static str,
+        /// The offending number of taps.
         value: usize,
+        /// Smallest accepted number of taps, [`MIN_TAPS`].
         minimum: usize,
+        /// Largest accepted number of taps, [`MAX_TAPS`].
         maximum: usize,
     },
 }

@@ -32,12 +32,16 @@ pub enum ActuationMode {
 pub enum FirmwareCommand {
     /// Thrust (N) and body torque (N m).
     Torque {
+        /// `T` (40): collective thrust along the body's -z axis, N.
         thrust_n: f64,
+        /// `m_ext` (41): external moment in the body frame (x forward, y right, z down), N m.
         torque_body_nm: Vector3<f64>,
     },
     /// Thrust (N) and body angular velocity (rad/s).
     BodyRate {
+        /// `T` (40): collective thrust along the body's -z axis, N.
         thrust_n: f64,
+        /// `ω_cmd`: the angular velocity the inner rate loop tracks, body frame, rad/s.
         body_rate_radps: Vector3<f64>,
     },
     /// Motors off.

@@ -218,9 +218,19 @@ pub enum GeneratorError {
     /// `d_x = 0` makes Γ (15) singular: the control law (20) does not exist.
     ZeroLongitudinalOffset,
     /// An offset component is not finite.
-    NonFiniteOffset { name: &'static str, value: f64 },
+    NonFiniteOffset {
+        /// The component's field name in [`FormationOffset`] (`dx_m`, `dy_m` or `dz_m`).
+        name: &'static str,
+        /// The offending value, m.
+        value: f64,
+    },
     /// A gain is not finite, or not positive (k₃ may be 0).
-    BadGain { name: &'static str, value: f64 },
+    BadGain {
+        /// The gain's field name in [`GeneratorGains`] (e.g. `k1`, `saturation_limit`).
+        name: &'static str,
+        /// The offending value (for `substeps`, the count converted to `f64`).
+        value: f64,
+    },
 }
 
 impl std::fmt::Display for GeneratorError {
@@ -260,13 +270,21 @@ pub enum GeneratorWarning {
     /// Lemma 2 needs `|d_x κ_L| < 1`; otherwise `ψ_r` diverges (the follower cannot turn as fast as
     /// the leader).
     CurvatureTooHigh {
+        /// `d_x` of the offset, m.
         dx_m: f64,
+        /// `κ_L,max`: the maximum curvature of the leader's horizontal path, 1/m.
         max_curvature_per_m: f64,
+        /// `|d_x κ_L,max|` (dimensionless), which is ≥ 1 here.
         product: f64,
     },
     /// The no-inversion bound (31), `arcsin |d_x κ_L| < atan2(d_x, |d_y|)`, does not hold: the
     /// virtual follower may reverse its direction of motion.
-    InversionPossible { lhs_rad: f64, rhs_rad: f64 },
+    InversionPossible {
+        /// Left side of (31), `arcsin |d_x κ_L,max|`, rad.
+        lhs_rad: f64,
+        /// Right side of (31), `atan2(d_x, |d_y|)`, rad.
+        rhs_rad: f64,
+    },
 }
 
 impl std::fmt::Display for GeneratorWarning {

@@ -39,10 +39,15 @@ use serde::{Deserialize, Serialize};
 /// all in the inertial NED frame (m, m/s, m/s², m/s³, m/s⁴).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PathSample {
+    /// Position at `t` (a leader's `p_L`; `p_d` of (43) when fed to the tracker), NED, m.
     pub position: Vector3<f64>,
+    /// First time derivative of the position (`ṗ_d`), NED, m/s.
     pub velocity: Vector3<f64>,
+    /// Second time derivative of the position (`p̈_d`), NED, m/s².
     pub acceleration: Vector3<f64>,
+    /// Third time derivative of the position (`p_d⁽³⁾`), NED, m/s³.
     pub jerk: Vector3<f64>,
+    /// Fourth time derivative of the position (`p_d⁽⁴⁾`, needed by (70)), NED, m/s⁴.
     pub snap: Vector3<f64>,
 }
 
@@ -80,17 +85,35 @@ pub trait ReferencePath: Send + Sync + fmt::Debug {
 #[derive(Debug, Clone, PartialEq)]
 pub enum PathError {
     /// `field` holds a NaN or infinite `value`.
-    NotFinite { field: String, value: f64 },
+    NotFinite {
+        /// The field's path as the configuration spells it (`variant.field[index]`).
+        field: String,
+        /// The offending value.
+        value: f64,
+    },
     /// `field` must be strictly positive but holds `value`.
-    NotPositive { field: String, value: f64 },
+    NotPositive {
+        /// The field's path as the configuration spells it (`variant.field`).
+        field: String,
+        /// The offending value (zero or negative).
+        value: f64,
+    },
     /// `field` holds `count` waypoints but at least `minimum` are needed.
     TooFewWaypoints {
+        /// The waypoint list's path as the configuration spells it (`waypoints.points_m`).
         field: String,
+        /// How many waypoints the list holds.
         count: usize,
+        /// How many waypoints a path needs at least (2).
         minimum: usize,
     },
     /// Waypoint `index` of `field` equals the previous one, giving a zero-length segment.
-    ZeroLengthSegment { field: String, index: usize },
+    ZeroLengthSegment {
+        /// The waypoint list's path as the configuration spells it (`waypoints.points_m`).
+        field: String,
+        /// Index in the list of the waypoint that repeats its predecessor (≥ 1).
+        index: usize,
+    },
 }
 
 impl fmt::Display for PathError {

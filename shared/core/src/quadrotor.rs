@@ -75,7 +75,12 @@ impl Default for QuadrotorParams {
 #[derive(Debug, Clone, PartialEq)]
 pub enum QuadrotorParamsError {
     /// A parameter is not finite or not strictly positive.
-    NotPositive { name: &'static str, value: f64 },
+    NotPositive {
+        /// The parameter's field name in [`QuadrotorParams`] (e.g. `mass_kg`, `inertia_kgm2[2]`).
+        name: &'static str,
+        /// The offending value.
+        value: f64,
+    },
 }
 
 impl std::fmt::Display for QuadrotorParamsError {

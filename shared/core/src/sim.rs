@@ -41,7 +41,9 @@ pub struct VehicleFrame {
 /// One frame of a simulation.
 #[derive(Debug, Clone)]
 pub struct FrameRecord {
+    /// Frame index `k`, counted from 0 at the start of the simulation.
     pub frame: u64,
+    /// `t_k = k / rate`: simulation time of the frame, s.
     pub time_s: f64,
     /// In the scenario's vehicle order.
     pub vehicles: Vec<VehicleFrame>,

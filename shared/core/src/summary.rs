@@ -39,9 +39,11 @@ pub struct VehicleSample {
 /// The summary of one vehicle.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VehicleSummary {
+    /// The vehicle's name in the scenario.
     pub name: String,
     /// "leader" or "follower".
     pub role: String,
+    /// Name of the vehicle it follows (followers); `None` for a leader.
     pub leader: Option<String>,
     /// RMS of the formation error after settling, m (followers).
     pub formation_rms_m: Option<f64>,
@@ -60,7 +62,9 @@ pub struct VehicleSummary {
 /// Two followers of the same leader (module doc).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SiblingSummary {
+    /// Name of the first follower of the pair (the earlier one in the scenario's order).
     pub a: String,
+    /// Name of the second follower of the pair.
     pub b: String,
     /// `|d_y,a - d_y,b|`, m: the distance Section 2.4 predicts when `d_x,a = d_x,b`.
     pub predicted_m: f64,
@@ -73,7 +77,9 @@ pub struct SiblingSummary {
 /// The summary of a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
+    /// Name of the scenario that was run.
     pub scenario: String,
+    /// Number of frames summarised (frames added, whether or not every vehicle was seen).
     pub frames: u64,
     /// Sim time of the last frame, s.
     pub duration_s: f64,
@@ -85,6 +91,7 @@ pub struct RunSummary {
     pub min_separation_m: Option<f64>,
     /// Worst formation RMS over the followers, m.
     pub worst_formation_rms_m: Option<f64>,
+    /// One summary per vehicle, in the scenario's vehicle order.
     pub vehicles: Vec<VehicleSummary>,
     /// Pairs of followers of the same leader with equal `d_x`.
     pub siblings: Vec<SiblingSummary>,

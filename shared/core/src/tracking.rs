@@ -153,9 +153,19 @@ impl Default for TrackingGains {
 #[derive(Debug, Clone, PartialEq)]
 pub enum TrackingGainsError {
     /// A gain is not finite or not strictly positive.
-    NotPositive { name: &'static str, value: f64 },
+    NotPositive {
+        /// The gain's field name in [`TrackingGains`] (e.g. `k1`, `saturation_limit`).
+        name: &'static str,
+        /// The offending value.
+        value: f64,
+    },
     /// `b` is outside `(0, k₂)`, so `P₀` or `Q₀` (Lemma 3) is not positive definite.
-    LyapunovB { b: f64, k2: f64 },
+    LyapunovB {
+        /// The offending `b` of `P₀` (56): [`TrackingGains::lyapunov_b`], or its default `k₂ / 2`.
+        b: f64,
+        /// `k₂` of (49), the exclusive upper bound on `b`, 1/s.
+        k2: f64,
+    },
 }
 
 impl std::fmt::Display for TrackingGainsError {

@@ -59,11 +59,17 @@ pub struct VirtualInput {
 /// Time derivative of the virtual vehicle's state, in the same layout as [`VirtualVehicle`].
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct VirtualVehicleRate {
+    /// `ṗ_F = R [u 0]ᵀ` (4): rate of [`VirtualVehicle::position_xy_m`], NED, m/s.
     pub velocity_xy_mps: Vector2<f64>,
+    /// `ṗ_Fz`: rate of [`VirtualVehicle::z_m`] (down positive), m/s.
     pub vz_mps: f64,
+    /// `ψ̇ = r` (3): rate of [`VirtualVehicle::heading_rad`], rad/s.
     pub yaw_rate_radps: f64,
+    /// `u̇ = T` (5): rate of [`VirtualVehicle::speed_mps`], m/s².
     pub forward_accel_mps2: f64,
+    /// `ṙ = τ` (6): rate of [`VirtualVehicle::yaw_rate_radps`], rad/s².
     pub yaw_accel_radps2: f64,
+    /// `p̈_Fz` (34): rate of [`VirtualVehicle::vz_mps`] (down positive), m/s².
     pub z_accel_mps2: f64,
 }
 
