@@ -2,6 +2,11 @@
 //!
 //! Run: `cargo bench -p echelon-core --bench steps` (the README has the figures).
 
+#![allow(
+    clippy::unwrap_used,
+    reason = "benchmark set-up on fixed, valid inputs: a failed unwrap stops the benchmark"
+)]
+
 use echelon_core::generator::{FormationOffset, GeneratorGains, LeaderMotion, TrajectoryGenerator};
 use echelon_core::paths::PathConfig;
 use echelon_core::quadrotor::{ActuatorInput, Quadrotor, QuadrotorParams, QuadrotorState};

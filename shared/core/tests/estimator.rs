@@ -1,6 +1,12 @@
 //! Tests of `echelon_core::estimator` on the experiment's lemniscate (corrected eq. (73),
 //! 0.5 m/s) sampled at 50 Hz with seeded Gaussian noise. `cargo test -p echelon-core --test
 //! estimator -- --nocapture` prints the measured table quoted in the estimator docs.
+
+#![allow(
+    clippy::unwrap_used,
+    reason = "test code: a failed unwrap is a failed test"
+)]
+
 use echelon_core::estimator::{EstimatorConfig, EstimatorError, LeaderEstimate, LeaderEstimator};
 use echelon_core::paths::{PathConfig, PathSample, ReferencePath};
 use nalgebra::Vector3;

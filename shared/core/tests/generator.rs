@@ -5,6 +5,11 @@
 //! headings and yaw rates to within 1e-3 (Section 2.3: they do not depend on d_y), and the
 //! distance between the followers 0.7 m to within 5 mm.
 
+#![allow(
+    clippy::unwrap_used,
+    reason = "test code: a failed unwrap is a failed test"
+)]
+
 use echelon_core::generator::{
     FormationOffset, GeneratorGains, GeneratorWarning, LeaderMotion, TrajectoryGenerator,
     check_conditions, lyapunov_v3, trigger, wrap_angle,

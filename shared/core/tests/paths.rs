@@ -1,4 +1,10 @@
 //! Tests of `echelon_core::paths`. Tolerances are stated next to each assertion.
+
+#![allow(
+    clippy::unwrap_used,
+    reason = "test code: a failed unwrap is a failed test"
+)]
+
 use std::f64::consts::{FRAC_PI_4, PI};
 
 use echelon_core::paths::{PathConfig, PathError, PathSample, ReferencePath};
