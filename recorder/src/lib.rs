@@ -11,9 +11,9 @@
 //!   ([`record_simulation`]).
 //! - [`Recording::open`]: reads a recording back into the bus payload types, also from a file
 //!   whose recorder was killed (up to its last complete chunk).
-//! - [`plot`]: the paper's figures (x-y paths, height, generator errors, tracking errors,
+//! - [`plot()`]: the paper's figures (x-y paths, height, generator errors, tracking errors,
 //!   velocities, distances) as PNG, with an embedded font.
-//! - [`report`]: the summary table and the paper's numbers beside ours.
+//! - [`report()`]: the summary table and the paper's numbers beside ours.
 //! - [`export_csv`]: one CSV per topic.
 //!
 //! Axis convention (as everywhere in Echelon): NED, x north, y east, z down; heights are -z.

@@ -67,7 +67,7 @@ const TIMEOUT_MS: &str = "2000";
 
 impl FaultSwarm {
     /// Starts `scenario` (a built-in name) in lockstep with a recorder; the processes are named
-    /// "mocap", "recorder", "plant:<vehicle>" and "brain:<vehicle>".
+    /// "mocap", "recorder", `plant:<vehicle>` and `brain:<vehicle>`.
     pub fn start(tag: &str, scenario: &str) -> Self {
         let sc = Scenario::builtin(scenario).expect("built-in scenario");
         Self::start_spec(tag, sc, |_| scenario.to_string())

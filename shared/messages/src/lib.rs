@@ -11,7 +11,7 @@
 //! - `frame: u64`: the motion-capture frame number the data belongs to,
 //! - `time_s: f64`: the simulation/experiment time of that frame, s,
 //! - `stamp_wall_ns: u64`: `CLOCK_MONOTONIC` when published, ns (see [`monotonic_ns`];
-//!   [`crate::bus::Publisher::publish`] fills it in), for latency measurements only.
+//!   the bus crate's `Publisher::publish` fills it in), for latency measurements only.
 //!
 //! Vectors are plain `[f64; N]` arrays in the payloads; the helper methods convert to and from
 //! nalgebra. Frames: {I} is the inertial NED frame (z down, heights negative), {B} the body frame
@@ -781,7 +781,7 @@ impl_message!(Status, TopicKind::Status, "echelon::Status.v1");
 // ---------------------------------------------------------------------------------------------
 
 /// The clock: mocap emulator -> everyone, on the swarm-wide topic `<swarm>/mocap/frame`
-/// ([`crate::TopicKind::Frame`], vehicle [`crate::CLOCK_SOURCE`]).
+/// ([`crate::topic::TopicKind::Frame`], vehicle [`crate::topic::CLOCK_SOURCE`]).
 ///
 /// Published once per motion-capture frame, after that frame's poses, in both clock modes: in
 /// lockstep it is the barrier's "frame k is out" (brains answer with their command for k,

@@ -1,4 +1,4 @@
-//! Conversions between the library's types and the bus payloads of [`crate::messages`], in one
+//! Conversions between the core's types and the bus payloads of this crate ([`crate`]), in one
 //! place, so that the processes and the recorder agree on what every field means.
 
 use crate::{

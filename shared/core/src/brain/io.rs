@@ -50,10 +50,10 @@ pub struct BrainInput<'a> {
     pub leader: Option<&'a Measurement>,
     /// The leader's latest status from an earlier frame (followers).
     pub leader_status: Option<&'a PeerStatus>,
-    /// The successor's measurement this frame (followers with [`Handover::Rejoin`]).
+    /// The successor's measurement this frame (followers with [`crate::handover::Handover::Rejoin`]).
     pub successor: Option<&'a Measurement>,
     /// The successor's latest status from an earlier frame (followers with
-    /// [`Handover::Rejoin`]).
+    /// [`crate::handover::Handover::Rejoin`]).
     pub successor_status: Option<&'a PeerStatus>,
     /// Every other brain of the swarm reported `Ready` (or later) in the previous frame: the rest
     /// of the trigger (35) (leaders).

@@ -26,25 +26,25 @@
 //! observed motion and leads its siblings, [`crate::handover`]) and `Failed` (its own pose lost:
 //! it repeats its last command and lets the plant's failsafe act).
 //!
-//! **Hand-over** ([`crate::handover`]). A follower with [`Handover::Successor`] does not hold when
-//! its leader is lost in formation: its generator runs on on a [`DeadReckonedLeader`] from the
-//! leader's last estimate, for the rest of the run. A follower with [`Handover::Rejoin`] holds,
+//! **Hand-over** ([`crate::handover`]). A follower with [`crate::handover::Handover::Successor`] does not hold when
+//! its leader is lost in formation: its generator runs on on a [`crate::handover::DeadReckonedLeader`] from the
+//! leader's last estimate, for the rest of the run. A follower with [`crate::handover::Handover::Rejoin`] holds,
 //! takes its inputs from [`BrainInput::successor`] and [`BrainInput::successor_status`] from then
 //! on (its estimator reset, its generator given the hand-over offset), and rejoins the successor
 //! once it reports `Leading` and has been healthy for `rejoin_frames` frames. Neither goes back
 //! to the lost leader.
 //!
 //! **Layout.** One frame ([`Brain::step`]) is a few named steps, each in its own module:
-//! - [`own`]: the vehicle's own pose, filtered, and the frames it has been missing;
-//! - [`observe`]: a follower's observation of its leader (estimate, losses, health);
+//! - `own`: the vehicle's own pose, filtered, and the frames it has been missing;
+//! - `observe`: a follower's observation of its leader (estimate, losses, health);
 //! - [`transition`]: the state machine as pure functions of what was observed this frame and
 //!   the current state (table-tested without any process);
-//! - [`leader`] and [`follower`]: each role carries out its transition and produces the
+//! - `leader` and `follower`: each role carries out its transition and produces the
 //!   reference (the path; or the generator, the hold, the hand-over);
 //! - here: the own-pose transition, tracking (Section 3.2) into a firmware command, and the
 //!   status.
 //!
-//! [`config`] and [`io`] hold the types a brain is built from and exchanges each frame.
+//! `config` and `io` hold the types a brain is built from and exchanges each frame.
 
 mod config;
 mod follower;
