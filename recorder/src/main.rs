@@ -40,7 +40,7 @@ fn main() -> ExitCode {
     let args = Args::parse();
     let scenario = match args.scenario.as_deref().map(Scenario::load_or_builtin) {
         None => None,
-        Some(Ok(s)) => Some(s),
+        Some(Ok(s)) => Some(s.into_scenario()),
         Some(Err(e)) => {
             eprintln!("echelon-recorder: {e}");
             return ExitCode::from(2);

@@ -1,7 +1,11 @@
-//! Command-line pieces shared by the binaries.
+//! Command-line pieces shared by the binaries, and [`FlagScenario`]: how a process turns its
+//! flags into the fields of its scenario, so that one validation speaks for both.
 
 use crate::exit::RunError;
-use echelon_core::scenario::{ClockMode, Scenario, check_name};
+use echelon_core::names::validate_name;
+use echelon_core::scenario::{
+    ClockMode, ExternalVehicle, Scenario, ScenarioError, ValidScenario, VehicleConfig,
+};
 
 /// Arguments every process takes.
 #[derive(Debug, Clone, clap::Args)]
@@ -23,20 +27,7 @@ pub struct SwarmArgs {
 impl SwarmArgs {
     /// Checks the swarm name.
     pub fn validate(&self) -> Result<(), RunError> {
-        check_name(&self.swarm).map_err(|m| RunError::Usage(format!("--swarm: {m}")))
-    }
-
-    /// The scenario, if one was given, validated.
-    pub fn load_scenario(&self) -> Result<Option<Scenario>, RunError> {
-        self.scenario
-            .as_deref()
-            .map(|s| {
-                let sc =
-                    Scenario::load_or_builtin(s).map_err(|e| RunError::Usage(e.to_string()))?;
-                sc.validate().map_err(|e| RunError::Usage(e.to_string()))?;
-                Ok(sc)
-            })
-            .transpose()
+        validate_name(&self.swarm).map_err(|e| RunError::Usage(format!("--swarm: {e}")))
     }
 
     /// The clock mode: the flag, else the scenario's, else real time.
@@ -45,6 +36,134 @@ impl SwarmArgs {
             .or(scenario.map(|s| s.clock))
             .unwrap_or(ClockMode::RealTime)
     }
+}
+
+/// A process's scenario before validation: read from `--scenario`, or made from its flags
+/// without one, with its flags written into the fields they set. It remembers which flag set
+/// which field, so that validation, which speaks for both, blames a refused value on its flag
+/// (`--offset: d_x = 0: ...`) and any other on the file and the field.
+#[derive(Debug, Clone)]
+pub struct FlagScenario {
+    scenario: Scenario,
+    spec: Option<String>,
+    /// (field prefix, flag), in the order the flags were applied.
+    set_by: Vec<(String, String)>,
+}
+
+impl FlagScenario {
+    /// The scenario of `--scenario` (a file or a built-in, parsed), else `make()`'s.
+    pub fn new(
+        swarm: &SwarmArgs,
+        make: impl FnOnce() -> Result<Scenario, RunError>,
+    ) -> Result<Self, RunError> {
+        let scenario = match &swarm.scenario {
+            Some(spec) => Scenario::read_or_builtin(spec)?,
+            None => make()?,
+        };
+        Ok(Self {
+            scenario,
+            spec: swarm.scenario.clone(),
+            set_by: Vec::new(),
+        })
+    }
+
+    /// Whether it came from `--scenario` (else from flags alone).
+    pub fn from_file(&self) -> bool {
+        self.spec.is_some()
+    }
+
+    /// The scenario as it stands.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// The index of vehicle `name`, or a usage error that lists the vehicles.
+    pub fn vehicle_index(&self, name: &str) -> Result<usize, RunError> {
+        scenario_vehicle(&self.scenario, name)?;
+        self.scenario
+            .vehicles
+            .iter()
+            .position(|v| v.name == name)
+            .ok_or_else(|| RunError::Usage(format!("--vehicle {name:?}: no such vehicle")))
+    }
+
+    /// Applies `edit` for `flag`, which sets the fields under `fields` (TOML paths).
+    pub fn set(&mut self, flag: &str, fields: &[String], edit: impl FnOnce(&mut Scenario)) {
+        edit(&mut self.scenario);
+        self.blame(flag, fields);
+    }
+
+    /// Blames errors under `fields` on `flag` (a flag, or a flag with what is missing).
+    pub fn blame(&mut self, flag: &str, fields: &[String]) {
+        self.set_by
+            .extend(fields.iter().map(|f| (f.clone(), flag.to_string())));
+    }
+
+    /// Makes `name` known: a vehicle of the scenario, else an external one (a vehicle of the
+    /// swarm this process knows by name only), added and blamed on `flag`.
+    pub fn know(&mut self, name: &str, flag: &str) {
+        if self.scenario.knows(name) {
+            return;
+        }
+        self.scenario.external.push(ExternalVehicle {
+            name: name.to_string(),
+            successor: None,
+            offset_m: None,
+        });
+        let i = self.scenario.external.len() - 1;
+        self.blame(flag, &[format!("external[{i}].name")]);
+    }
+
+    /// The field of the `successor` of vehicle or external vehicle `name`, if it is known.
+    pub fn successor_field(&self, name: &str) -> Option<String> {
+        let s = &self.scenario;
+        match s.vehicles.iter().position(|v| v.name == name) {
+            Some(i) => Some(format!("vehicles[{i}].successor")),
+            None => s
+                .external
+                .iter()
+                .position(|v| v.name == name)
+                .map(|i| format!("external[{i}].successor")),
+        }
+    }
+
+    /// Validates (every check of [`Scenario::validate`]).
+    pub fn validated(self) -> Result<ValidScenario, RunError> {
+        let scenario = self.scenario.clone();
+        scenario.validated().map_err(|e| self.explain(e))
+    }
+
+    /// Validates the swarm-wide fields, and the vehicles if any ([`Scenario::validated_swarm`]).
+    pub fn validated_swarm(self) -> Result<ValidScenario, RunError> {
+        let scenario = self.scenario.clone();
+        scenario.validated_swarm().map_err(|e| self.explain(e))
+    }
+
+    /// The error, blamed on the flag that set its field (the most specific one), else on the file.
+    fn explain(&self, e: ScenarioError) -> RunError {
+        let flag = self
+            .set_by
+            .iter()
+            .filter(|(field, _)| e.field_is_in(field))
+            .max_by_key(|(field, _)| field.len())
+            .map(|(_, flag)| flag.clone());
+        RunError::Scenario(match (flag, &self.spec) {
+            (Some(flag), _) => e.with_flag(flag),
+            (None, Some(spec)) if e.file.is_none() => e.in_file(spec),
+            (None, _) => e,
+        })
+    }
+}
+
+/// A vehicle named by `--vehicle`, with neither a path nor a leader yet: the one vehicle of the
+/// scenario a process makes from its flags without `--scenario`.
+pub fn flag_vehicle(name: &str) -> VehicleConfig {
+    VehicleConfig::new(name, [0.0; 3])
+}
+
+/// The one-vehicle scenario of `vehicle` made from flags, blamed on `--vehicle` for its name.
+pub fn one_vehicle(vehicle: VehicleConfig) -> Scenario {
+    Scenario::with_vehicles(&vehicle.name.clone(), vec![vehicle])
 }
 
 /// Parses "real-time" / "lockstep".
@@ -56,6 +175,12 @@ pub fn parse_clock(s: &str) -> Result<ClockMode, String> {
 pub fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
     let v = parse_finite_list(s, 3..=3, "three comma-separated numbers x,y,z")?;
     Ok([v[0], v[1], v[2]])
+}
+
+/// Parses "dx,dy" or "dx,dy,dz" (finite numbers): `--handover-offset`.
+pub fn parse_offset_2_or_3(s: &str) -> Result<[Option<f64>; 3], String> {
+    let v = parse_finite_list(s, 2..=3, "dx,dy or dx,dy,dz")?;
+    Ok([v.first().copied(), v.get(1).copied(), v.get(2).copied()])
 }
 
 /// Parses a comma-separated list of finite numbers whose length is in `lengths` (`expected`
@@ -116,7 +241,7 @@ pub fn parse_names(s: &str) -> Result<NameList, String> {
         .filter(|x| !x.is_empty())
         .collect();
     for n in &names {
-        check_name(n)?;
+        validate_name(n).map_err(|e| e.to_string())?;
     }
     Ok(NameList(names))
 }

@@ -6,18 +6,19 @@
 //! trigger (35)). It publishes its status, its reference and then its command for frame `k`, in
 //! that order, so that in lockstep every status of frame `k` is out before any plant moves on.
 
-use crate::args::{NameList, SwarmArgs, parse_names, parse_vec3, scenario_vehicle};
+use crate::args::{
+    FlagScenario, NameList, SwarmArgs, flag_vehicle, one_vehicle, parse_names, parse_vec3,
+};
 use crate::exit::RunError;
 use crate::signals::StopFlag;
 use echelon_bus::{Bus, CLOCK_SOURCE, Subscriber, TopicKind, WaitOutcome, Waiter};
 use echelon_core::brain::{Brain, BrainConfig, BrainInput, PeerStatus, Role};
 use echelon_core::estimator::EstimatorConfig;
 use echelon_core::firmware::ActuationMode;
-use echelon_core::generator::FormationOffset;
 use echelon_core::handover::Handover;
-use echelon_core::mocap::{Measurement, MeasurementModel};
+use echelon_core::mocap::Measurement;
 use echelon_core::paths::PathConfig;
-use echelon_core::scenario::{FormationConfig, Scenario, VehicleDefaults, check_name};
+use echelon_core::scenario::{ValidScenario, VehicleConfig};
 use echelon_core::sim::counts_as_ready;
 use echelon_messages::wire::{command_of, measurement_of, peer_of, reference_of, status_of};
 use echelon_messages::{Command, Pose, Reference, Status, Tick, Truth};
@@ -99,7 +100,7 @@ pub struct FollowerArgs {
     pub successor: Option<String>,
     /// d = dx,dy[,dz] to the successor after a hand-over, m. Default: the scenario's `handover`,
     /// else d - d_S (echelon_core::handover::handover_offset; needs the scenario).
-    #[arg(long, value_parser = crate::handover::parse_offset_2_or_3, allow_hyphen_values = true)]
+    #[arg(long, value_parser = crate::args::parse_offset_2_or_3, allow_hyphen_values = true)]
     pub handover_offset: Option<[Option<f64>; 3]>,
 }
 
@@ -121,218 +122,186 @@ fn parse_inline<T: serde::de::DeserializeOwned>(flag: &str, spec: &str) -> Resul
 /// The brain's configuration and what it listens to.
 #[derive(Debug, Clone)]
 pub struct BrainRunConfig {
+    /// The swarm's name.
     pub swarm: String,
+    /// The brain, from the validated scenario.
     pub brain: BrainConfig,
+    /// Motion-capture rate, Hz (sizes the estimators).
     pub mocap_rate_hz: f64,
     /// Brains whose status feeds the trigger (leaders).
     pub wait_for: Vec<String>,
 }
 
-fn common_config(
-    c: &BrainCommon,
-    role_of_scenario: impl FnOnce(&Scenario) -> Result<Role, RunError>,
-    role_default: impl FnOnce() -> Result<Role, RunError>,
-) -> Result<(BrainConfig, Option<Scenario>, f64), RunError> {
-    c.swarm.validate()?;
-    check_name(&c.vehicle).map_err(|m| RunError::Usage(format!("--vehicle: {m}")))?;
-    let scenario = c.swarm.load_scenario()?;
-    let mut config = match &scenario {
-        Some(s) => {
-            scenario_vehicle(s, &c.vehicle)?;
-            let mut b = s.brain_config(&c.vehicle).ok_or_else(|| {
-                RunError::Usage(format!(
-                    "vehicle {:?} has neither a path nor a leader",
-                    c.vehicle
-                ))
-            })?;
-            b.role = role_of_scenario(s)?;
-            b
+impl BrainCommon {
+    /// The scenario of `--scenario`, else the one-vehicle scenario `make` makes from the flags,
+    /// with the flags both brains take written into it; and this vehicle's index in it.
+    fn scenario(
+        &self,
+        make: impl FnOnce() -> Result<VehicleConfig, RunError>,
+    ) -> Result<(FlagScenario, usize), RunError> {
+        self.swarm.validate()?;
+        let mut fs = FlagScenario::new(&self.swarm, || make().map(one_vehicle))?;
+        if !fs.from_file() {
+            fs.blame("--vehicle", &["name".into(), "vehicles[0].name".into()]);
         }
-        None => {
-            let d = VehicleDefaults::default();
-            let f = FormationConfig::default();
-            BrainConfig {
-                name: c.vehicle.clone(),
-                role: role_default()?,
-                params: d.params,
-                tracking: d.tracking,
-                actuation: d.actuation,
-                own_state: d.own_state,
-                measurement: MeasurementModel::default(),
-                trigger_e_max_m: f.trigger_e_max_m,
-                leader_lost_frames: f.leader_lost_frames,
-                status_stale_frames: f.status_stale_frames,
-                rejoin_frames: f.rejoin_frames,
-                own_lost_frames: f.own_lost_frames,
-                hold: f.hold,
-            }
+        let i = fs.vehicle_index(&self.vehicle)?;
+        if let Some(a) = &self.actuation {
+            let mode = match a.as_str() {
+                "body-rate" | "body_rate" => ActuationMode::BodyRate,
+                "torque" => ActuationMode::Torque,
+                other => {
+                    return Err(RunError::Usage(format!(
+                        "--actuation {other:?}: expected \"body-rate\" or \"torque\""
+                    )));
+                }
+            };
+            fs.set("--actuation", &[format!("vehicles[{i}].actuation")], |s| {
+                s.vehicles[i].actuation = Some(mode)
+            });
         }
-    };
-    if let Some(a) = &c.actuation {
-        config.actuation = match a.as_str() {
-            "body-rate" | "body_rate" => ActuationMode::BodyRate,
-            "torque" => ActuationMode::Torque,
-            other => {
-                return Err(RunError::Usage(format!(
-                    "--actuation {other:?}: expected \"body-rate\" or \"torque\""
-                )));
-            }
-        };
-    }
-    if let Some(e) = c.trigger_e_max_m {
-        if !(e.is_finite() && e > 0.0) {
-            return Err(RunError::Usage(format!(
-                "--trigger-e-max-m must be > 0, got {e}"
-            )));
+        if let Some(e) = self.trigger_e_max_m {
+            fs.set(
+                "--trigger-e-max-m",
+                &["formation.trigger_e_max_m".into()],
+                |s| s.formation.trigger_e_max_m = e,
+            );
         }
-        config.trigger_e_max_m = e;
+        if let Some(m) = &self.mocap_model {
+            let model = crate::args::parse_measurement_model("--mocap-model", m)?;
+            fs.set("--mocap-model", &["mocap.model".into()], |s| {
+                s.mocap.model = model
+            });
+        }
+        if let Some(r) = self.mocap_rate_hz {
+            fs.set(
+                "--mocap-rate-hz",
+                &["mocap.rate_hz".into(), "plant_rate_hz".into()],
+                |s| s.mocap.rate_hz = r,
+            );
+        }
+        Ok((fs, i))
     }
-    if let Some(m) = &c.mocap_model {
-        config.measurement = crate::args::parse_measurement_model("--mocap-model", m)?;
-    }
-    let rate = c
-        .mocap_rate_hz
-        .or(scenario.as_ref().map(|s| s.mocap.rate_hz))
-        .unwrap_or(50.0);
-    if !(rate.is_finite() && rate > 0.0) {
-        return Err(RunError::Usage(format!(
-            "--mocap-rate-hz must be > 0, got {rate}"
-        )));
-    }
-    Ok((config, scenario, rate))
+}
+
+/// The configuration of vehicle `name` of a validated scenario.
+fn run_config(
+    common: &BrainCommon,
+    valid: &ValidScenario,
+    wait_for: Vec<String>,
+) -> Result<BrainRunConfig, RunError> {
+    let brain = valid.brain_config(&common.vehicle).ok_or_else(|| {
+        RunError::Usage(format!(
+            "--vehicle {:?}: no such vehicle in the scenario",
+            common.vehicle
+        ))
+    })?;
+    Ok(BrainRunConfig {
+        swarm: common.swarm.swarm.clone(),
+        brain,
+        mocap_rate_hz: valid.mocap.rate_hz,
+        wait_for,
+    })
 }
 
 impl LeaderArgs {
-    /// Resolves the configuration.
+    /// Resolves the configuration: the scenario with the flags, validated.
     pub fn config(&self) -> Result<BrainRunConfig, RunError> {
         let path = self
             .path
             .as_deref()
             .map(|p| parse_inline::<PathConfig>("--path", p))
             .transpose()?;
-        let path2 = path.clone();
-        let name = self.common.vehicle.clone();
-        let (brain, scenario, rate) = common_config(
-            &self.common,
-            |s| match (&s.vehicle(&name).and_then(|v| v.path.clone()), path2) {
-                (_, Some(p)) => Ok(Role::Leader { path: p }),
-                (Some(p), None) => Ok(Role::Leader { path: p.clone() }),
-                (None, None) => Err(RunError::Usage(format!(
+        let name = &self.common.vehicle;
+        let (mut fs, i) = self.common.scenario(|| {
+            Ok(VehicleConfig {
+                path: Some(PathConfig::default()),
+                ..flag_vehicle(name)
+            })
+        })?;
+        match path {
+            // A path makes the vehicle a leader, whatever the scenario says it is.
+            Some(p) => fs.set("--path", &[format!("vehicles[{i}].path")], |s| {
+                let v = &mut s.vehicles[i];
+                v.path = Some(p);
+                v.leader = None;
+                v.offset_m = None;
+                v.handover = None;
+            }),
+            None if fs.scenario().vehicles[i].path.is_none() => {
+                return Err(RunError::Usage(format!(
                     "vehicle {name:?} is a follower in the scenario: run follower-proc for it"
-                ))),
-            },
-            || {
-                Ok(Role::Leader {
-                    path: path.clone().unwrap_or_default(),
-                })
-            },
-        )?;
-        if let Role::Leader { path } = &brain.role {
-            path.build()
-                .map_err(|e| RunError::Usage(format!("--path: {e}")))?;
+                )));
+            }
+            None => {}
         }
-        let wait_for = match (&self.wait_for, &scenario) {
-            (Some(w), _) => w.0.clone(),
-            (None, Some(s)) => s
+        let valid = fs.validated()?;
+        let wait_for = match &self.wait_for {
+            Some(w) => w.0.clone(),
+            None => valid
                 .vehicles
                 .iter()
-                .filter(|v| v.name != self.common.vehicle)
+                .filter(|v| &v.name != name)
                 .map(|v| v.name.clone())
                 .collect(),
-            (None, None) => Vec::new(),
         };
-        Ok(BrainRunConfig {
-            swarm: self.common.swarm.swarm.clone(),
-            brain,
-            mocap_rate_hz: rate,
-            wait_for,
-        })
+        run_config(&self.common, &valid, wait_for)
     }
 }
 
 impl FollowerArgs {
-    /// Resolves the configuration.
+    /// Resolves the configuration: the scenario with the flags, validated.
     pub fn config(&self) -> Result<BrainRunConfig, RunError> {
         let estimator = self
             .estimator
             .as_deref()
             .map(|e| parse_inline::<EstimatorConfig>("--estimator", e))
             .transpose()?;
-        let name = self.common.vehicle.clone();
-        let (leader, offset) = (self.leader.clone(), self.offset);
-        let defaults = VehicleDefaults::default();
-        let (mut brain, scenario, rate) = common_config(
-            &self.common,
-            |s| {
-                let v = s.vehicle(&name).expect("checked");
-                let settings = s.settings_of(v);
-                let leader = leader.clone().or(v.leader.clone()).ok_or_else(|| {
-                    RunError::Usage(format!(
-                        "vehicle {name:?} is a leader in the scenario: run leader-proc for it"
-                    ))
-                })?;
-                let d = offset.or(v.offset_m).unwrap_or([0.0; 3]);
-                Ok(Role::Follower {
-                    leader,
-                    offset: FormationOffset {
-                        dx_m: d[0],
-                        dy_m: d[1],
-                        dz_m: d[2],
-                    },
-                    generator: settings.generator,
-                    estimator: estimator.clone().unwrap_or(settings.estimator),
-                    handover: s.handover_of(&name),
-                })
-            },
-            || {
-                let leader = leader.clone().ok_or_else(|| {
-                    RunError::Usage("--leader NAME is required without --scenario".into())
-                })?;
-                let d = offset.ok_or_else(|| {
-                    RunError::Usage("--offset dx,dy,dz is required without --scenario".into())
-                })?;
-                Ok(Role::Follower {
-                    leader,
-                    offset: FormationOffset {
-                        dx_m: d[0],
-                        dy_m: d[1],
-                        dz_m: d[2],
-                    },
-                    generator: defaults.generator,
-                    estimator: estimator.clone().unwrap_or(defaults.estimator.clone()),
-                    handover: None,
-                })
-            },
-        )?;
-        if let Role::Follower { leader, offset, .. } = &brain.role {
-            check_name(leader).map_err(|m| RunError::Usage(format!("--leader: {m}")))?;
-            if leader == &brain.name {
+        let name = &self.common.vehicle;
+        let (mut fs, i) = self.common.scenario(|| {
+            let leader = self.leader.clone().ok_or_else(|| {
+                RunError::Usage("--leader NAME is required without --scenario".into())
+            })?;
+            let offset = self.offset.ok_or_else(|| {
+                RunError::Usage("--offset dx,dy,dz is required without --scenario".into())
+            })?;
+            Ok(VehicleConfig {
+                leader: Some(leader),
+                offset_m: Some(offset),
+                ..flag_vehicle(name)
+            })
+        })?;
+        let at = |f: &str| format!("vehicles[{i}].{f}");
+        match &self.leader {
+            // A leader makes the vehicle a follower, whatever the scenario says it is.
+            Some(l) => {
+                let l = l.clone();
+                fs.know(&l, "--leader");
+                fs.set("--leader", &[at("leader")], |s| {
+                    let v = &mut s.vehicles[i];
+                    v.leader = Some(l);
+                    v.path = None;
+                });
+            }
+            None if fs.scenario().vehicles[i].leader.is_none() => {
                 return Err(RunError::Usage(format!(
-                    "--leader: vehicle {leader:?} cannot lead itself"
+                    "vehicle {name:?} is a leader in the scenario: run leader-proc for it"
                 )));
             }
-            if offset.dx_m == 0.0 {
-                return Err(RunError::Usage(
-                    "--offset: d_x = 0 makes Gamma of eq (15) singular; choose a non-zero d_x"
-                        .into(),
-                ));
-            }
+            None => {}
         }
-        if let Role::Follower {
-            leader,
-            offset,
-            handover,
-            ..
-        } = &mut brain.role
-        {
-            *handover = self.handover(&name, leader, offset, scenario.as_ref(), handover.take())?;
+        if let Some(d) = self.offset {
+            fs.set("--offset", &[at("offset_m")], |s| {
+                s.vehicles[i].offset_m = Some(d)
+            });
         }
-        Ok(BrainRunConfig {
-            swarm: self.common.swarm.swarm.clone(),
-            brain,
-            mocap_rate_hz: rate,
-            wait_for: Vec::new(),
-        })
+        if let Some(e) = estimator {
+            fs.set("--estimator", &[at("estimator")], |s| {
+                s.vehicles[i].estimator = Some(e)
+            });
+        }
+        crate::handover::apply_flags(&mut fs, i, self.successor.as_deref(), self.handover_offset)?;
+        let valid = fs.validated()?;
+        run_config(&self.common, &valid, Vec::new())
     }
 }
 

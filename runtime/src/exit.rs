@@ -2,11 +2,15 @@
 
 use std::process::ExitCode;
 
+use echelon_core::scenario::ScenarioError;
+
 /// Why a process stopped with an error.
 #[derive(Debug)]
 pub enum RunError {
-    /// The arguments or the scenario are wrong (exit 2).
+    /// The arguments are wrong (exit 2).
     Usage(String),
+    /// The scenario, or a flag that sets one of its fields, is wrong (exit 2).
+    Scenario(ScenarioError),
     /// Something failed while running (exit 1).
     Failed(String),
 }
@@ -15,11 +19,25 @@ impl std::fmt::Display for RunError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::Usage(m) | Self::Failed(m) => f.write_str(m),
+            Self::Scenario(e) => e.fmt(f),
         }
     }
 }
 
-impl std::error::Error for RunError {}
+impl std::error::Error for RunError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Scenario(e) => Some(e),
+            Self::Usage(_) | Self::Failed(_) => None,
+        }
+    }
+}
+
+impl From<ScenarioError> for RunError {
+    fn from(e: ScenarioError) -> Self {
+        Self::Scenario(e)
+    }
+}
 
 impl RunError {
     /// A runtime failure with context.
@@ -32,8 +50,8 @@ impl RunError {
 pub fn report(program: &str, result: Result<(), RunError>) -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(RunError::Usage(m)) => {
-            eprintln!("{program}: error: {m}");
+        Err(e @ (RunError::Usage(_) | RunError::Scenario(_))) => {
+            eprintln!("{program}: error: {e}");
             ExitCode::from(2)
         }
         Err(RunError::Failed(m)) => {

@@ -18,7 +18,8 @@ use echelon_bus::{
     remove_swarm_namespace,
 };
 use echelon_core::handover::Handover;
-use echelon_core::scenario::{ClockMode, DEFAULT_SCENARIO, Scenario, check_name};
+use echelon_core::names::validate_name as check_name;
+use echelon_core::scenario::{ClockMode, DEFAULT_SCENARIO, Scenario};
 use echelon_core::summary::{RunSummary, SummaryBuilder, VehicleSample};
 use echelon_messages::{BrainState, Reference, Status, Tick, Truth};
 use std::collections::VecDeque;
@@ -153,10 +154,8 @@ pub fn run(args: EchelonArgs) -> Result<(), RunError> {
     match args.command {
         EchelonCommand::Run(r) => run_scenario(&r).map(|_| ()),
         EchelonCommand::Check { scenario } => {
-            let s =
-                Scenario::load_or_builtin(&scenario).map_err(|e| RunError::Usage(e.to_string()))?;
-            let warnings = s.validate().map_err(|e| RunError::Usage(e.to_string()))?;
-            for w in warnings {
+            let s = Scenario::load_or_builtin(&scenario)?;
+            for w in s.warnings() {
                 eprintln!("warning: {w}");
             }
             print!("{}", s.to_toml());
@@ -199,7 +198,7 @@ pub fn run(args: EchelonArgs) -> Result<(), RunError> {
         }
         EchelonCommand::Scenarios => {
             for (name, _) in echelon_core::scenario::BUILTIN {
-                let s = Scenario::builtin(name).expect("built-in scenarios parse");
+                let s = Scenario::builtin(name)?;
                 println!("{name:<14} {}", s.description);
             }
             Ok(())
@@ -414,24 +413,26 @@ fn timestamp() -> String {
 /// Flies a scenario and returns its summary.
 pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     let spec = args.scenario.as_deref().unwrap_or(DEFAULT_SCENARIO);
-    let mut scenario =
-        Scenario::load_or_builtin(spec).map_err(|e| RunError::Usage(e.to_string()))?;
-    for w in scenario
-        .validate()
-        .map_err(|e| RunError::Usage(e.to_string()))?
-    {
-        eprintln!("warning: {w}");
-    }
+    // The flags set the scenario's fields; one validation speaks for both.
+    let mut scenario = Scenario::read_or_builtin(spec)?;
     if let Some(seed) = args.seed {
         scenario.seed = seed;
     }
-    let clock = args.clock.unwrap_or(scenario.clock);
-    let duration = args.duration_s.unwrap_or(scenario.duration_s);
-    if !(duration.is_finite() && duration > 0.0) {
-        return Err(RunError::Usage(format!(
-            "--duration-s must be > 0, got {duration}"
-        )));
+    if let Some(d) = args.duration_s {
+        scenario.duration_s = d;
     }
+    let scenario = scenario.validated().map_err(|e| {
+        if args.duration_s.is_some() && e.field_is_in("duration_s") {
+            e.with_flag("--duration-s")
+        } else {
+            e.in_file(spec)
+        }
+    })?;
+    for w in scenario.warnings() {
+        eprintln!("warning: {w}");
+    }
+    let clock = args.clock.unwrap_or(scenario.clock);
+    let duration = scenario.duration_s;
     if let Some(cpus) = args.cpus.resolve(clock, scenario.vehicles.len()) {
         crate::placement::pin(&cpus)
             .map_err(|e| RunError::Usage(format!("--cpus {cpus:?}: {e}")))?;

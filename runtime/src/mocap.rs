@@ -11,15 +11,15 @@
 //!   `k - observer_lag`). A plant or observer that does not answer within `--barrier-timeout-ms`
 //!   is dropped from the barrier; a plant that publishes the awaited frame again rejoins it.
 
-use crate::args::{NameList, SwarmArgs, parse_names};
+use crate::args::{FlagScenario, NameList, SwarmArgs, parse_names};
 use crate::exit::RunError;
 use crate::signals::StopFlag;
 use echelon_bus::{
     Bus, CLOCK_SOURCE, Housekeeping, HousekeepingConfig, HousekeepingUpdate, Publisher, Subscriber,
     TopicKind, WaitOutcome, Waiter,
 };
-use echelon_core::mocap::{BodyTracker, MeasurementModel, MocapConfig};
-use echelon_core::scenario::ClockMode;
+use echelon_core::mocap::{BodyTracker, MocapConfig};
+use echelon_core::scenario::{ClockMode, Scenario};
 use echelon_messages::wire::{body_truth, pose_of};
 use echelon_messages::{Pose, Tick, Truth, monotonic_ns};
 use std::collections::BTreeMap;
@@ -82,71 +82,87 @@ pub struct MocapArgs {
 /// The resolved configuration.
 #[derive(Debug, Clone)]
 pub struct MocapRunConfig {
+    /// The swarm's name.
     pub swarm: String,
+    /// Real time or lockstep.
     pub clock: ClockMode,
+    /// The emulated motion capture, from the validated scenario.
     pub mocap: MocapConfig,
+    /// Seed of the noise streams.
     pub seed: u64,
+    /// Lockstep: plants to wait for before frame 0.
     pub expect: usize,
+    /// Lockstep: observers whose acknowledgements the clock waits for.
     pub observers: Vec<String>,
+    /// Lockstep: frames the clock may run ahead of an observer.
     pub observer_lag: u64,
+    /// Lockstep: a silent plant is dropped from the barrier after this.
     pub barrier_timeout: Duration,
+    /// Lockstep: a silent observer is no longer waited for after this.
     pub observer_timeout: Duration,
+    /// Real time: a plant whose newest truth is older than this is not tracked.
     pub stale: Duration,
+    /// Stop after this many frames.
     pub frames: Option<u64>,
 }
 
 impl MocapArgs {
-    /// Resolves the configuration.
+    /// Resolves the configuration: the scenario (or, without one, the swarm-wide defaults)
+    /// with the flags, validated.
     pub fn config(&self) -> Result<MocapRunConfig, RunError> {
         self.swarm.validate()?;
-        let scenario = self.swarm.load_scenario()?;
-        let mut mocap = scenario.as_ref().map(|s| s.mocap).unwrap_or_default();
+        let mut fs = FlagScenario::new(&self.swarm, || {
+            Ok(Scenario::with_vehicles("mocap", Vec::new()))
+        })?;
         if let Some(r) = self.rate_hz {
-            if !(r.is_finite() && r > 0.0 && r <= 1000.0) {
-                return Err(RunError::Usage(format!(
-                    "--rate-hz must be in (0, 1000], got {r}"
-                )));
-            }
-            mocap.rate_hz = r;
+            fs.set(
+                "--rate-hz",
+                &["mocap.rate_hz".into(), "plant_rate_hz".into()],
+                |s| s.mocap.rate_hz = r,
+            );
         }
         if let Some(m) = &self.model {
-            mocap.model = crate::args::parse_measurement_model("--model", m)?;
+            let model = crate::args::parse_measurement_model("--model", m)?;
+            fs.set("--model", &["mocap.model".into()], |s| {
+                s.mocap.model = model
+            });
         }
-        if let Some(s) = self.position_sigma_m {
-            if !(s.is_finite() && s >= 0.0) {
-                return Err(RunError::Usage(format!(
-                    "--position-sigma-m must be >= 0, got {s}"
-                )));
-            }
-            match &mut mocap.model {
-                MeasurementModel::Pose {
-                    position_sigma_m, ..
-                }
-                | MeasurementModel::FullState {
-                    position_sigma_m, ..
-                } => *position_sigma_m = s,
-            }
+        if let Some(sigma) = self.position_sigma_m {
+            fs.set(
+                "--position-sigma-m",
+                &["mocap.model.position_sigma_m".into()],
+                |s| s.mocap.model = s.mocap.model.with_position_sigma(sigma),
+            );
         }
         if let Some(l) = self.latency_frames {
-            mocap.latency_frames = l;
+            fs.set("--latency-frames", &["mocap.latency_frames".into()], |s| {
+                s.mocap.latency_frames = l
+            });
         }
         if let Some(p) = self.dropout_probability {
-            if !(p.is_finite() && (0.0..1.0).contains(&p)) {
-                return Err(RunError::Usage(format!(
-                    "--dropout-probability must be in [0, 1), got {p}"
-                )));
-            }
-            mocap.dropout_probability = p;
+            fs.set(
+                "--dropout-probability",
+                &["mocap.dropout_probability".into()],
+                |s| s.mocap.dropout_probability = p,
+            );
         }
+        if let Some(seed) = self.seed {
+            fs.set("--seed", &["seed".into()], |s| s.seed = seed);
+        }
+        let from_file = fs.from_file();
+        let valid = if from_file {
+            fs.validated()?
+        } else {
+            fs.validated_swarm()?
+        };
         Ok(MocapRunConfig {
             swarm: self.swarm.swarm.clone(),
-            clock: self.swarm.clock_mode(scenario.as_ref()),
-            mocap,
-            seed: self.seed.or(scenario.as_ref().map(|s| s.seed)).unwrap_or(1),
+            clock: self.swarm.clock_mode(Some(&valid)),
+            mocap: valid.mocap_config(),
+            seed: valid.seed,
             expect: self
                 .expect
-                .or(scenario.as_ref().map(|s| s.vehicles.len()))
-                .unwrap_or(1),
+                .unwrap_or(if from_file { valid.vehicles.len() } else { 1 }),
             observers: self.observers.clone().map(|n| n.0).unwrap_or_default(),
             observer_lag: self.observer_lag.max(1),
             barrier_timeout: Duration::from_millis(self.barrier_timeout_ms),
@@ -284,6 +300,10 @@ impl<'a> Mocap<'a> {
             if self.bodies.contains_key(&name) {
                 continue;
             }
+            // The configuration was validated, so this cannot fail; if it did, nothing would
+            // be tracked, and the emulator says so and stops.
+            let tracker = BodyTracker::new(self.config.mocap, self.config.seed, &name)
+                .map_err(|e| RunError::failed("mocap noise", e))?;
             let truth = self
                 .bus
                 .subscriber::<Truth>(&name, TopicKind::Truth)
@@ -304,7 +324,6 @@ impl<'a> Mocap<'a> {
                 );
                 self.fired = None;
             }
-            let tracker = BodyTracker::new(self.config.mocap, self.config.seed, &name);
             self.bodies.insert(
                 name,
                 Body {

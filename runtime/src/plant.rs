@@ -9,17 +9,15 @@
 //! integrates on the wall clock with the latest command held, waking on each command, and
 //! publishes its truth for the next motion-capture frame's instant (see [`real_time`]'s doc).
 
-use crate::args::{SwarmArgs, parse_vec3, scenario_vehicle};
+use crate::args::{FlagScenario, SwarmArgs, flag_vehicle, one_vehicle, parse_vec3};
 use crate::exit::RunError;
 use crate::signals::StopFlag;
 use echelon_bus::{Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter};
-use echelon_core::firmware::FailsafeConfig;
-use echelon_core::plant::Plant;
-use echelon_core::quadrotor::{QuadrotorParams, QuadrotorState};
-use echelon_core::scenario::ClockMode;
+use echelon_core::paths::PathConfig;
+use echelon_core::plant::{Plant, PlantConfig};
+use echelon_core::scenario::{ClockMode, VehicleConfig};
 use echelon_messages::wire::{firmware_command_of, truth_of};
 use echelon_messages::{Command, Tick, Truth, monotonic_ns};
-use nalgebra::Vector3;
 use std::time::{Duration, Instant};
 
 /// `plant-proc`: the airframe of one vehicle.
@@ -63,95 +61,81 @@ pub struct PlantArgs {
 
 /// Everything the plant needs, resolved from the scenario and the flags.
 #[derive(Debug, Clone)]
-pub struct PlantConfig {
+pub struct PlantRunConfig {
+    /// The swarm's name.
     pub swarm: String,
+    /// The vehicle's name.
     pub vehicle: String,
+    /// Real time or lockstep.
     pub clock: ClockMode,
-    pub params: QuadrotorParams,
-    pub failsafe: FailsafeConfig,
-    pub initial: QuadrotorState,
-    pub plant_rate_hz: f64,
-    pub mocap_rate_hz: f64,
+    /// The airframe, from the validated scenario.
+    pub plant: PlantConfig,
+    /// Lockstep: wall time to wait for the brain's command of a frame.
     pub barrier_timeout: Duration,
 }
 
 impl PlantArgs {
-    /// Resolves the configuration.
-    pub fn config(&self) -> Result<PlantConfig, RunError> {
+    /// Resolves the configuration: the scenario (or, without one, a one-vehicle scenario whose
+    /// vehicle flies the default path, which a plant never reads) with the flags, validated.
+    pub fn config(&self) -> Result<PlantRunConfig, RunError> {
         self.swarm.validate()?;
-        echelon_core::scenario::check_name(&self.vehicle)
-            .map_err(|m| RunError::Usage(format!("--vehicle: {m}")))?;
-        let scenario = self.swarm.load_scenario()?;
-        let mut params = QuadrotorParams::default();
-        let mut failsafe = FailsafeConfig::default();
-        let mut position = [0.0; 3];
-        let mut rpy = [0.0; 3];
-        let (mut plant_rate, mut mocap_rate) = (1000.0, 50.0);
-        if let Some(s) = &scenario {
-            let v = scenario_vehicle(s, &self.vehicle)?;
-            let settings = s.settings_of(v);
-            params = settings.params;
-            failsafe = settings.failsafe;
-            position = v.initial_position_m;
-            rpy = v.initial_attitude_rpy_rad;
-            plant_rate = s.plant_rate_hz;
-            mocap_rate = s.mocap.rate_hz;
+        let mut fs = FlagScenario::new(&self.swarm, || {
+            Ok(one_vehicle(VehicleConfig {
+                path: Some(PathConfig::default()),
+                ..flag_vehicle(&self.vehicle)
+            }))
+        })?;
+        if !fs.from_file() {
+            fs.blame("--vehicle", &["name".into(), "vehicles[0].name".into()]);
         }
+        let i = fs.vehicle_index(&self.vehicle)?;
+        let at = |f: &str| format!("vehicles[{i}].{f}");
         if let Some(p) = self.position {
-            position = p;
+            fs.set("--position", &[at("initial_position_m")], |s| {
+                s.vehicles[i].initial_position_m = p
+            });
         }
         if let Some(y) = self.yaw_rad {
-            rpy[2] = y;
+            fs.set("--yaw-rad", &[at("initial_attitude_rpy_rad[2]")], |s| {
+                s.vehicles[i].initial_attitude_rpy_rad[2] = y
+            });
         }
         if let Some(m) = self.mass_kg {
-            params.mass_kg = m;
-            params.max_thrust_n = 4.0 * m * params.gravity_mps2;
+            fs.set("--mass-kg", &[at("params")], |s| {
+                let mut params = s.settings_of(&s.vehicles[i]).params;
+                params.mass_kg = m;
+                params.max_thrust_n = 4.0 * m * params.gravity_mps2;
+                s.vehicles[i].params = Some(params);
+            });
         }
         if let Some(t) = self.command_timeout_s {
-            failsafe.command_timeout_s = t;
+            fs.set(
+                "--command-timeout-s",
+                &["defaults.failsafe.command_timeout_s".into()],
+                |s| s.defaults.failsafe.command_timeout_s = t,
+            );
         }
-        plant_rate = self.plant_rate_hz.unwrap_or(plant_rate);
-        mocap_rate = self.mocap_rate_hz.unwrap_or(mocap_rate);
-        params
-            .validate()
-            .map_err(|e| RunError::Usage(e.to_string()))?;
-        if !(failsafe.command_timeout_s.is_finite() && failsafe.command_timeout_s > 0.0) {
-            return Err(RunError::Usage(format!(
-                "--command-timeout-s must be > 0, got {}",
-                failsafe.command_timeout_s
-            )));
+        if let Some(r) = self.plant_rate_hz {
+            fs.set("--plant-rate-hz", &["plant_rate_hz".into()], |s| {
+                s.plant_rate_hz = r
+            });
         }
-        let ratio = plant_rate / mocap_rate;
-        if !(mocap_rate.is_finite()
-            && mocap_rate > 0.0
-            && ratio >= 1.0
-            && (ratio - ratio.round()).abs() < 1e-9)
-        {
-            return Err(RunError::Usage(format!(
-                "--plant-rate-hz {plant_rate} must be a whole multiple of --mocap-rate-hz {mocap_rate}"
-            )));
+        if let Some(r) = self.mocap_rate_hz {
+            let mut fields = vec!["mocap.rate_hz".to_string()];
+            if self.plant_rate_hz.is_none() {
+                fields.push("plant_rate_hz".into());
+            }
+            fs.set("--mocap-rate-hz", &fields, |s| s.mocap.rate_hz = r);
         }
-        if position[2] > 0.0 {
-            return Err(RunError::Usage(format!(
-                "--position z = {} is under the floor (NED: heights are negative)",
-                position[2]
-            )));
-        }
-        let p = Vector3::from(position);
-        let initial = if p.z >= 0.0 && rpy[0] == 0.0 && rpy[1] == 0.0 {
-            QuadrotorState::at_rest_on_floor(p, rpy[2])
-        } else {
-            QuadrotorState::in_air(p, rpy[0], rpy[1], rpy[2])
-        };
-        Ok(PlantConfig {
+        let valid = fs.validated()?;
+        let plant = valid.plant_config(&self.vehicle).ok_or_else(|| {
+            RunError::Usage(format!("--vehicle {:?}: no such vehicle", self.vehicle))
+        })?;
+        Ok(PlantRunConfig {
             swarm: self.swarm.swarm.clone(),
             vehicle: self.vehicle.clone(),
-            clock: self.swarm.clock_mode(scenario.as_ref()),
-            params,
-            failsafe,
-            initial,
-            plant_rate_hz: plant_rate,
-            mocap_rate_hz: mocap_rate,
+            clock: self.swarm.clock_mode(Some(&valid)),
+            plant,
             barrier_timeout: Duration::from_millis(self.barrier_timeout_ms),
         })
     }
@@ -165,7 +149,7 @@ struct Ports {
     tick: Subscriber<Tick>,
 }
 
-fn open(config: &PlantConfig) -> Result<Ports, RunError> {
+fn open(config: &PlantRunConfig) -> Result<Ports, RunError> {
     let bus = Bus::open(&config.swarm, &format!("{}-plant", config.vehicle))
         .map_err(|e| RunError::failed("opening the bus", e))?;
     bus.cleanup_dead_nodes();
@@ -194,9 +178,11 @@ pub fn run(args: PlantArgs) -> Result<(), RunError> {
 }
 
 /// Runs the plant with a given configuration until `stop` is set.
-pub fn run_with(config: &PlantConfig, stop: &StopFlag) -> Result<(), RunError> {
+pub fn run_with(config: &PlantRunConfig, stop: &StopFlag) -> Result<(), RunError> {
     let mut ports = open(config)?;
-    let mut plant = Plant::new(config.params, config.failsafe, config.initial)
+    let mut plant = config
+        .plant
+        .build()
         .map_err(|e| RunError::Usage(e.to_string()))?;
     match config.clock {
         ClockMode::Lockstep => lockstep(config, &mut ports, &mut plant, stop),
@@ -223,13 +209,13 @@ fn take_commands(ports: &mut Ports, plant: &mut Plant, up_to_frame: Option<u64>)
 }
 
 fn lockstep(
-    config: &PlantConfig,
+    config: &PlantRunConfig,
     ports: &mut Ports,
     plant: &mut Plant,
     stop: &StopFlag,
 ) -> Result<(), RunError> {
-    let dt = 1.0 / config.mocap_rate_hz;
-    let substeps = (config.plant_rate_hz / config.mocap_rate_hz).round() as u32;
+    let dt = 1.0 / config.plant.mocap_rate_hz;
+    let substeps = config.plant.substeps();
     // With its brain present the plant waits on commands alone: the command for frame k comes
     // after the mocap's frame k, so waking on the frame as well would cost a second wake-up per
     // frame (and the mocap a notification). Without a brain it answers the frames.
@@ -364,7 +350,7 @@ const SCHEDULE_JUMP_NS: i128 = 5_000_000;
 /// Measured: 1.7 % of a vCPU per plant when it ticked at 1 kHz, most of it context switches
 /// (`BENCHMARKS.md`); the physics is the same, integrated in steps of at most 1 / plant rate.
 fn real_time(
-    config: &PlantConfig,
+    config: &PlantRunConfig,
     ports: &mut Ports,
     plant: &mut Plant,
     stop: &StopFlag,
@@ -373,7 +359,7 @@ fn real_time(
     waiter
         .attach(&ports.cmd)
         .map_err(|e| RunError::failed("wait set", e))?;
-    let rate = config.mocap_rate_hz;
+    let rate = config.plant.mocap_rate_hz;
     let period_s = 1.0 / rate;
     // Sim time = wall time minus `offset_ns`; before any tick, time since start.
     let mut offset_ns: i128 = monotonic_ns() as i128;
@@ -415,20 +401,20 @@ fn real_time(
         let mut commanded = None;
         ports.cmd.drain(|c| {
             let at_s = (c.stamp_wall_ns as i128 - offset_ns) as f64 * 1e-9;
-            advance_to(plant, at_s.min(now_s), config.plant_rate_hz);
+            advance_to(plant, at_s.min(now_s), config.plant.plant_rate_hz);
             if let Some(fc) = firmware_command_of(&c) {
                 plant.command(fc);
             }
             commanded = Some(c.frame);
         });
-        advance_to(plant, now_s, config.plant_rate_hz);
+        advance_to(plant, now_s, config.plant.plant_rate_hz);
         if let Some(f) = commanded {
             last_cmd_frame = f;
         }
         let next_s = next_frame_after(now_s);
         if commanded.is_some() || jumped || next_s > predicted_for + 0.5 * period_s {
             prediction.clone_from(plant);
-            advance_to(&mut prediction, next_s, config.plant_rate_hz);
+            advance_to(&mut prediction, next_s, config.plant.plant_rate_hz);
             let frames_ahead = ((next_s - anchor.1) * rate).round().max(0.0) as u64;
             let t = truth_of(
                 &prediction,

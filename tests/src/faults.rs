@@ -66,7 +66,7 @@ impl FaultSwarm {
     /// Starts `scenario` (a built-in name) in lockstep with a recorder; the processes are named
     /// "mocap", "recorder", "plant:<vehicle>" and "brain:<vehicle>".
     pub fn start(tag: &str, scenario: &str) -> Self {
-        let sc = Scenario::builtin(scenario).expect("built-in scenario");
+        let sc = Scenario::parse_builtin(scenario).expect("built-in scenario");
         Self::start_spec(tag, sc, |_| scenario.to_string())
     }
 

@@ -435,7 +435,7 @@ fn with_successor(
     leader: &str,
     successor: &str,
 ) -> echelon_core::scenario::Scenario {
-    let mut sc = echelon_core::scenario::Scenario::builtin(builtin).expect("built-in");
+    let mut sc = echelon_core::scenario::Scenario::parse_builtin(builtin).expect("built-in");
     if let Some(keep) = keep {
         sc.vehicles.retain(|v| keep.contains(&v.name.as_str()));
     }
@@ -520,7 +520,8 @@ fn the_leader_lost_for_good_and_its_successor_leads() {
     sc.defaults.estimator = echelon_core::scenario::Scenario::builtin("cascade-15")
         .expect("built-in")
         .defaults
-        .estimator;
+        .estimator
+        .clone();
     let mut s = FaultSwarm::start_scenario("kho", sc);
     s.run_to(KILL_AT, WALL);
     assert!(s.all_in_formation(0.05), "{:?}", s.states());

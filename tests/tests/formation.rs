@@ -115,7 +115,7 @@ fn lockstep_is_deterministic() {
 #[test]
 fn noise_free_lockstep_matches_the_single_process_simulator() {
     let dir = TempDir::new("match");
-    let mut scenario = Scenario::builtin("section-4").unwrap();
+    let mut scenario = Scenario::parse_builtin("section-4").unwrap();
     scenario.mocap.model = scenario.mocap.model.noiseless();
     scenario.name = "section-4-noiseless".into();
     let file = write_scenario(dir.path(), "noiseless", &scenario.to_toml());

@@ -113,6 +113,19 @@ impl MeasurementModel {
         }
     }
 
+    /// The same model with the position noise `sigma_m`, m.
+    pub fn with_position_sigma(mut self, sigma_m: f64) -> Self {
+        match &mut self {
+            Self::Pose {
+                position_sigma_m, ..
+            }
+            | Self::FullState {
+                position_sigma_m, ..
+            } => *position_sigma_m = sigma_m,
+        }
+        self
+    }
+
     /// Whether velocity, acceleration and angular velocity are measured.
     pub fn measures_rates(&self) -> bool {
         matches!(self, Self::FullState { .. })
@@ -217,32 +230,103 @@ pub fn name_hash(name: &str) -> u64 {
     h
 }
 
+/// A noise level the emulator cannot draw from: a standard deviation that is negative or not
+/// finite (validated scenarios never have one: [`crate::scenario::Scenario::validate`] refuses
+/// it at `mocap.model.<name>`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BadSigma {
+    /// The field of [`MeasurementModel`], e.g. `position_sigma_m`.
+    pub name: &'static str,
+    /// Its value.
+    pub sigma: f64,
+}
+
+impl std::fmt::Display for BadSigma {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} = {}: a standard deviation must be finite and >= 0",
+            self.name, self.sigma
+        )
+    }
+}
+
+impl std::error::Error for BadSigma {}
+
+/// Gaussian noise of one standard deviation: none at 0 (no number is drawn).
+#[derive(Debug, Clone, Copy)]
+struct Noise(Option<Normal<f64>>);
+
+impl Noise {
+    fn new(name: &'static str, sigma: f64) -> Result<Self, BadSigma> {
+        if sigma == 0.0 {
+            return Ok(Self(None));
+        }
+        match Normal::new(0.0, sigma) {
+            Ok(n) if sigma > 0.0 => Ok(Self(Some(n))),
+            _ => Err(BadSigma { name, sigma }),
+        }
+    }
+
+    fn sample(&self, rng: &mut ChaCha8Rng) -> Vector3<f64> {
+        match &self.0 {
+            None => Vector3::zeros(),
+            Some(n) => Vector3::new(n.sample(rng), n.sample(rng), n.sample(rng)),
+        }
+    }
+}
+
+/// The noise of every measured quantity of a [`MeasurementModel`].
+#[derive(Debug, Clone, Copy)]
+struct ModelNoise {
+    position: Noise,
+    attitude: Noise,
+    velocity: Noise,
+    acceleration: Noise,
+    angular_velocity: Noise,
+}
+
+impl ModelNoise {
+    fn new(model: &MeasurementModel) -> Result<Self, BadSigma> {
+        let sigma = |name: &'static str| {
+            let s = model
+                .sigmas()
+                .into_iter()
+                .find(|(n, _)| *n == name)
+                .map_or(0.0, |(_, s)| s);
+            Noise::new(name, s)
+        };
+        Ok(Self {
+            position: sigma("position_sigma_m")?,
+            attitude: sigma("attitude_sigma_rad")?,
+            velocity: sigma("velocity_sigma_mps")?,
+            acceleration: sigma("acceleration_sigma_mps2")?,
+            angular_velocity: sigma("angular_velocity_sigma_radps")?,
+        })
+    }
+}
+
 /// The measurement channel of one rigid body: its noise stream, latency line and last value.
 #[derive(Debug, Clone)]
 pub struct BodyTracker {
     config: MocapConfig,
+    noise: ModelNoise,
     rng: ChaCha8Rng,
     pipeline: VecDeque<Measurement>,
     last_tracked: Option<Measurement>,
 }
 
-fn noise(rng: &mut ChaCha8Rng, sigma: f64) -> Vector3<f64> {
-    if sigma <= 0.0 {
-        return Vector3::zeros();
-    }
-    let n = Normal::new(0.0, sigma).unwrap_or_else(|_| Normal::new(0.0, 1.0).expect("unit"));
-    Vector3::new(n.sample(rng), n.sample(rng), n.sample(rng))
-}
-
 impl BodyTracker {
-    /// A tracker for body `name` in a run seeded with `seed`.
-    pub fn new(config: MocapConfig, seed: u64, name: &str) -> Self {
-        Self {
+    /// A tracker for body `name` in a run seeded with `seed`; refuses a standard deviation that
+    /// is negative or not finite (there is no noise to draw in its place).
+    pub fn new(config: MocapConfig, seed: u64, name: &str) -> Result<Self, BadSigma> {
+        Ok(Self {
             config,
+            noise: ModelNoise::new(&config.model)?,
             rng: ChaCha8Rng::seed_from_u64(seed ^ name_hash(name)),
             pipeline: VecDeque::with_capacity(config.latency_frames as usize + 1),
             last_tracked: None,
-        }
+        })
     }
 
     /// Measures `truth` at frame `frame`, time `time_s`, and returns what the system outputs
@@ -274,40 +358,32 @@ impl BodyTracker {
             }
         } else {
             let rng = &mut self.rng;
+            let n = &self.noise;
+            // Drawn in the same order as ever: position, attitude, then the rates.
+            let position_m = truth.position_m + n.position.sample(rng);
+            let attitude =
+                truth.attitude * UnitQuaternion::from_scaled_axis(n.attitude.sample(rng));
             let m = match self.config.model {
-                MeasurementModel::Pose {
-                    position_sigma_m,
-                    attitude_sigma_rad,
-                } => Measurement {
+                MeasurementModel::Pose { .. } => Measurement {
                     frame,
                     time_s,
                     tracked: true,
-                    position_m: truth.position_m + noise(rng, position_sigma_m),
-                    attitude: truth.attitude
-                        * UnitQuaternion::from_scaled_axis(noise(rng, attitude_sigma_rad)),
+                    position_m,
+                    attitude,
                     velocity_mps: None,
                     acceleration_mps2: None,
                     angular_velocity_radps: None,
                 },
-                MeasurementModel::FullState {
-                    position_sigma_m,
-                    velocity_sigma_mps,
-                    acceleration_sigma_mps2,
-                    angular_velocity_sigma_radps,
-                    attitude_sigma_rad,
-                } => Measurement {
+                MeasurementModel::FullState { .. } => Measurement {
                     frame,
                     time_s,
                     tracked: true,
-                    position_m: truth.position_m + noise(rng, position_sigma_m),
-                    attitude: truth.attitude
-                        * UnitQuaternion::from_scaled_axis(noise(rng, attitude_sigma_rad)),
-                    velocity_mps: Some(truth.velocity_mps + noise(rng, velocity_sigma_mps)),
-                    acceleration_mps2: Some(
-                        truth.acceleration_mps2 + noise(rng, acceleration_sigma_mps2),
-                    ),
+                    position_m,
+                    attitude,
+                    velocity_mps: Some(truth.velocity_mps + n.velocity.sample(rng)),
+                    acceleration_mps2: Some(truth.acceleration_mps2 + n.acceleration.sample(rng)),
                     angular_velocity_radps: Some(
-                        truth.angular_velocity_radps + noise(rng, angular_velocity_sigma_radps),
+                        truth.angular_velocity_radps + n.angular_velocity.sample(rng),
                     ),
                 },
             };

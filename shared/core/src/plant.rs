@@ -8,6 +8,34 @@ use crate::quadrotor::{
 };
 use nalgebra::Vector3;
 
+/// What an airframe needs to start, from
+/// [`ValidScenario::plant_config`](crate::scenario::ValidScenario::plant_config).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantConfig {
+    /// The airframe.
+    pub params: QuadrotorParams,
+    /// Its firmware's rate loop and failsafe.
+    pub failsafe: FailsafeConfig,
+    /// Where and how it starts.
+    pub initial: QuadrotorState,
+    /// Integration rate, Hz; a whole multiple of the mocap rate.
+    pub plant_rate_hz: f64,
+    /// Motion-capture rate, Hz: the lockstep frame length.
+    pub mocap_rate_hz: f64,
+}
+
+impl PlantConfig {
+    /// Integration steps per motion-capture frame.
+    pub fn substeps(&self) -> u32 {
+        (self.plant_rate_hz / self.mocap_rate_hz).round().max(1.0) as u32
+    }
+
+    /// The airframe at its initial state, time 0.
+    pub fn build(&self) -> Result<Plant, QuadrotorParamsError> {
+        Plant::new(self.params, self.failsafe, self.initial)
+    }
+}
+
 /// An airframe with its firmware.
 #[derive(Debug, Clone)]
 pub struct Plant {

@@ -51,13 +51,13 @@
 //! `|d_x κ_L| ≥ 1` (the successor flies on along the lost leader's motion, so its curvature is
 //! taken as the lost leader's path's).
 
-use crate::brain::{BrainConfig, Role};
 use crate::estimator::EstimatorConfig;
 use crate::firmware::{ActuationMode, FailsafeConfig};
 use crate::generator::{FormationOffset, GeneratorGains, GeneratorWarning, check_conditions};
 use crate::handover::{Handover, handover_offset};
 use crate::hold::HoldLimits;
 use crate::mocap::MocapConfig;
+use crate::names::validate_name;
 use crate::own_state::OwnStateConfig;
 use crate::paths::PathConfig;
 use crate::quadrotor::QuadrotorParams;
@@ -66,6 +66,9 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
+
+mod valid;
+pub use valid::ValidScenario;
 
 /// The built-in scenarios, by name: (name, TOML text).
 pub const BUILTIN: &[(&str, &str)] = &[
@@ -203,15 +206,19 @@ pub struct VehicleConfig {
     /// Initial roll, pitch, yaw, rad. Default level, heading north.
     #[serde(default)]
     pub initial_attitude_rpy_rad: [f64; 3],
-    /// Overrides of [`VehicleDefaults`].
+    /// Overrides [`VehicleDefaults::actuation`].
     #[serde(default)]
     pub actuation: Option<ActuationMode>,
+    /// Overrides [`VehicleDefaults::params`].
     #[serde(default)]
     pub params: Option<QuadrotorParams>,
+    /// Overrides [`VehicleDefaults::tracking`].
     #[serde(default)]
     pub tracking: Option<TrackingGains>,
+    /// Overrides [`VehicleDefaults::generator`].
     #[serde(default)]
     pub generator: Option<GeneratorGains>,
+    /// Overrides [`VehicleDefaults::estimator`].
     #[serde(default)]
     pub estimator: Option<EstimatorConfig>,
     /// A leader's successor: one of its direct followers, which leads the others when this
@@ -222,6 +229,28 @@ pub struct VehicleConfig {
     /// [`crate::handover::handover_offset`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub handover: Option<HandoverOffsetConfig>,
+}
+
+impl VehicleConfig {
+    /// A vehicle named `name` starting at `initial_position_m`, level, with every override
+    /// unset, and neither a path nor a leader yet (set one).
+    pub fn new(name: &str, initial_position_m: [f64; 3]) -> Self {
+        Self {
+            name: name.to_string(),
+            path: None,
+            leader: None,
+            offset_m: None,
+            initial_position_m,
+            initial_attitude_rpy_rad: [0.0; 3],
+            actuation: None,
+            params: None,
+            tracking: None,
+            generator: None,
+            estimator: None,
+            successor: None,
+            handover: None,
+        }
+    }
 }
 
 /// An explicit hand-over offset `d` to the successor, m (7), (33).
@@ -270,6 +299,34 @@ pub struct Scenario {
     pub defaults: VehicleDefaults,
     /// The vehicles.
     pub vehicles: Vec<VehicleConfig>,
+    /// Vehicles of the swarm that this scenario does not fly, known by name only: the leader of
+    /// a follower started by hand (`follower-proc --leader lead --offset ...`), its leader's
+    /// successor. A leader or successor may name one; nothing is checked of what it flies.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub external: Vec<ExternalVehicle>,
+}
+
+/// A vehicle of the swarm outside the scenario ([`Scenario::external`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExternalVehicle {
+    /// Its name.
+    pub name: String,
+    /// Its successor, when it leads vehicles of the scenario (as [`VehicleConfig::successor`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub successor: Option<String>,
+    /// Its own offset to its leader, when known (a hand-over's default offset `d - d_S` needs
+    /// it when it is a successor).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offset_m: Option<[f64; 3]>,
+}
+
+/// `d = [d_x d_y d_z]` as a scenario writes it (`offset_m = [dx, dy, dz]`): the one conversion
+/// of the three numbers into the generator's offset.
+impl From<[f64; 3]> for FormationOffset {
+    fn from([dx_m, dy_m, dz_m]: [f64; 3]) -> Self {
+        Self { dx_m, dy_m, dz_m }
+    }
 }
 
 fn default_seed() -> u64 {
@@ -282,125 +339,264 @@ fn default_plant_rate() -> f64 {
     1000.0
 }
 
-/// A scenario that cannot be flown: where and why.
+/// What is wrong with a scenario: the check that refused it. Tests match these, not messages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ScenarioErrorKind {
+    /// The file cannot be read.
+    Read,
+    /// No such file, and no built-in scenario of that name.
+    NoSuchScenario,
+    /// The TOML is malformed, or a value has the wrong type.
+    Parse,
+    /// A field the scenario format does not have.
+    UnknownField,
+    /// A required field is missing (a vehicle's `name`, a follower's `offset_m`, ...).
+    MissingField,
+    /// A swarm or vehicle name breaks the rule of [`crate::names`].
+    BadName,
+    /// Two vehicles of the same name.
+    DuplicateName,
+    /// A scenario without vehicles.
+    NoVehicles,
+    /// A vehicle with both a path and a leader, or with neither; a leader with an offset.
+    BadRole,
+    /// A leader that is no vehicle of the scenario (nor an external one).
+    UnknownLeader,
+    /// A vehicle that leads itself, or a cycle in the leader graph.
+    Cycle,
+    /// `d_x = 0` (an offset or a hand-over offset): Γ of (15) is singular.
+    SingularOffset,
+    /// A number that must be finite is not.
+    NonFinite,
+    /// A number that must be positive (or at least 1) is not.
+    NonPositive,
+    /// A number outside its range (a probability, the mocap rate, a negative sigma).
+    OutOfRange,
+    /// The plant rate is not a whole multiple of the mocap rate.
+    RateMismatch,
+    /// An initial position under the floor.
+    UnderFloor,
+    /// Initial positions closer than `formation.min_initial_separation_m`.
+    TooClose,
+    /// `|d_x κ_L| ≥ 1` (Lemma 2), for an offset or a hand-over offset.
+    CurvatureBound,
+    /// A successor that is no vehicle, or not a direct follower of its vehicle.
+    BadSuccessor,
+    /// A hand-over offset where there is no successor to follow, or none where one is needed.
+    BadHandover,
+    /// A reference path that cannot be built.
+    BadPath,
+    /// Airframe parameters refused by [`QuadrotorParams::validate`].
+    BadParams,
+    /// Tracking or generator gains refused by their own checks.
+    BadGains,
+    /// An estimator that cannot be built at the mocap rate.
+    BadEstimator,
+    /// Hold limits refused by [`HoldLimits::validate`].
+    BadHold,
+}
+
+/// A scenario that cannot be flown: where, why, and which check refused it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScenarioError {
     /// The file, when the scenario came from one.
     pub file: Option<PathBuf>,
+    /// The command-line flag that set the offending field, when one did (the message then
+    /// names the flag instead of the file and the field).
+    pub flag: Option<String>,
     /// The offending field, as a TOML path (`vehicles[2].offset_m[0]`).
     pub field: String,
+    /// The check that refused it.
+    pub kind: ScenarioErrorKind,
     /// What is wrong, with the value.
     pub message: String,
 }
 
 impl std::fmt::Display for ScenarioError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let file = self
-            .file
-            .as_ref()
-            .map(|p| p.display().to_string())
-            .unwrap_or_else(|| "<scenario>".into());
+        if let Some(flag) = &self.flag {
+            return write!(f, "{flag}: {}", self.message);
+        }
+        match &self.file {
+            Some(p) => write!(f, "{}: ", p.display())?,
+            None => f.write_str("<scenario>: ")?,
+        }
         if self.field.is_empty() {
-            write!(f, "{file}: {}", self.message)
+            f.write_str(&self.message)
         } else {
-            write!(f, "{file}: {}: {}", self.field, self.message)
+            write!(f, "{}: {}", self.field, self.message)
         }
     }
 }
 
 impl std::error::Error for ScenarioError {}
 
-fn err(field: impl Into<String>, message: impl Into<String>) -> ScenarioError {
-    ScenarioError {
-        file: None,
-        field: field.into(),
-        message: message.into(),
+impl ScenarioError {
+    /// An error of `kind` at `field` (no file, no flag).
+    pub fn new(
+        kind: ScenarioErrorKind,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        Self {
+            file: None,
+            flag: None,
+            field: field.into(),
+            kind,
+            message: message.into(),
+        }
+    }
+
+    /// The same error, blamed on the command-line flag that set its field.
+    pub fn with_flag(mut self, flag: impl Into<String>) -> Self {
+        self.flag = Some(flag.into());
+        self
+    }
+
+    /// The same error, in `file`.
+    pub fn in_file(mut self, file: impl Into<PathBuf>) -> Self {
+        self.file = Some(file.into());
+        self
+    }
+
+    /// Whether the offending field is `prefix` or inside it (`vehicles[0]` holds
+    /// `vehicles[0].offset_m[0]`, not `vehicles[0]x`).
+    pub fn field_is_in(&self, prefix: &str) -> bool {
+        self.field
+            .strip_prefix(prefix)
+            .is_some_and(|rest| rest.is_empty() || rest.starts_with(['.', '[']))
     }
 }
 
-/// Checks a swarm or vehicle name: ASCII letters, digits, '-' and '_', 1 to 32 characters.
-pub fn check_name(name: &str) -> Result<(), String> {
-    if name.is_empty() || name.len() > 32 {
-        return Err(format!("name {name:?} must have 1 to 32 characters"));
-    }
-    if let Some(c) = name
-        .chars()
-        .find(|c| !(c.is_ascii_alphanumeric() || *c == '-' || *c == '_'))
-    {
-        return Err(format!(
-            "name {name:?} has the character {c:?}; use ASCII letters, digits, '-' and '_'"
-        ));
-    }
-    Ok(())
+use ScenarioErrorKind as K;
+
+fn err(
+    kind: ScenarioErrorKind,
+    field: impl Into<String>,
+    message: impl Into<String>,
+) -> ScenarioError {
+    ScenarioError::new(kind, field, message)
+}
+
+fn check_name(field: &str, name: &str) -> Result<(), ScenarioError> {
+    validate_name(name).map_err(|e| err(K::BadName, field, e.to_string()))
 }
 
 fn finite(field: &str, v: f64) -> Result<(), ScenarioError> {
     if v.is_finite() {
         Ok(())
     } else {
-        Err(err(field, format!("must be a finite number, got {v}")))
+        Err(err(
+            K::NonFinite,
+            field,
+            format!("must be a finite number, got {v}"),
+        ))
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), ScenarioError> {
+    finite(field, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(err(
+            K::NonPositive,
+            field,
+            format!("must be finite and > 0, got {v}"),
+        ))
     }
 }
 
 impl Scenario {
+    /// A scenario of `vehicles` with every other field at its default: what a process started
+    /// by hand without `--scenario` flies (its flags then set the fields they name).
+    pub fn with_vehicles(name: &str, vehicles: Vec<VehicleConfig>) -> Self {
+        Self {
+            name: name.to_string(),
+            description: String::new(),
+            seed: default_seed(),
+            duration_s: default_duration(),
+            clock: ClockMode::default(),
+            plant_rate_hz: default_plant_rate(),
+            mocap: MocapConfig::default(),
+            formation: FormationConfig::default(),
+            defaults: VehicleDefaults::default(),
+            vehicles,
+            external: Vec::new(),
+        }
+    }
+
     /// Parses TOML text; `file` is only used in error messages. Does not validate.
     pub fn parse(text: &str, file: Option<&Path>) -> Result<Self, ScenarioError> {
         toml::from_str::<Scenario>(text).map_err(|e| {
-            let field = String::new();
             let mut message = e.message().to_string();
+            let kind = if message.starts_with("unknown field") {
+                K::UnknownField
+            } else if message.starts_with("missing field") {
+                K::MissingField
+            } else {
+                K::Parse
+            };
             if let Some(span) = e.span() {
-                let line = text[..span.start.min(text.len())].lines().count().max(1);
+                // Lines before the error's start, plus its own.
+                let line = text.as_bytes()[..span.start.min(text.len())]
+                    .iter()
+                    .filter(|b| **b == b'\n')
+                    .count()
+                    + 1;
                 message = format!("line {line}: {message}");
             }
             ScenarioError {
                 file: file.map(Path::to_path_buf),
-                field,
-                message,
+                ..err(kind, "", message)
             }
         })
     }
 
+    /// Reads and parses a scenario file. Does not validate.
+    pub fn read(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| err(K::Read, "", format!("cannot read: {e}")).in_file(path))?;
+        Self::parse(&text, Some(path))
+    }
+
     /// Reads, parses and validates a scenario file.
-    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
-            file: Some(path.to_path_buf()),
-            field: String::new(),
-            message: format!("cannot read: {e}"),
-        })?;
-        let s = Self::parse(&text, Some(path))?;
-        s.validate().map_err(|mut e| {
-            e.file = Some(path.to_path_buf());
-            e
-        })?;
-        Ok(s)
+    pub fn load(path: &Path) -> Result<ValidScenario, ScenarioError> {
+        Self::read(path)?.validated().map_err(|e| e.in_file(path))
+    }
+
+    /// A built-in scenario by name, parsed but not validated (to edit it, then validate).
+    pub fn parse_builtin(name: &str) -> Result<Self, ScenarioError> {
+        let (_, text) = BUILTIN
+            .iter()
+            .find(|(n, _)| *n == name)
+            .ok_or_else(|| no_such_scenario(name))?;
+        Self::parse(text, Some(Path::new(name)))
     }
 
     /// A built-in scenario by name, validated.
-    pub fn builtin(name: &str) -> Option<Self> {
-        BUILTIN
-            .iter()
-            .find(|(n, _)| *n == name)
-            .and_then(|(_, text)| Self::parse(text, None).ok())
+    pub fn builtin(name: &str) -> Result<ValidScenario, ScenarioError> {
+        Self::parse_builtin(name)?
+            .validated()
+            .map_err(|e| e.in_file(name))
     }
 
-    /// A scenario from a file path, or a built-in one by name if no such file exists.
-    pub fn load_or_builtin(spec: &str) -> Result<Self, ScenarioError> {
+    /// A scenario from a file path, or a built-in one by name if no such file exists; parsed,
+    /// not validated (a process applies its flags first).
+    pub fn read_or_builtin(spec: &str) -> Result<Self, ScenarioError> {
         let path = Path::new(spec);
         if path.exists() {
-            return Self::load(path);
+            Self::read(path)
+        } else {
+            Self::parse_builtin(spec)
         }
-        Self::builtin(spec).ok_or_else(|| ScenarioError {
-            file: Some(path.to_path_buf()),
-            field: String::new(),
-            message: format!(
-                "no such file, and no built-in scenario of that name (built-in: {})",
-                BUILTIN
-                    .iter()
-                    .map(|(n, _)| *n)
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
-        })
+    }
+
+    /// A scenario from a file path, or a built-in one by name if no such file exists, validated.
+    pub fn load_or_builtin(spec: &str) -> Result<ValidScenario, ScenarioError> {
+        Self::read_or_builtin(spec)?
+            .validated()
+            .map_err(|e| e.in_file(spec))
     }
 
     /// The vehicle named `name`.
@@ -408,7 +604,17 @@ impl Scenario {
         self.vehicles.iter().find(|v| v.name == name)
     }
 
-    /// Mocap frames per plant... plant steps per mocap frame.
+    /// The external vehicle named `name`.
+    pub fn external_vehicle(&self, name: &str) -> Option<&ExternalVehicle> {
+        self.external.iter().find(|v| v.name == name)
+    }
+
+    /// Whether `name` is a vehicle of the scenario or an external one.
+    pub fn knows(&self, name: &str) -> bool {
+        self.vehicle(name).is_some() || self.external_vehicle(name).is_some()
+    }
+
+    /// Plant steps per mocap frame.
     pub fn plant_substeps(&self) -> u32 {
         (self.plant_rate_hz / self.mocap.rate_hz).round().max(1.0) as u32
     }
@@ -449,164 +655,83 @@ impl Scenario {
         d
     }
 
+    /// Validates the scenario into the type every configuration is made from.
+    pub fn validated(self) -> Result<ValidScenario, ScenarioError> {
+        let warnings = self.validate()?;
+        Ok(ValidScenario::new(self, warnings))
+    }
+
+    /// Validates what a motion-capture emulator started without a scenario needs: every
+    /// swarm-wide field (the mocap, the plant rate, the formation, the defaults), and vehicles
+    /// only if there are any.
+    pub fn validated_swarm(self) -> Result<ValidScenario, ScenarioError> {
+        let warnings = self.check(false)?;
+        Ok(ValidScenario::new(self, warnings))
+    }
+
     /// Every check of the module doc. Returns the warnings of Section 2.3 that are not errors
-    /// (the no-inversion bound (31)).
+    /// (the no-inversion bound (31)). To fly a scenario, use [`Scenario::validated`], which
+    /// runs these checks and returns the only type configurations are made from.
     pub fn validate(&self) -> Result<Vec<String>, ScenarioError> {
+        self.check(true)
+    }
+
+    fn check(&self, need_vehicles: bool) -> Result<Vec<String>, ScenarioError> {
         let mut warnings = Vec::new();
-        check_name(&self.name).map_err(|m| err("name", m))?;
-        finite("duration_s", self.duration_s)?;
-        if self.duration_s <= 0.0 {
-            return Err(err(
-                "duration_s",
-                format!("must be > 0, got {}", self.duration_s),
-            ));
-        }
-        if !(self.mocap.rate_hz.is_finite()
-            && self.mocap.rate_hz > 0.0
-            && self.mocap.rate_hz <= 1000.0)
-        {
-            return Err(err(
-                "mocap.rate_hz",
-                format!("must be in (0, 1000], got {}", self.mocap.rate_hz),
-            ));
-        }
-        for (name, sigma) in self.mocap.model.sigmas() {
-            if !(sigma.is_finite() && sigma >= 0.0) {
-                return Err(err(
-                    format!("mocap.model.{name}"),
-                    format!("must be finite and >= 0, got {sigma}"),
-                ));
-            }
-        }
-        let p = self.mocap.dropout_probability;
-        if !(p.is_finite() && (0.0..1.0).contains(&p)) {
-            return Err(err(
-                "mocap.dropout_probability",
-                format!("must be in [0, 1), got {p}"),
-            ));
-        }
-        let ratio = self.plant_rate_hz / self.mocap.rate_hz;
-        if !(self.plant_rate_hz.is_finite() && ratio >= 1.0 && (ratio - ratio.round()).abs() < 1e-9)
-        {
-            return Err(err(
-                "plant_rate_hz",
-                format!(
-                    "must be a whole multiple of mocap.rate_hz = {}, got {}",
-                    self.mocap.rate_hz, self.plant_rate_hz
-                ),
-            ));
-        }
+        check_name("name", &self.name)?;
+        positive("duration_s", self.duration_s)?;
+        self.validate_mocap()?;
         let f = &self.formation;
-        for (name, v) in [
-            ("formation.trigger_e_max_m", f.trigger_e_max_m),
-            (
-                "formation.min_initial_separation_m",
-                f.min_initial_separation_m,
-            ),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(err(name, format!("must be finite and > 0, got {v}")));
-            }
-        }
+        positive("formation.trigger_e_max_m", f.trigger_e_max_m)?;
+        positive(
+            "formation.min_initial_separation_m",
+            f.min_initial_separation_m,
+        )?;
         if !(f.settle_s.is_finite() && f.settle_s >= 0.0) {
             return Err(err(
+                K::OutOfRange,
                 "formation.settle_s",
                 format!("must be >= 0, got {}", f.settle_s),
             ));
         }
-        f.hold.validate().map_err(|m| err("formation.hold", m))?;
+        f.hold
+            .validate()
+            .map_err(|m| err(K::BadHold, "formation.hold", m))?;
         if f.leader_lost_frames == 0 {
-            return Err(err("formation.leader_lost_frames", "must be >= 1, got 0"));
+            return Err(err(
+                K::NonPositive,
+                "formation.leader_lost_frames",
+                "must be >= 1, got 0",
+            ));
         }
         self.validate_settings("defaults", &self.defaults)?;
-        if self.vehicles.is_empty() {
-            return Err(err("vehicles", "a scenario needs at least one vehicle"));
+        if need_vehicles && self.vehicles.is_empty() {
+            return Err(err(
+                K::NoVehicles,
+                "vehicles",
+                "a scenario needs at least one vehicle",
+            ));
         }
         let mut names = HashSet::new();
-        for (i, v) in self.vehicles.iter().enumerate() {
-            let at = |f: &str| format!("vehicles[{i}].{f}");
-            check_name(&v.name).map_err(|m| err(at("name"), m))?;
-            if !names.insert(v.name.as_str()) {
+        for (i, e) in self.external.iter().enumerate() {
+            check_name(&format!("external[{i}].name"), &e.name)?;
+            if !names.insert(e.name.as_str()) {
                 return Err(err(
-                    at("name"),
-                    format!("duplicate vehicle name {:?}", v.name),
+                    K::DuplicateName,
+                    format!("external[{i}].name"),
+                    format!("duplicate vehicle name {:?}", e.name),
                 ));
             }
-            for (k, x) in v.initial_position_m.iter().enumerate() {
-                finite(&at(&format!("initial_position_m[{k}]")), *x)?;
-            }
-            if v.initial_position_m[2] > 0.0 {
-                return Err(err(
-                    at("initial_position_m[2]"),
-                    format!(
-                        "z = {} is under the floor (NED: z is down, heights are negative)",
-                        v.initial_position_m[2]
-                    ),
-                ));
-            }
-            for (k, x) in v.initial_attitude_rpy_rad.iter().enumerate() {
-                finite(&at(&format!("initial_attitude_rpy_rad[{k}]")), *x)?;
-            }
-            match (&v.path, &v.leader) {
-                (Some(_), Some(_)) => {
-                    return Err(err(
-                        at("leader"),
-                        format!(
-                            "vehicle {:?} has both a path and a leader; a leader has a path, a \
-                             follower a leader",
-                            v.name
-                        ),
-                    ));
-                }
-                (None, None) => {
-                    return Err(err(
-                        at("path"),
-                        format!("vehicle {:?} has neither a path nor a leader", v.name),
-                    ));
-                }
-                (Some(path), None) => {
-                    path.build().map_err(|e| err(at("path"), e.to_string()))?;
-                    if v.offset_m.is_some() {
-                        return Err(err(at("offset_m"), "a leader has no offset"));
-                    }
-                }
-                (None, Some(l)) => {
-                    if l == &v.name {
-                        return Err(err(
-                            at("leader"),
-                            format!("vehicle {:?} leads itself", v.name),
-                        ));
-                    }
-                    if !self.vehicles.iter().any(|o| &o.name == l) {
-                        return Err(err(
-                            at("leader"),
-                            format!(
-                                "leader {l:?} of {:?} is not a vehicle of this scenario",
-                                v.name
-                            ),
-                        ));
-                    }
-                    let d = v.offset_m.ok_or_else(|| {
-                        err(
-                            at("offset_m"),
-                            format!("follower {:?} needs offset_m = [dx, dy, dz]", v.name),
-                        )
-                    })?;
-                    for (k, x) in d.iter().enumerate() {
-                        finite(&at(&format!("offset_m[{k}]")), *x)?;
-                    }
-                    if d[0] == 0.0 {
-                        return Err(err(
-                            at("offset_m[0]"),
-                            "d_x = 0: Gamma of eq (15) is singular; choose a non-zero d_x",
-                        ));
-                    }
+            if let Some(d) = e.offset_m {
+                for (k, x) in d.iter().enumerate() {
+                    finite(&format!("external[{i}].offset_m[{k}]"), *x)?;
                 }
             }
-            let s = self.settings_of(v);
-            self.validate_settings(&format!("vehicles[{i}]"), &s)?;
         }
-        // Cycles: every chain of leaders must end at a path leader.
+        for (i, v) in self.vehicles.iter().enumerate() {
+            self.validate_vehicle(i, v, &mut names)?;
+        }
+        // Cycles: every chain of leaders must end at a path leader (or an external vehicle).
         let leaders = self.leaders();
         for (i, v) in self.vehicles.iter().enumerate() {
             let mut seen = vec![v.name.as_str()];
@@ -615,6 +740,7 @@ impl Scenario {
                 if seen.contains(l) {
                     seen.push(l);
                     return Err(err(
+                        K::Cycle,
                         format!("vehicles[{i}].leader"),
                         format!("cycle in the leader graph: {}", seen.join(" -> ")),
                     ));
@@ -628,20 +754,14 @@ impl Scenario {
             let (Some(l), Some(d)) = (&v.leader, v.offset_m) else {
                 continue;
             };
-            let Some(path) = self.vehicle(l).and_then(|lv| lv.path.as_ref()) else {
+            let Some(kappa) = self.path_curvature_of(l) else {
                 continue;
             };
-            let Ok(built) = path.build() else { continue };
-            let kappa = built.max_horizontal_curvature_per_m();
-            let offset = FormationOffset {
-                dx_m: d[0],
-                dy_m: d[1],
-                dz_m: d[2],
-            };
-            for w in check_conditions(&offset, kappa) {
+            for w in check_conditions(&FormationOffset::from(d), kappa) {
                 match w {
                     GeneratorWarning::CurvatureTooHigh { .. } => {
                         return Err(err(
+                            K::CurvatureBound,
                             format!("vehicles[{i}].offset_m[0]"),
                             format!(
                                 "{w} (leader {l:?}'s path has maximum curvature {kappa:.4} 1/m)"
@@ -663,6 +783,7 @@ impl Scenario {
                     .norm();
                 if d < min {
                     return Err(err(
+                        K::TooClose,
                         format!("vehicles[{i}].initial_position_m"),
                         format!(
                             "{:?} starts {d:.3} m from {:?}, closer than formation.min_initial_separation_m = {min}",
@@ -675,26 +796,207 @@ impl Scenario {
         Ok(warnings)
     }
 
-    /// `successor` and `handover` (module doc).
-    fn validate_handover(&self) -> Result<(), ScenarioError> {
-        for (i, v) in self.vehicles.iter().enumerate() {
-            let Some(s) = &v.successor else { continue };
-            let at = format!("vehicles[{i}].successor");
-            let Some(sv) = self.vehicle(s) else {
+    /// The emulated motion capture and the plant rate it divides.
+    fn validate_mocap(&self) -> Result<(), ScenarioError> {
+        let rate = self.mocap.rate_hz;
+        finite("mocap.rate_hz", rate)?;
+        if !(rate > 0.0 && rate <= 1000.0) {
+            return Err(err(
+                K::OutOfRange,
+                "mocap.rate_hz",
+                format!("must be in (0, 1000], got {rate}"),
+            ));
+        }
+        for (name, sigma) in self.mocap.model.sigmas() {
+            let field = format!("mocap.model.{name}");
+            finite(&field, sigma)?;
+            if sigma < 0.0 {
                 return Err(err(
-                    at,
+                    K::OutOfRange,
+                    field,
+                    format!("must be finite and >= 0, got {sigma}"),
+                ));
+            }
+        }
+        let p = self.mocap.dropout_probability;
+        finite("mocap.dropout_probability", p)?;
+        if !(0.0..1.0).contains(&p) {
+            return Err(err(
+                K::OutOfRange,
+                "mocap.dropout_probability",
+                format!("must be in [0, 1), got {p}"),
+            ));
+        }
+        finite("plant_rate_hz", self.plant_rate_hz)?;
+        let ratio = self.plant_rate_hz / rate;
+        if !(ratio >= 1.0 && (ratio - ratio.round()).abs() < 1e-9) {
+            return Err(err(
+                K::RateMismatch,
+                "plant_rate_hz",
+                format!(
+                    "plant_rate_hz = {} is not a whole multiple of mocap.rate_hz = {rate}",
+                    self.plant_rate_hz
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// One vehicle's own fields (`names` holds the names seen so far).
+    fn validate_vehicle<'a>(
+        &self,
+        i: usize,
+        v: &'a VehicleConfig,
+        names: &mut HashSet<&'a str>,
+    ) -> Result<(), ScenarioError> {
+        let at = |f: &str| format!("vehicles[{i}].{f}");
+        check_name(&at("name"), &v.name)?;
+        if !names.insert(v.name.as_str()) {
+            return Err(err(
+                K::DuplicateName,
+                at("name"),
+                format!("duplicate vehicle name {:?}", v.name),
+            ));
+        }
+        for (k, x) in v.initial_position_m.iter().enumerate() {
+            finite(&at(&format!("initial_position_m[{k}]")), *x)?;
+        }
+        if v.initial_position_m[2] > 0.0 {
+            return Err(err(
+                K::UnderFloor,
+                at("initial_position_m[2]"),
+                format!(
+                    "z = {} is under the floor (NED: z is down, heights are negative)",
+                    v.initial_position_m[2]
+                ),
+            ));
+        }
+        for (k, x) in v.initial_attitude_rpy_rad.iter().enumerate() {
+            finite(&at(&format!("initial_attitude_rpy_rad[{k}]")), *x)?;
+        }
+        match (&v.path, &v.leader) {
+            (Some(_), Some(_)) => {
+                return Err(err(
+                    K::BadRole,
+                    at("leader"),
                     format!(
-                        "successor {s:?} of {:?} is not a vehicle of this scenario",
+                        "vehicle {:?} has both a path and a leader; a leader has a path, a \
+                         follower a leader",
                         v.name
                     ),
                 ));
-            };
-            if sv.leader.as_deref() != Some(v.name.as_str()) {
+            }
+            (None, None) => {
                 return Err(err(
+                    K::BadRole,
+                    at("path"),
+                    format!("vehicle {:?} has neither a path nor a leader", v.name),
+                ));
+            }
+            (Some(path), None) => {
+                path.build()
+                    .map_err(|e| err(K::BadPath, at("path"), e.to_string()))?;
+                if v.offset_m.is_some() {
+                    return Err(err(K::BadRole, at("offset_m"), "a leader has no offset"));
+                }
+            }
+            (None, Some(l)) => {
+                check_name(&at("leader"), l)?;
+                if l == &v.name {
+                    return Err(err(
+                        K::Cycle,
+                        at("leader"),
+                        format!("vehicle {:?} cannot lead itself", v.name),
+                    ));
+                }
+                if !self.knows(l) {
+                    return Err(err(
+                        K::UnknownLeader,
+                        at("leader"),
+                        format!(
+                            "leader {l:?} of {:?} is not a vehicle of this scenario",
+                            v.name
+                        ),
+                    ));
+                }
+                let d = v.offset_m.ok_or_else(|| {
+                    err(
+                        K::MissingField,
+                        at("offset_m"),
+                        format!("follower {:?} needs offset_m = [dx, dy, dz]", v.name),
+                    )
+                })?;
+                for (k, x) in d.iter().enumerate() {
+                    finite(&at(&format!("offset_m[{k}]")), *x)?;
+                }
+                if d[0] == 0.0 {
+                    return Err(err(
+                        K::SingularOffset,
+                        at("offset_m[0]"),
+                        "d_x = 0: Gamma of eq (15) is singular; choose a non-zero d_x",
+                    ));
+                }
+            }
+        }
+        self.validate_settings(&format!("vehicles[{i}]"), &self.settings_of(v))
+    }
+
+    /// The maximum horizontal curvature of vehicle `name`'s path, if it is a path leader.
+    fn path_curvature_of(&self, name: &str) -> Option<f64> {
+        let path = self.vehicle(name)?.path.as_ref()?;
+        Some(path.build().ok()?.max_horizontal_curvature_per_m())
+    }
+
+    /// The successor named by vehicle or external vehicle `name`.
+    fn successor_of(&self, name: &str) -> Option<&str> {
+        match self.vehicle(name) {
+            Some(v) => v.successor.as_deref(),
+            None => self.external_vehicle(name)?.successor.as_deref(),
+        }
+    }
+
+    /// `successor` and `handover` (module doc).
+    fn validate_handover(&self) -> Result<(), ScenarioError> {
+        let named = self
+            .vehicles
+            .iter()
+            .map(|v| (v.name.as_str(), v.successor.as_deref(), "vehicles"))
+            .enumerate()
+            .chain(
+                self.external
+                    .iter()
+                    .map(|v| (v.name.as_str(), v.successor.as_deref(), "external"))
+                    .enumerate(),
+            );
+        for (i, (name, successor, list)) in named {
+            let Some(s) = successor else { continue };
+            let at = format!("{list}[{i}].successor");
+            check_name(&at, s)?;
+            if s == name {
+                return Err(err(
+                    K::BadSuccessor,
                     at,
                     format!(
-                        "successor {s:?} of {:?} is not a direct follower of it (its leader is {})",
-                        v.name,
+                        "successor {s:?} of {name:?} is the leader itself; name one of its direct followers"
+                    ),
+                ));
+            }
+            if self.external_vehicle(s).is_some() {
+                continue; // nothing is known of it
+            }
+            let Some(sv) = self.vehicle(s) else {
+                return Err(err(
+                    K::BadSuccessor,
+                    at,
+                    format!("successor {s:?} of {name:?} is not a vehicle of this scenario"),
+                ));
+            };
+            if sv.leader.as_deref() != Some(name) {
+                return Err(err(
+                    K::BadSuccessor,
+                    at,
+                    format!(
+                        "successor {s:?} of {name:?} is not a direct follower of it (its leader is {})",
                         sv.leader
                             .as_deref()
                             .map_or("none: it has a path".to_string(), |l| format!("{l:?}"))
@@ -703,17 +1005,24 @@ impl Scenario {
             }
         }
         for (i, v) in self.vehicles.iter().enumerate() {
-            let successor = v
-                .leader
-                .as_deref()
-                .and_then(|l| self.vehicle(l))
-                .and_then(|l| l.successor.as_deref());
+            let successor = v.leader.as_deref().and_then(|l| self.successor_of(l));
             let explicit = v.handover.is_some();
-            if explicit && successor.is_none_or(|s| s == v.name) {
+            if explicit && successor.is_none() {
                 return Err(err(
+                    K::BadHandover,
                     format!("vehicles[{i}].handover"),
                     format!(
-                        "{:?} has a hand-over offset but its leader has no successor to follow (or it is the successor)",
+                        "{:?} has a hand-over offset but its leader has no successor to follow",
+                        v.name
+                    ),
+                ));
+            }
+            if explicit && successor == Some(v.name.as_str()) {
+                return Err(err(
+                    K::BadHandover,
+                    format!("vehicles[{i}].handover"),
+                    format!(
+                        "{:?} is its leader's successor: it leads, it has no hand-over offset to follow",
                         v.name
                     ),
                 ));
@@ -725,6 +1034,20 @@ impl Scenario {
                     }
                 }
             }
+            if let Some(s) = successor
+                && s != v.name
+                && !explicit
+                && self.offset_of(s).is_none()
+            {
+                return Err(err(
+                    K::BadHandover,
+                    format!("vehicles[{i}].handover"),
+                    format!(
+                        "{:?} follows {s:?} after a hand-over, but nothing says where: {s:?} flies outside this scenario; give a hand-over offset",
+                        v.name
+                    ),
+                ));
+            }
             let Some(Handover::Rejoin { offset, .. }) = self.handover_of(&v.name) else {
                 continue;
             };
@@ -735,19 +1058,21 @@ impl Scenario {
             };
             if offset.dx_m == 0.0 {
                 return Err(err(
+                    K::SingularOffset,
                     field,
                     "hand-over d_x = 0: Gamma of eq (15) is singular; choose a non-zero d_x",
                 ));
             }
-            let l = v.leader.as_deref().unwrap_or_default();
-            let Some(path) = self.vehicle(l).and_then(|lv| lv.path.as_ref()) else {
+            let Some(l) = v.leader.as_deref() else {
                 continue;
             };
-            let Ok(built) = path.build() else { continue };
-            let kappa = built.max_horizontal_curvature_per_m();
+            let Some(kappa) = self.path_curvature_of(l) else {
+                continue;
+            };
             for w in check_conditions(&offset, kappa) {
                 if let GeneratorWarning::CurvatureTooHigh { .. } = w {
                     return Err(err(
+                        K::CurvatureBound,
                         field,
                         format!(
                             "hand-over offset d_x = {}: {w} (the successor flies on along {l:?}'s path, maximum curvature {kappa:.4} 1/m)",
@@ -760,31 +1085,36 @@ impl Scenario {
         Ok(())
     }
 
+    /// The offset of vehicle or external vehicle `name`, when known.
+    fn offset_of(&self, name: &str) -> Option<[f64; 3]> {
+        match self.vehicle(name) {
+            Some(v) => v.offset_m,
+            None => self.external_vehicle(name)?.offset_m,
+        }
+    }
+
     /// Vehicle `name`'s part in a hand-over: [`Handover::Successor`] if it is its leader's
     /// successor, [`Handover::Rejoin`] with its hand-over offset if its leader has another
-    /// successor, `None` otherwise.
+    /// successor, `None` otherwise. An explicit offset without `d_z` takes `d_z - d_z,S`, or 0
+    /// (the successor's height) when the successor's offset is unknown (an external vehicle).
     pub fn handover_of(&self, name: &str) -> Option<Handover> {
         let v = self.vehicle(name)?;
-        let leader = self.vehicle(v.leader.as_deref()?)?;
-        let successor = leader.successor.as_deref()?;
+        let successor = self.successor_of(v.leader.as_deref()?)?;
         if successor == name {
             return Some(Handover::Successor);
         }
-        let offset = |d: [f64; 3]| FormationOffset {
-            dx_m: d[0],
-            dy_m: d[1],
-            dz_m: d[2],
-        };
-        let d_f = offset(v.offset_m?);
-        let d_s = offset(self.vehicle(successor)?.offset_m?);
-        let derived = handover_offset(&d_f, &d_s);
-        let offset = match v.handover {
-            Some(h) => FormationOffset {
+        let d_f = FormationOffset::from(v.offset_m?);
+        let derived = self
+            .offset_of(successor)
+            .map(|d_s| handover_offset(&d_f, &FormationOffset::from(d_s)));
+        let offset = match (v.handover, derived) {
+            (Some(h), d) => FormationOffset {
                 dx_m: h.d_x,
                 dy_m: h.d_y,
-                dz_m: h.d_z.unwrap_or(derived.dz_m),
+                dz_m: h.d_z.or(d.map(|d| d.dz_m)).unwrap_or(0.0),
             },
-            None => derived,
+            (None, Some(d)) => d,
+            (None, None) => return None,
         };
         Some(Handover::Rejoin {
             successor: successor.to_string(),
@@ -795,23 +1125,20 @@ impl Scenario {
     fn validate_settings(&self, at: &str, s: &VehicleDefaults) -> Result<(), ScenarioError> {
         s.params
             .validate()
-            .map_err(|e| err(format!("{at}.params"), e.to_string()))?;
+            .map_err(|e| err(K::BadParams, format!("{at}.params"), e.to_string()))?;
         s.tracking
             .validate()
-            .map_err(|e| err(format!("{at}.tracking"), e.to_string()))?;
+            .map_err(|e| err(K::BadGains, format!("{at}.tracking"), e.to_string()))?;
         s.generator
             .validate()
-            .map_err(|e| err(format!("{at}.generator"), e.to_string()))?;
+            .map_err(|e| err(K::BadGains, format!("{at}.generator"), e.to_string()))?;
         s.estimator
             .build(self.mocap.rate_hz)
-            .map_err(|e| err(format!("{at}.estimator"), e.to_string()))?;
-        let d = s.own_state.disturbance_mps2_per_rthz;
-        if !(d.is_finite() && d > 0.0) {
-            return Err(err(
-                format!("{at}.own_state.disturbance_mps2_per_rthz"),
-                format!("must be finite and > 0, got {d}"),
-            ));
-        }
+            .map_err(|e| err(K::BadEstimator, format!("{at}.estimator"), e.to_string()))?;
+        positive(
+            &format!("{at}.own_state.disturbance_mps2_per_rthz"),
+            s.own_state.disturbance_mps2_per_rthz,
+        )?;
         let fs = &s.failsafe;
         for (name, v) in [
             ("command_timeout_s", fs.command_timeout_s),
@@ -820,12 +1147,7 @@ impl Scenario {
             ("vertical_speed_gain_per_s", fs.vertical_speed_gain_per_s),
             ("rate_loop_gain_per_s", fs.rate_loop_gain_per_s),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(err(
-                    format!("{at}.failsafe.{name}"),
-                    format!("must be finite and > 0, got {v}"),
-                ));
-            }
+            positive(&format!("{at}.failsafe.{name}"), v)?;
         }
         Ok(())
     }
@@ -844,48 +1166,24 @@ impl Scenario {
         }
     }
 
-    /// The brain of vehicle `name`.
-    pub fn brain_config(&self, name: &str) -> Option<BrainConfig> {
-        let v = self.vehicle(name)?;
-        let s = self.settings_of(v);
-        let role = match (&v.path, &v.leader) {
-            (Some(path), _) => Role::Leader { path: path.clone() },
-            (None, Some(leader)) => {
-                let d = v.offset_m.unwrap_or([0.0; 3]);
-                Role::Follower {
-                    leader: leader.clone(),
-                    offset: FormationOffset {
-                        dx_m: d[0],
-                        dy_m: d[1],
-                        dz_m: d[2],
-                    },
-                    generator: s.generator,
-                    estimator: s.estimator.clone(),
-                    handover: self.handover_of(name),
-                }
-            }
-            (None, None) => return None,
-        };
-        let f = &self.formation;
-        Some(BrainConfig {
-            name: v.name.clone(),
-            role,
-            params: s.params,
-            tracking: s.tracking,
-            actuation: s.actuation,
-            own_state: s.own_state,
-            measurement: self.mocap.model,
-            trigger_e_max_m: f.trigger_e_max_m,
-            leader_lost_frames: f.leader_lost_frames,
-            status_stale_frames: f.status_stale_frames,
-            rejoin_frames: f.rejoin_frames,
-            own_lost_frames: f.own_lost_frames,
-            hold: f.hold,
-        })
-    }
-
     /// The TOML text of this scenario (for recordings and `--dump`).
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).unwrap_or_default()
     }
+}
+
+fn no_such_scenario(spec: &str) -> ScenarioError {
+    err(
+        K::NoSuchScenario,
+        "",
+        format!(
+            "no such file, and no built-in scenario of that name (built-in: {})",
+            BUILTIN
+                .iter()
+                .map(|(n, _)| *n)
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    )
+    .in_file(spec)
 }

@@ -11,7 +11,7 @@
 //! ```
 //! use echelon_core::{scenario::Scenario, sim::Simulation};
 //! let scenario = Scenario::builtin("section-4").unwrap();
-//! let mut sim = Simulation::new(&scenario).unwrap();
+//! let mut sim = Simulation::from_valid(&scenario).unwrap();
 //! for _ in 0..50 { sim.step(); }
 //! assert_eq!(sim.frame(), 50);
 //! ```
@@ -20,10 +20,8 @@ use crate::brain::{Brain, BrainInput, BrainOutput, BrainState, PeerStatus};
 use crate::firmware::ActuationMode;
 use crate::mocap::{BodyTracker, BodyTruth, Measurement};
 use crate::plant::Plant;
-use crate::quadrotor::QuadrotorState;
-use crate::scenario::{Scenario, ScenarioError};
+use crate::scenario::{Scenario, ScenarioError, ScenarioErrorKind, ValidScenario};
 use crate::summary::{SummaryBuilder, VehicleSample};
-use nalgebra::Vector3;
 
 /// One vehicle in one frame of a simulation.
 #[derive(Debug, Clone, Copy)]
@@ -85,44 +83,46 @@ pub fn counts_as_ready(state: BrainState) -> bool {
 }
 
 impl Simulation {
-    /// Builds a validated scenario's swarm, every vehicle at its initial state.
+    /// Validates a scenario and builds its swarm ([`Simulation::from_valid`]).
     pub fn new(scenario: &Scenario) -> Result<Self, ScenarioError> {
-        scenario.validate()?;
+        Self::from_valid(&scenario.clone().validated()?)
+    }
+
+    /// Builds a validated scenario's swarm, every vehicle at its initial state.
+    pub fn from_valid(valid: &ValidScenario) -> Result<Self, ScenarioError> {
+        let scenario = valid.scenario();
         let names: Vec<&str> = scenario.vehicles.iter().map(|v| v.name.as_str()).collect();
         let mut vehicles = Vec::with_capacity(names.len());
         for (i, v) in scenario.vehicles.iter().enumerate() {
             let at = |f: &str| format!("vehicles[{i}].{f}");
-            let config = scenario
-                .brain_config(&v.name)
-                .ok_or_else(|| ScenarioError {
-                    file: None,
-                    field: at("name"),
-                    message: "not a flyable vehicle".into(),
-                })?;
-            let settings = scenario.settings_of(v);
-            let brain = Brain::new(config, scenario.mocap.rate_hz).map_err(|e| ScenarioError {
-                file: None,
-                field: at("name"),
-                message: e.to_string(),
-            })?;
-            let [r, p, y] = v.initial_attitude_rpy_rad;
-            let pos = Vector3::from(v.initial_position_m);
-            let state = if pos.z >= 0.0 && r == 0.0 && p == 0.0 {
-                QuadrotorState::at_rest_on_floor(pos, y)
-            } else {
-                QuadrotorState::in_air(pos, r, p, y)
+            let brain_config = valid.brain_config(&v.name);
+            let plant_config = valid.plant_config(&v.name);
+            let (Some(config), Some(plant_config)) = (brain_config, plant_config) else {
+                return Err(ScenarioError::new(
+                    ScenarioErrorKind::BadRole,
+                    at("name"),
+                    "not a flyable vehicle",
+                ));
             };
-            let plant = Plant::new(settings.params, settings.failsafe, state).map_err(|e| {
-                ScenarioError {
-                    file: None,
-                    field: at("params"),
-                    message: e.to_string(),
-                }
+            let torque_mode = config.actuation == ActuationMode::Torque;
+            let brain = Brain::new(config, scenario.mocap.rate_hz).map_err(|e| {
+                ScenarioError::new(ScenarioErrorKind::BadParams, at("name"), e.to_string())
             })?;
+            let plant = plant_config.build().map_err(|e| {
+                ScenarioError::new(ScenarioErrorKind::BadParams, at("params"), e.to_string())
+            })?;
+            let tracker =
+                BodyTracker::new(valid.mocap_config(), scenario.seed, &v.name).map_err(|e| {
+                    ScenarioError::new(
+                        ScenarioErrorKind::OutOfRange,
+                        format!("mocap.model.{}", e.name),
+                        e.to_string(),
+                    )
+                })?;
             vehicles.push(SimVehicle {
                 brain,
                 plant,
-                tracker: BodyTracker::new(scenario.mocap, scenario.seed, &v.name),
+                tracker,
                 leader: v
                     .leader
                     .as_ref()
@@ -134,7 +134,7 @@ impl Simulation {
                     _ => None,
                 },
                 status: None,
-                torque_mode: settings.actuation == ActuationMode::Torque,
+                torque_mode,
             });
         }
         Ok(Self {

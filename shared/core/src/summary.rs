@@ -168,15 +168,7 @@ impl SummaryBuilder {
             .map(|v| {
                 let l = v.leader.as_ref()?;
                 let j = names.iter().position(|n| n == l)?;
-                let d = v.offset_m?;
-                Some((
-                    j,
-                    FormationOffset {
-                        dx_m: d[0],
-                        dy_m: d[1],
-                        dz_m: d[2],
-                    },
-                ))
+                Some((j, FormationOffset::from(v.offset_m?)))
             })
             .collect();
         Self::new(&s.name, names, leaders, s.formation.settle_s)

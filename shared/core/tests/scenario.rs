@@ -1,13 +1,27 @@
 //! Scenario validation and the hand-over fields: what `successor` and `handover` mean once
-//! validated, and which values are refused (naming the field and the value).
+//! validated, and which values are refused (by which check, at which field).
 
+use echelon_core::brain::Role;
+use echelon_core::generator::FormationOffset;
 use echelon_core::handover::Handover;
-use echelon_core::scenario::{HandoverOffsetConfig, Scenario};
+use echelon_core::scenario::{
+    BUILTIN, ExternalVehicle, HandoverOffsetConfig, Scenario, ScenarioErrorKind as K, VehicleConfig,
+};
+
+fn section_4() -> Scenario {
+    Scenario::parse_builtin("section-4").expect("built-in")
+}
 
 fn section_4_with_successor() -> Scenario {
-    let mut s = Scenario::builtin("section-4").expect("built-in");
+    let mut s = section_4();
     s.vehicles[0].successor = Some("f1".into());
     s
+}
+
+/// The error of `s`: its kind and field.
+fn refused(s: &Scenario) -> (K, String) {
+    let e = s.validate().expect_err("refused");
+    (e.kind, e.field)
 }
 
 #[test]
@@ -43,18 +57,20 @@ fn a_successor_and_its_siblings_hand_over_offsets() {
 }
 
 #[test]
-fn bad_hand_over_fields_name_the_field_and_the_value() {
+fn bad_hand_over_fields_are_refused_by_kind_and_field() {
     let mut s = section_4_with_successor();
     s.vehicles[0].successor = Some("f9".into());
-    let e = s.validate().unwrap_err();
-    assert_eq!(e.field, "vehicles[0].successor");
-    assert!(e.message.contains("\"f9\""), "{e}");
+    assert_eq!(
+        refused(&s),
+        (K::BadSuccessor, "vehicles[0].successor".into())
+    );
 
-    let mut s = Scenario::builtin("section-4").expect("built-in");
+    let mut s = section_4();
     s.vehicles[1].successor = Some("f2".into());
-    let e = s.validate().unwrap_err();
-    assert_eq!(e.field, "vehicles[1].successor");
-    assert!(e.message.contains("not a direct follower"), "{e}");
+    assert_eq!(
+        refused(&s),
+        (K::BadSuccessor, "vehicles[1].successor".into())
+    );
 
     let mut s = section_4_with_successor();
     s.vehicles[2].handover = Some(HandoverOffsetConfig {
@@ -62,25 +78,26 @@ fn bad_hand_over_fields_name_the_field_and_the_value() {
         d_y: -0.7,
         d_z: None,
     });
-    let e = s.validate().unwrap_err();
-    assert_eq!(e.field, "vehicles[2].handover.d_x");
-    assert!(e.message.contains("d_x = 0"), "{e}");
+    assert_eq!(
+        refused(&s),
+        (K::SingularOffset, "vehicles[2].handover.d_x".into())
+    );
 
     // A hand-over offset where there is no successor to follow, or on the successor itself.
-    let mut s = Scenario::builtin("section-4").expect("built-in");
+    let mut s = section_4();
     s.vehicles[2].handover = Some(HandoverOffsetConfig {
         d_x: 0.35,
         d_y: -0.7,
         d_z: None,
     });
-    assert_eq!(s.validate().unwrap_err().field, "vehicles[2].handover");
+    assert_eq!(refused(&s), (K::BadHandover, "vehicles[2].handover".into()));
     let mut s = section_4_with_successor();
     s.vehicles[1].handover = Some(HandoverOffsetConfig {
         d_x: 0.35,
         d_y: -0.7,
         d_z: None,
     });
-    assert_eq!(s.validate().unwrap_err().field, "vehicles[1].handover");
+    assert_eq!(refused(&s), (K::BadHandover, "vehicles[1].handover".into()));
 
     // Lemma 2 against the lost leader's path: |d_x κ| ≥ 1.
     let mut s = section_4_with_successor();
@@ -90,6 +107,228 @@ fn bad_hand_over_fields_name_the_field_and_the_value() {
         d_z: None,
     });
     let e = s.validate().unwrap_err();
-    assert_eq!(e.field, "vehicles[2].handover.d_x");
-    assert!(e.message.contains("50"), "{e}");
+    assert_eq!(
+        (e.kind, e.field.as_str()),
+        (K::CurvatureBound, "vehicles[2].handover.d_x")
+    );
+}
+
+#[test]
+fn every_check_has_its_kind() {
+    type Case = (fn(&mut Scenario), K, &'static str);
+    let cases: Vec<Case> = vec![
+        (|s| s.name = "a b".into(), K::BadName, "name"),
+        (
+            |s| s.vehicles[2].name = "f1".into(),
+            K::DuplicateName,
+            "vehicles[2].name",
+        ),
+        (|s| s.vehicles.clear(), K::NoVehicles, "vehicles"),
+        (
+            |s| s.vehicles[1].leader = Some("x".into()),
+            K::UnknownLeader,
+            "vehicles[1].leader",
+        ),
+        (
+            |s| s.vehicles[1].leader = Some("f1".into()),
+            K::Cycle,
+            "vehicles[1].leader",
+        ),
+        (
+            |s| {
+                s.vehicles[1].leader = Some("f2".into());
+                s.vehicles[2].leader = Some("f1".into());
+            },
+            K::Cycle,
+            "vehicles[1].leader",
+        ),
+        (
+            |s| s.vehicles[1].offset_m = Some([0.0, 0.3, 0.0]),
+            K::SingularOffset,
+            "vehicles[1].offset_m[0]",
+        ),
+        (
+            |s| s.vehicles[1].offset_m = Some([f64::NAN, 0.3, 0.0]),
+            K::NonFinite,
+            "vehicles[1].offset_m[0]",
+        ),
+        (
+            |s| s.vehicles[1].offset_m = None,
+            K::MissingField,
+            "vehicles[1].offset_m",
+        ),
+        (
+            |s| s.vehicles[0].leader = Some("f1".into()),
+            K::BadRole,
+            "vehicles[0].leader",
+        ),
+        (|s| s.duration_s = 0.0, K::NonPositive, "duration_s"),
+        (
+            |s| s.formation.trigger_e_max_m = -1.0,
+            K::NonPositive,
+            "formation.trigger_e_max_m",
+        ),
+        (|s| s.mocap.rate_hz = 0.0, K::OutOfRange, "mocap.rate_hz"),
+        (
+            |s| s.mocap.dropout_probability = 1.0,
+            K::OutOfRange,
+            "mocap.dropout_probability",
+        ),
+        (
+            |s| s.mocap.model = s.mocap.model.noiseless().with_position_sigma(f64::NAN),
+            K::NonFinite,
+            "mocap.model.position_sigma_m",
+        ),
+        (
+            |s| s.mocap.model = s.mocap.model.noiseless().with_position_sigma(-0.1),
+            K::OutOfRange,
+            "mocap.model.position_sigma_m",
+        ),
+        (
+            |s| s.plant_rate_hz = 1010.0,
+            K::RateMismatch,
+            "plant_rate_hz",
+        ),
+        (
+            |s| s.vehicles[1].initial_position_m[2] = 1.0,
+            K::UnderFloor,
+            "vehicles[1].initial_position_m[2]",
+        ),
+        (
+            |s| s.vehicles[1].initial_position_m = s.vehicles[0].initial_position_m,
+            K::TooClose,
+            "vehicles[0].initial_position_m",
+        ),
+        (
+            |s| s.vehicles[1].offset_m = Some([50.0, 0.3, 0.0]),
+            K::CurvatureBound,
+            "vehicles[1].offset_m[0]",
+        ),
+        (
+            |s| s.defaults.failsafe.command_timeout_s = 0.0,
+            K::NonPositive,
+            "defaults.failsafe.command_timeout_s",
+        ),
+    ];
+    for (i, (edit, kind, field)) in cases.into_iter().enumerate() {
+        let mut s = section_4();
+        edit(&mut s);
+        let e = s.validate().expect_err("refused");
+        assert_eq!((e.kind, e.field.as_str()), (kind, field), "case {i}: {e}");
+        assert!(e.to_string().contains(field), "case {i}: {e}");
+    }
+    let e = Scenario::parse("name = \"x\"\nvehicles = []\nbogus = 1\n", None).unwrap_err();
+    assert_eq!(e.kind, K::UnknownField, "{e}");
+    assert!(e.message.contains("line 3"), "{e}");
+    let e = Scenario::parse("vehicles = []\n", None).unwrap_err();
+    assert_eq!(e.kind, K::MissingField, "{e}");
+    assert_eq!(
+        Scenario::load_or_builtin("no-such-scenario")
+            .unwrap_err()
+            .kind,
+        K::NoSuchScenario
+    );
+}
+
+#[test]
+fn every_built_in_scenario_is_valid() {
+    for (name, _) in BUILTIN {
+        let valid = Scenario::builtin(name).expect("valid");
+        assert_eq!(valid.name, *name);
+        for v in &valid.vehicles {
+            let brain = valid.brain_config(&v.name).expect("a brain");
+            assert_eq!(brain.name, v.name);
+            let plant = valid.plant_config(&v.name).expect("a plant");
+            assert_eq!(plant.plant_rate_hz, valid.plant_rate_hz);
+        }
+        assert!(valid.brain_config("no-such-vehicle").is_none());
+        assert_eq!(valid.mocap_config(), valid.mocap);
+    }
+}
+
+#[test]
+fn an_invalid_edit_of_a_valid_scenario_is_refused_with_its_kind() {
+    let valid = Scenario::builtin("section-4").expect("valid");
+    let e = valid
+        .clone()
+        .edit(|s| s.vehicles[2].offset_m = Some([0.0, -0.35, -0.3]))
+        .unwrap_err();
+    assert_eq!(
+        (e.kind, e.field.as_str()),
+        (K::SingularOffset, "vehicles[2].offset_m[0]")
+    );
+    // Blamed on a flag, the message names the flag instead of the field.
+    let e = e.with_flag("--offset");
+    assert!(e.field_is_in("vehicles[2]") && !e.field_is_in("vehicles[2].off"));
+    assert_eq!(
+        e.to_string(),
+        "--offset: d_x = 0: Gamma of eq (15) is singular; choose a non-zero d_x"
+    );
+    let seeded = valid.edit(|s| s.seed = 7).expect("still valid");
+    assert_eq!(seeded.seed, 7);
+}
+
+#[test]
+fn a_one_vehicle_scenario_equals_the_same_vehicle_in_a_file() {
+    // What follower-proc --vehicle f --leader lead --offset 0.3,0.3,-0.2 makes without a
+    // scenario: one vehicle, its leader known by name only.
+    let f = VehicleConfig {
+        leader: Some("lead".into()),
+        offset_m: Some([0.3, 0.3, -0.2]),
+        ..VehicleConfig::new("f", [0.0; 3])
+    };
+    let mut flags = Scenario::with_vehicles("f", vec![f]);
+    flags.external.push(ExternalVehicle {
+        name: "lead".into(),
+        successor: None,
+        offset_m: None,
+    });
+    let flags = flags.validated().expect("valid");
+    let text = r#"
+        name = "f"
+        [[vehicles]]
+        name = "f"
+        leader = "lead"
+        offset_m = [0.3, 0.3, -0.2]
+        initial_position_m = [0.0, 0.0, 0.0]
+        [[external]]
+        name = "lead"
+    "#;
+    let file = Scenario::parse(text, None)
+        .expect("parse")
+        .validated()
+        .expect("valid");
+    assert_eq!(flags, file);
+    let brain = flags.brain_config("f").expect("a brain");
+    assert_eq!(brain, file.brain_config("f").expect("a brain"));
+    match brain.role {
+        Role::Follower { leader, offset, .. } => {
+            assert_eq!(leader, "lead");
+            assert_eq!(offset, FormationOffset::from([0.3, 0.3, -0.2]));
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(flags.plant_config("f"), file.plant_config("f"));
+    // An external vehicle's successor unknown offset needs an explicit hand-over offset.
+    let mut s = flags.into_scenario();
+    s.external[0].successor = Some("s".into());
+    s.external.push(ExternalVehicle {
+        name: "s".into(),
+        successor: None,
+        offset_m: None,
+    });
+    assert_eq!(refused(&s), (K::BadHandover, "vehicles[0].handover".into()));
+    s.vehicles[0].handover = Some(HandoverOffsetConfig {
+        d_x: 0.3,
+        d_y: -0.6,
+        d_z: None,
+    });
+    let s = s.validated().expect("valid");
+    assert_eq!(
+        s.handover_of("f"),
+        Some(Handover::Rejoin {
+            successor: "s".into(),
+            offset: FormationOffset::from([0.3, -0.6, 0.0]),
+        })
+    );
 }

@@ -2,19 +2,24 @@
 //! the text, parsing, validating and building a simulator from a validated scenario never panic;
 //! a rejected scenario's error names a field or a line.
 
-use echelon_core::scenario::{BUILTIN, Scenario};
+use echelon_core::scenario::{BUILTIN, Scenario, ScenarioErrorKind};
 use echelon_core::sim::Simulation;
 use proptest::prelude::*;
 
 fn check(text: &str) {
     match Scenario::parse(text, None) {
-        Ok(s) => match s.validate() {
-            Ok(_) => {
-                let _ = Simulation::new(&s);
+        Ok(s) => match s.validated() {
+            Ok(valid) => {
+                let _ = Simulation::from_valid(&valid);
             }
-            Err(e) => assert!(!e.message.is_empty()),
+            // A validation error names the field (every check has one).
+            Err(e) => assert!(!e.field.is_empty() && !e.message.is_empty(), "{e:?}"),
         },
-        Err(e) => assert!(!e.message.is_empty()),
+        // A parse error names the line (a missing top-level field has none to name).
+        Err(e) => assert!(
+            e.message.starts_with("line ") || e.kind == ScenarioErrorKind::MissingField,
+            "{e:?}"
+        ),
     }
 }
 

@@ -10,7 +10,7 @@ fn fly(
     duration_s: f64,
     edit: impl FnOnce(&mut Scenario),
 ) -> (Simulation, Vec<FrameRecord>) {
-    let mut scenario = Scenario::builtin(name).expect("built-in scenario");
+    let mut scenario = Scenario::parse_builtin(name).expect("built-in scenario");
     edit(&mut scenario);
     let mut sim = Simulation::new(&scenario).expect("valid scenario");
     let mut frames = Vec::new();
