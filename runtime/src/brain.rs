@@ -563,3 +563,152 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{FollowerArgs, LeaderArgs};
+    use crate::exit::RunError;
+    use clap::Parser;
+    use echelon_core::scenario::ScenarioErrorKind as K;
+
+    fn follower(args: &[&str]) -> Result<super::BrainRunConfig, RunError> {
+        let mut v = vec!["follower-proc"];
+        v.extend_from_slice(args);
+        FollowerArgs::try_parse_from(v)
+            .expect("flags parse")
+            .config()
+    }
+
+    /// The kind and the flag of a refused configuration.
+    fn refused(r: Result<super::BrainRunConfig, RunError>) -> (K, Option<String>) {
+        match r {
+            Err(RunError::Scenario(e)) => (e.kind, e.flag),
+            other => panic!("not a scenario error: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn an_invalid_flag_override_is_refused_with_its_kind_and_its_flag() {
+        let flags = ["--vehicle", "f", "--leader", "l"];
+        let with = |extra: &[&'static str]| {
+            let mut v = flags.to_vec();
+            v.extend_from_slice(extra);
+            follower(&v)
+        };
+        assert_eq!(
+            refused(with(&["--offset", "0,0.3,0"])),
+            (K::SingularOffset, Some("--offset".into()))
+        );
+        assert_eq!(
+            refused(with(&["--offset", "0.3,0.3,0", "--mocap-rate-hz", "0"])),
+            (K::OutOfRange, Some("--mocap-rate-hz".into()))
+        );
+        assert_eq!(
+            refused(with(&["--offset", "0.3,0.3,0", "--trigger-e-max-m=-1"])),
+            (K::NonPositive, Some("--trigger-e-max-m".into()))
+        );
+        // Over a scenario file: the flag is blamed, not the file.
+        assert_eq!(
+            refused(follower(&[
+                "--scenario",
+                "section-4",
+                "--vehicle",
+                "f2",
+                "--offset",
+                "0,-0.35,-0.3"
+            ])),
+            (K::SingularOffset, Some("--offset".into()))
+        );
+        assert_eq!(
+            refused(follower(&[
+                "--scenario",
+                "section-4",
+                "--vehicle",
+                "f2",
+                "--offset",
+                "50,-0.35,-0.3"
+            ])),
+            (K::CurvatureBound, Some("--offset".into()))
+        );
+        let e = with(&["--offset", "0,0.3,0"]).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "--offset: d_x = 0: Gamma of eq (15) is singular; choose a non-zero d_x"
+        );
+        // A bad leader name is the flag's.
+        assert_eq!(
+            refused(follower(&[
+                "--vehicle",
+                "f",
+                "--leader",
+                "a b",
+                "--offset",
+                "0.3,0.3,0"
+            ])),
+            (K::BadName, Some("--leader".into()))
+        );
+    }
+
+    #[test]
+    fn a_one_vehicle_scenario_from_flags_equals_the_scenario_file_path() {
+        let from_flags = follower(&[
+            "--vehicle",
+            "f",
+            "--leader",
+            "lead",
+            "--offset",
+            "0.3,-0.3,-0.2",
+            "--estimator",
+            "moving-average",
+        ])
+        .expect("valid");
+        let dir = std::env::temp_dir().join(format!("echelon-flags-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let file = dir.join("f.toml");
+        std::fs::write(
+            &file,
+            r#"
+name = "f"
+[[vehicles]]
+name = "f"
+leader = "lead"
+offset_m = [0.3, -0.3, -0.2]
+initial_position_m = [0.0, 0.0, 0.0]
+estimator = { kind = "moving_average" }
+[[external]]
+name = "lead"
+"#,
+        )
+        .expect("write");
+        let file = file.display().to_string();
+        let from_file = follower(&["--scenario", &file, "--vehicle", "f"]).expect("valid");
+        std::fs::remove_dir_all(&dir).expect("clean up");
+        assert_eq!(from_flags.brain, from_file.brain);
+        assert_eq!(from_flags.mocap_rate_hz, from_file.mocap_rate_hz);
+        assert_eq!(from_flags.wait_for, from_file.wait_for);
+    }
+
+    #[test]
+    fn a_leader_from_flags_flies_the_default_path_and_waits_for_no_one() {
+        let c = LeaderArgs::try_parse_from(["leader-proc", "--vehicle", "l"])
+            .expect("flags parse")
+            .config()
+            .expect("valid");
+        assert!(c.wait_for.is_empty());
+        assert!(matches!(
+            c.brain.role,
+            echelon_core::brain::Role::Leader { .. }
+        ));
+        let c = LeaderArgs::try_parse_from([
+            "leader-proc",
+            "--scenario",
+            "section-4",
+            "--vehicle",
+            "leader",
+        ])
+        .expect("flags parse")
+        .config()
+        .expect("valid");
+        assert_eq!(c.wait_for, vec!["f1".to_string(), "f2".to_string()]);
+    }
+}
