@@ -40,6 +40,18 @@
 //! [`crate::handover::handover_offset`], or at a follower's explicit `handover` offset
 //! (`d_z` defaults to `d_z - d_z,S`). See [`crate::handover`].
 //!
+//! A scenario is flown only once validated: [`Scenario::validated`] (and [`Scenario::load`],
+//! [`Scenario::builtin`], [`Scenario::load_or_builtin`], which parse and validate) returns a
+//! [`ValidScenario`], the only source of a brain's, a plant's and the motion capture's
+//! configuration ([`ValidScenario::brain_config`], [`ValidScenario::plant_config`],
+//! [`ValidScenario::mocap_config`]). A process started by hand writes its flags into the fields
+//! of its scenario (a file, a built-in, or [`Scenario::with_vehicles`] made from the flags)
+//! and validates once; a follower's leader that the scenario does not fly is one of its
+//! [`Scenario::external`] vehicles, known by name only.
+//!
+//! Every [`ScenarioError`] carries a [`ScenarioErrorKind`] (which check refused it) besides its
+//! file, field and message.
+//!
 //! [`Scenario::validate`] rejects, naming the file, the field and the value: unknown fields,
 //! duplicate or malformed names, a vehicle with both or neither of `path` and `leader`, a leader
 //! that does not exist, a vehicle that leads itself, a cycle in the leader graph, `d_x = 0`,
