@@ -403,3 +403,27 @@ impl BodyTracker {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{BodyTracker, MeasurementModel, MocapConfig};
+
+    /// A standard deviation the generator cannot draw from is refused, not replaced.
+    #[test]
+    fn a_bad_sigma_is_refused_not_replaced() {
+        for sigma in [f64::NAN, f64::INFINITY, -0.1] {
+            let config = MocapConfig {
+                model: MeasurementModel::pose().with_position_sigma(sigma),
+                ..MocapConfig::default()
+            };
+            let e = BodyTracker::new(config, 1, "a").expect_err("refused");
+            assert_eq!(e.name, "position_sigma_m");
+            assert!(e.sigma.is_nan() || e.sigma == sigma, "{e:?}");
+        }
+        let noiseless = MocapConfig {
+            model: MeasurementModel::full_state().noiseless(),
+            ..MocapConfig::default()
+        };
+        assert!(BodyTracker::new(noiseless, 1, "a").is_ok());
+    }
+}
