@@ -27,6 +27,7 @@ use std::time::{Duration, Instant};
 /// Settings both brains take.
 #[derive(Debug, Clone, clap::Args)]
 pub struct BrainCommon {
+    /// The swarm it flies in, and its scenario.
     #[command(flatten)]
     pub swarm: SwarmArgs,
     /// Vehicle name (its plant has the same name).
@@ -56,6 +57,7 @@ pub struct BrainCommon {
     about = "The brain of a leader: flies a reference path with the tracking controller of Section 3.2"
 )]
 pub struct LeaderArgs {
+    /// What every brain takes.
     #[command(flatten)]
     pub common: BrainCommon,
     /// The reference path: a kind (lemniscate73, lemniscate32, circle, line, hover, waypoints)
@@ -78,6 +80,7 @@ pub struct LeaderArgs {
     about = "The brain of a follower: generates its trajectory from its leader's motion (Section 2) and tracks it (Section 3.2)"
 )]
 pub struct FollowerArgs {
+    /// What every brain takes.
     #[command(flatten)]
     pub common: BrainCommon,
     /// The vehicle it follows: a leader or another follower (a cascade).
@@ -98,6 +101,8 @@ pub struct FollowerArgs {
     /// Default: the scenario's (its leader's `successor`), else none (it holds and waits).
     #[arg(long)]
     pub successor: Option<String>,
+    // `[,dz]` in the help text below is an optional part, not a link.
+    #[allow(rustdoc::broken_intra_doc_links)]
     /// d = dx,dy[,dz] to the successor after a hand-over, m. Default: the scenario's `handover`,
     /// else d - d_S (echelon_core::handover::handover_offset; needs the scenario).
     #[arg(long, value_parser = crate::args::parse_offset_2_or_3, allow_hyphen_values = true)]

@@ -37,6 +37,7 @@ use std::time::{Duration, Instant};
     about = "Echelon: leader-following formation flight of quadrotor swarms, one process per vehicle"
 )]
 pub struct EchelonArgs {
+    /// What to do.
     #[command(subcommand)]
     pub command: EchelonCommand,
 }

@@ -13,6 +13,10 @@
 //! integrates `[t_k, t_k+1]` on that command and publishes its truth for `k + 1`. A participant
 //! that stops answering is dropped from the barrier after a wall-clock timeout.
 
+// The flags' doc comments are their `--help` texts, which name placeholders such as
+// `<swarm>/<vehicle>/truth` in angle brackets: they are help text, not HTML.
+#![allow(rustdoc::invalid_html_tags)]
+
 pub mod args;
 pub mod barrier;
 pub mod brain;

@@ -34,6 +34,7 @@ use std::time::{Duration, Instant};
     about = "The emulated motion-capture system (and lockstep clock) of an Echelon swarm"
 )]
 pub struct MocapArgs {
+    /// The swarm it measures, and its scenario.
     #[command(flatten)]
     pub swarm: SwarmArgs,
     /// Frame rate, Hz. Default: the scenario's, else 50 (the paper's VICON).

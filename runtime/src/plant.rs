@@ -7,7 +7,7 @@
 //! taken as absent until it sends again), integrates `[t_k, t_k+1]` and publishes its truth for
 //! `k + 1`. A plant that starts while the swarm flies joins at the next frame. In real time it
 //! integrates on the wall clock with the latest command held, waking on each command, and
-//! publishes its truth for the next motion-capture frame's instant (see [`real_time`]'s doc).
+//! publishes its truth for the next motion-capture frame's instant (see the doc of its real-time loop, `real_time`).
 
 use crate::args::{FlagScenario, SwarmArgs, flag_vehicle, one_vehicle, parse_vec3};
 use crate::exit::RunError;
@@ -28,6 +28,7 @@ use std::time::{Duration, Instant};
     about = "One quadrotor airframe of an Echelon swarm: rigid-body model, firmware and failsafe"
 )]
 pub struct PlantArgs {
+    /// The swarm it flies in, and its scenario.
     #[command(flatten)]
     pub swarm: SwarmArgs,
     /// Vehicle name (its topics are <swarm>/<vehicle>/truth and /cmd).

@@ -89,15 +89,36 @@ impl Default for HoldLimits {
     }
 }
 
+/// A [`HoldLimits`] bound that is not finite and positive.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HoldLimitsError {
+    /// The bound's field name (`max_deceleration_mps2` or `max_jerk_mps3`).
+    pub field: &'static str,
+    /// Its value.
+    pub value: f64,
+}
+
+impl std::fmt::Display for HoldLimitsError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} must be finite and > 0, got {}",
+            self.field, self.value
+        )
+    }
+}
+
+impl std::error::Error for HoldLimitsError {}
+
 impl HoldLimits {
     /// Both bounds finite and positive.
-    pub fn validate(&self) -> Result<(), String> {
-        for (name, v) in [
+    pub fn validate(&self) -> Result<(), HoldLimitsError> {
+        for (field, value) in [
             ("max_deceleration_mps2", self.max_deceleration_mps2),
             ("max_jerk_mps3", self.max_jerk_mps3),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} must be finite and > 0, got {v}"));
+            if !(value.is_finite() && value > 0.0) {
+                return Err(HoldLimitsError { field, value });
             }
         }
         Ok(())

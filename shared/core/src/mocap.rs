@@ -28,21 +28,31 @@ const DEG: f64 = std::f64::consts::PI / 180.0;
 pub enum MeasurementModel {
     /// Position and attitude only (Section 4). Defaults: 0.5 mm, 0.1 °, a lab VICON.
     Pose {
+        /// Standard deviation of each position coordinate's noise, m (default 0.0005).
         #[serde(default = "default_pose_position_sigma")]
         position_sigma_m: f64,
+        /// Standard deviation of each component of the attitude noise, a body-frame rotation
+        /// vector applied after the true attitude, rad (default 0.1°).
         #[serde(default = "default_pose_attitude_sigma")]
         attitude_sigma_rad: f64,
     },
     /// The whole state (Section 3.3), with the paper's noise as defaults.
     FullState {
+        /// Standard deviation of each position coordinate's noise, m (default 0.2, Section 3.3).
         #[serde(default = "default_full_position_sigma")]
         position_sigma_m: f64,
+        /// Standard deviation of each velocity component's noise, m/s (default 0.1).
         #[serde(default = "default_full_velocity_sigma")]
         velocity_sigma_mps: f64,
+        /// Standard deviation of each acceleration component's noise, m/s² (default 0.01).
         #[serde(default = "default_full_acceleration_sigma")]
         acceleration_sigma_mps2: f64,
+        /// Standard deviation of each body angular-velocity component's noise, rad/s (default
+        /// 0.02°/s).
         #[serde(default = "default_full_rate_sigma")]
         angular_velocity_sigma_radps: f64,
+        /// Standard deviation of each component of the attitude noise, a body-frame rotation
+        /// vector applied after the true attitude, rad (default 0.02°).
         #[serde(default = "default_full_attitude_sigma")]
         attitude_sigma_rad: f64,
     },

@@ -78,6 +78,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 mod valid;
 pub use valid::ValidScenario;
@@ -409,7 +410,7 @@ pub enum ScenarioErrorKind {
 }
 
 /// A scenario that cannot be flown: where, why, and which check refused it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct ScenarioError {
     /// The file, when the scenario came from one.
     pub file: Option<PathBuf>,
@@ -422,6 +423,20 @@ pub struct ScenarioError {
     pub kind: ScenarioErrorKind,
     /// What is wrong, with the value.
     pub message: String,
+    /// The error of the part's own check (a path's, a gain set's, a parser's, the file system's)
+    /// that this one reports, if any: [`std::error::Error::source`].
+    pub cause: Option<Arc<dyn std::error::Error + Send + Sync + 'static>>,
+}
+
+/// Equal when they say the same thing about the same place (the cause is not compared).
+impl PartialEq for ScenarioError {
+    fn eq(&self, other: &Self) -> bool {
+        self.file == other.file
+            && self.flag == other.flag
+            && self.field == other.field
+            && self.kind == other.kind
+            && self.message == other.message
+    }
 }
 
 impl std::fmt::Display for ScenarioError {
@@ -441,7 +456,13 @@ impl std::fmt::Display for ScenarioError {
     }
 }
 
-impl std::error::Error for ScenarioError {}
+impl std::error::Error for ScenarioError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.cause
+            .as_deref()
+            .map(|e| e as &(dyn std::error::Error + 'static))
+    }
+}
 
 impl ScenarioError {
     /// An error of `kind` at `field` (no file, no flag).
@@ -456,7 +477,19 @@ impl ScenarioError {
             field: field.into(),
             kind,
             message: message.into(),
+            cause: None,
         }
+    }
+
+    /// An error of `kind` at `field` that reports `cause` (its message, and its `source()`).
+    pub fn caused_by(
+        kind: ScenarioErrorKind,
+        field: impl Into<String>,
+        cause: impl std::error::Error + Send + Sync + 'static,
+    ) -> Self {
+        let mut e = Self::new(kind, field, cause.to_string());
+        e.cause = Some(Arc::new(cause));
+        e
     }
 
     /// The same error, blamed on the command-line flag that set its field.
@@ -491,7 +524,7 @@ fn err(
 }
 
 fn check_name(field: &str, name: &str) -> Result<(), ScenarioError> {
-    validate_name(name).map_err(|e| err(K::BadName, field, e.to_string()))
+    validate_name(name).map_err(|e| ScenarioError::caused_by(K::BadName, field, e))
 }
 
 fn finite(field: &str, v: f64) -> Result<(), ScenarioError> {
@@ -560,6 +593,7 @@ impl Scenario {
             }
             ScenarioError {
                 file: file.map(Path::to_path_buf),
+                cause: Some(Arc::new(e)),
                 ..err(kind, "", message)
             }
         })
@@ -567,8 +601,13 @@ impl Scenario {
 
     /// Reads and parses a scenario file. Does not validate.
     pub fn read(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| err(K::Read, "", format!("cannot read: {e}")).in_file(path))?;
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            ScenarioError {
+                message: format!("cannot read: {e}"),
+                ..ScenarioError::caused_by(K::Read, "", e)
+            }
+            .in_file(path)
+        })?;
         Self::parse(&text, Some(path))
     }
 
@@ -708,7 +747,7 @@ impl Scenario {
         }
         f.hold
             .validate()
-            .map_err(|m| err(K::BadHold, "formation.hold", m))?;
+            .map_err(|e| ScenarioError::caused_by(K::BadHold, "formation.hold", e))?;
         if f.leader_lost_frames == 0 {
             return Err(err(
                 K::NonPositive,
@@ -907,7 +946,7 @@ impl Scenario {
             }
             (Some(path), None) => {
                 path.build()
-                    .map_err(|e| err(K::BadPath, at("path"), e.to_string()))?;
+                    .map_err(|e| ScenarioError::caused_by(K::BadPath, at("path"), e))?;
                 if v.offset_m.is_some() {
                     return Err(err(K::BadRole, at("offset_m"), "a leader has no offset"));
                 }
@@ -1137,16 +1176,16 @@ impl Scenario {
     fn validate_settings(&self, at: &str, s: &VehicleDefaults) -> Result<(), ScenarioError> {
         s.params
             .validate()
-            .map_err(|e| err(K::BadParams, format!("{at}.params"), e.to_string()))?;
+            .map_err(|e| ScenarioError::caused_by(K::BadParams, format!("{at}.params"), e))?;
         s.tracking
             .validate()
-            .map_err(|e| err(K::BadGains, format!("{at}.tracking"), e.to_string()))?;
+            .map_err(|e| ScenarioError::caused_by(K::BadGains, format!("{at}.tracking"), e))?;
         s.generator
             .validate()
-            .map_err(|e| err(K::BadGains, format!("{at}.generator"), e.to_string()))?;
+            .map_err(|e| ScenarioError::caused_by(K::BadGains, format!("{at}.generator"), e))?;
         s.estimator
             .build(self.mocap.rate_hz)
-            .map_err(|e| err(K::BadEstimator, format!("{at}.estimator"), e.to_string()))?;
+            .map_err(|e| ScenarioError::caused_by(K::BadEstimator, format!("{at}.estimator"), e))?;
         positive(
             &format!("{at}.own_state.disturbance_mps2_per_rthz"),
             s.own_state.disturbance_mps2_per_rthz,

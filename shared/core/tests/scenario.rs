@@ -332,3 +332,39 @@ fn a_one_vehicle_scenario_equals_the_same_vehicle_in_a_file() {
         })
     );
 }
+
+/// A refusal that reports another check's error carries it as `source()`, typed: a path's,
+/// the hold limits', the parser's, the file system's.
+#[test]
+fn errors_chain_to_the_check_that_refused() {
+    use std::error::Error;
+    let mut s = section_4();
+    s.formation.hold.max_jerk_mps3 = -1.0;
+    let e = s.validate().expect_err("refused");
+    assert_eq!(e.kind, K::BadHold);
+    let hold = e
+        .source()
+        .and_then(|c| c.downcast_ref::<echelon_core::hold::HoldLimitsError>())
+        .expect("the hold limits' own error as source()");
+    assert_eq!((hold.field, hold.value), ("max_jerk_mps3", -1.0));
+
+    let e = Scenario::parse("name = \"x\"\nnope = 1\n", None).expect_err("unknown field");
+    assert_eq!(e.kind, K::UnknownField);
+    assert!(
+        e.source()
+            .is_some_and(|c| c.downcast_ref::<toml::de::Error>().is_some()),
+        "{e}: the parser's error as source()"
+    );
+
+    let e = Scenario::read(std::path::Path::new("/nonexistent/echelon.toml")).expect_err("read");
+    assert_eq!(e.kind, K::Read);
+    let io = e
+        .source()
+        .and_then(|c| c.downcast_ref::<std::io::Error>())
+        .expect("the io error as source()");
+    assert_eq!(io.kind(), std::io::ErrorKind::NotFound);
+    assert!(
+        e.to_string().starts_with("/nonexistent/echelon.toml: "),
+        "{e}"
+    );
+}

@@ -84,7 +84,7 @@ pub enum BrainError {
     /// The vehicle parameters are invalid.
     Params(QuadrotorParamsError),
     /// The hold's limits are invalid: what [`HoldLimits::validate`] says.
-    Hold(String),
+    Hold(crate::hold::HoldLimitsError),
 }
 
 impl std::fmt::Display for BrainError {
@@ -109,7 +109,7 @@ impl std::error::Error for BrainError {
             Self::Generator(e) | Self::HandoverGenerator(e) => Some(e),
             Self::Tracking(e) => Some(e),
             Self::Params(e) => Some(e),
-            Self::Hold(_) => None,
+            Self::Hold(e) => Some(e),
         }
     }
 }
