@@ -1,6 +1,7 @@
 //! `echelon-recorder`: records every topic of a swarm into one MCAP file until SIGINT/SIGTERM
 //! (or `--duration-s`). Parses arguments and calls [`echelon_recorder::run_recorder`].
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -70,12 +71,15 @@ fn main() -> ExitCode {
     };
     let ready = |topics: usize| {
         // One line on stdout once subscribed: launchers and tests start their clock after it.
-        println!(
+        // A closed or full standard output must not stop the recording: the line is best effort.
+        let mut out = std::io::stdout().lock();
+        let _ = writeln!(
+            out,
             "echelon-recorder: recording swarm {} into {} ({topics} topics)",
             config.swarm,
             config.out.display()
-        );
-        let _ = std::io::Write::flush(&mut std::io::stdout());
+        )
+        .and_then(|()| out.flush());
     };
     match run_recorder_with(&config, &stop, ready) {
         Ok(stats) => {

@@ -13,6 +13,9 @@ pub enum RunError {
     Scenario(ScenarioError),
     /// Something failed while running (exit 1).
     Failed(String),
+    /// Standard output's reader closed it (`| head`): the command ends quietly, exit 0
+    /// ([`crate::output`]).
+    OutputClosed,
 }
 
 impl std::fmt::Display for RunError {
@@ -20,6 +23,7 @@ impl std::fmt::Display for RunError {
         match self {
             Self::Usage(m) | Self::Failed(m) => f.write_str(m),
             Self::Scenario(e) => e.fmt(f),
+            Self::OutputClosed => f.write_str("standard output was closed by its reader"),
         }
     }
 }
@@ -28,7 +32,7 @@ impl std::error::Error for RunError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Self::Scenario(e) => Some(e),
-            Self::Usage(_) | Self::Failed(_) => None,
+            Self::Usage(_) | Self::Failed(_) | Self::OutputClosed => None,
         }
     }
 }
@@ -49,7 +53,7 @@ impl RunError {
 /// Maps a run's result to the process exit code, printing the error.
 pub fn report(program: &str, result: Result<(), RunError>) -> ExitCode {
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(()) | Err(RunError::OutputClosed) => ExitCode::SUCCESS,
         Err(e @ (RunError::Usage(_) | RunError::Scenario(_))) => {
             eprintln!("{program}: error: {e}");
             ExitCode::from(2)

@@ -159,8 +159,7 @@ pub fn run(args: EchelonArgs) -> Result<(), RunError> {
             for w in s.warnings() {
                 eprintln!("warning: {w}");
             }
-            print!("{}", s.to_toml());
-            Ok(())
+            crate::out!("{}", s.to_toml())
         }
         EchelonCommand::Watch(w) => watch(&w),
         EchelonCommand::Plot { recording, out } => {
@@ -174,22 +173,20 @@ pub fn run(args: EchelonArgs) -> Result<(), RunError> {
             let files =
                 echelon_recorder::plot(&rec, &dir).map_err(|e| RunError::failed("plotting", e))?;
             for f in files {
-                println!("{}", f.display());
+                crate::outln!("{}", f.display())?;
             }
             Ok(())
         }
         EchelonCommand::Report { recording } => {
             let rec = open_recording(&recording)?;
             let r = echelon_recorder::report(&rec).map_err(|e| RunError::failed("reporting", e))?;
-            print!("{r}");
-            Ok(())
+            crate::out!("{r}")
         }
         EchelonCommand::Export { recording, csv } => {
             let rec = open_recording(&recording)?;
             let files = echelon_recorder::export_csv(&rec, &csv)
                 .map_err(|e| RunError::failed("exporting", e))?;
-            println!("{} CSV files in {}", files.len(), csv.display());
-            Ok(())
+            crate::outln!("{} CSV files in {}", files.len(), csv.display())
         }
         EchelonCommand::Clean { swarm } => {
             check_name(&swarm).map_err(|m| RunError::Usage(format!("--swarm: {m}")))?;
@@ -200,7 +197,7 @@ pub fn run(args: EchelonArgs) -> Result<(), RunError> {
         EchelonCommand::Scenarios => {
             for (name, _) in echelon_core::scenario::BUILTIN {
                 let s = Scenario::builtin(name)?;
-                println!("{name:<14} {}", s.description);
+                crate::outln!("{name:<14} {}", s.description)?;
             }
             Ok(())
         }
@@ -745,19 +742,27 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         eprintln!("echelon: could not remove the swarm's iceoryx2 namespace: {e}");
     }
     let result = summary.finish();
-    print!("{}", result.table());
-    if !args.no_record {
-        println!(
-            "recording: {} (echelon plot / report / export it)",
-            recording.display()
-        );
-    }
-    if !failures.is_empty() {
-        println!(
-            "processes that stopped during the run: {}",
-            failures.join("; ")
-        );
-    }
+    // The table is printed before the summary file is written, but a closed standard output
+    // must not lose the file: its error is returned after.
+    let printed = crate::out!("{}", result.table())
+        .and_then(|()| {
+            if args.no_record {
+                return Ok(());
+            }
+            crate::outln!(
+                "recording: {} (echelon plot / report / export it)",
+                recording.display()
+            )
+        })
+        .and_then(|()| {
+            if failures.is_empty() {
+                return Ok(());
+            }
+            crate::outln!(
+                "processes that stopped during the run: {}",
+                failures.join("; ")
+            )
+        });
     if let Some(path) = &args.summary {
         let json = serde_json::to_string_pretty(&result)
             .map_err(|e| RunError::failed("encoding the summary", e))?;
@@ -767,6 +772,7 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     if stop.is_set() {
         eprintln!("echelon: stopped by signal");
     }
+    printed?;
     Ok(result)
 }
 
@@ -801,7 +807,7 @@ pub fn watch(args: &WatchArgs) -> Result<(), RunError> {
             });
         }
         if last_print.elapsed() >= Duration::from_secs(1) {
-            println!(
+            crate::outln!(
                 "{:<10} {:<10} {:>8} {:>9} {:>10} {:>10} {:>9} {:>8} {:>8}",
                 "vehicle",
                 "state",
@@ -812,10 +818,10 @@ pub fn watch(args: &WatchArgs) -> Result<(), RunError> {
                 "received",
                 "missed",
                 "age[s]"
-            );
+            )?;
             for (name, (_, last, seen)) in &subs {
                 match last {
-                    Some(s) => println!(
+                    Some(s) => crate::outln!(
                         "{:<10} {:<10} {:>8} {:>9.2} {:>10.3} {:>10.3} {:>9} {:>8} {:>8.1}",
                         name,
                         BrainState::try_from(s.state).map_or("?", |b| b.as_str()),
@@ -826,11 +832,11 @@ pub fn watch(args: &WatchArgs) -> Result<(), RunError> {
                         s.frames_received,
                         s.frames_missed,
                         seen.elapsed().as_secs_f64()
-                    ),
-                    None => println!("{name:<10} (no status yet)"),
+                    )?,
+                    None => crate::outln!("{name:<10} (no status yet)")?,
                 }
             }
-            println!();
+            crate::outln!()?;
             last_print = Instant::now();
             if args.once && started.elapsed() >= Duration::from_secs(1) {
                 break;

@@ -24,6 +24,7 @@ pub mod exit;
 pub mod handover;
 pub mod launcher;
 pub mod mocap;
+pub mod output;
 pub mod placement;
 pub mod plant;
 pub mod signals;

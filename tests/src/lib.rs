@@ -125,14 +125,24 @@ impl Swarm {
 
     /// Starts binary `bin` with `args` (the swarm is passed as `--swarm`); returns its index.
     pub fn start(&mut self, label: &str, bin: &str, args: &[&str]) -> usize {
+        let mut all = vec!["--swarm", self.name.as_str()];
+        all.extend_from_slice(args);
+        let all: Vec<String> = all.into_iter().map(str::to_string).collect();
+        let all: Vec<&str> = all.iter().map(String::as_str).collect();
+        self.start_exactly(label, bin, &all)
+    }
+
+    /// Starts binary `bin` with exactly `args` (for `echelon run ... --swarm NAME`, whose
+    /// subcommand comes first); returns its index.
+    pub fn start_exactly(&mut self, label: &str, bin: &str, args: &[&str]) -> usize {
         let log = self.dir.path().join(format!("{label}.log"));
         let file = std::fs::File::create(&log).expect("log file");
         let mut cmd = Command::new(bin_dir().join(bin));
-        cmd.arg("--swarm").arg(&self.name).args(args);
+        cmd.args(args);
         cmd.stdin(Stdio::null())
             .stdout(file.try_clone().expect("log"))
             .stderr(file);
-        let command = format!("{bin} --swarm {} {}", self.name, args.join(" "));
+        let command = format!("{bin} {}", args.join(" "));
         let child = cmd
             .spawn()
             .unwrap_or_else(|e| panic!("starting {command}: {e}"));
