@@ -356,13 +356,21 @@ fn pose_for(
     rejected: &mut u64,
 ) -> Option<Measurement> {
     sub.drain(|p| {
-        if p.frame <= k && p.time_s <= time_s + 1e-9 {
+        if pose_is_due(&p, k, time_s) {
             *last = Some(p);
         } else {
             *rejected += 1;
         }
     });
     last.filter(|p| p.frame == k).map(|p| measurement_of(&p))
+}
+
+/// Whether a pose may be used at frame `k` (time `time_s`): it is of frame `k` or earlier and
+/// stamped no later than the frame's time (1 ns of rounding allowed). A pose from after the
+/// current frame is a rogue or misconfigured publisher's and is rejected (and counted in
+/// `frames_rejected`).
+fn pose_is_due(p: &Pose, k: u64, time_s: f64) -> bool {
+    p.frame <= k && p.time_s <= time_s + 1e-9
 }
 
 /// Runs a leader until SIGINT/SIGTERM.
@@ -571,7 +579,7 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
 
 #[cfg(test)]
 mod tests {
-    use super::{FollowerArgs, LeaderArgs};
+    use super::{FollowerArgs, LeaderArgs, Pose, pose_is_due};
     use crate::exit::RunError;
     use clap::Parser;
     use echelon_core::scenario::ScenarioErrorKind as K;
@@ -715,5 +723,33 @@ name = "lead"
         .config()
         .expect("valid");
         assert_eq!(c.wait_for, vec!["f1".to_string(), "f2".to_string()]);
+    }
+
+    /// A pose is used at frame k only if it is of frame k or earlier and not stamped after the
+    /// frame's time: (pose frame, pose time, accepted?) at frame 100, t = 2.0 s.
+    #[test]
+    fn a_pose_stamped_after_the_current_frame_is_rejected() {
+        let rows = [
+            (100, 2.0, true),
+            (99, 1.98, true),
+            (100, 2.0 + 0.5e-9, true),
+            (101, 2.02, false),
+            (105, 2.10, false),
+            (100, 2.02, false),
+            (u64::MAX, 2.0, false),
+        ];
+        for (frame, time_s, due) in rows {
+            let p = Pose {
+                frame,
+                time_s,
+                tracked: 1,
+                ..Pose::default()
+            };
+            assert_eq!(
+                pose_is_due(&p, 100, 2.0),
+                due,
+                "pose of frame {frame} at {time_s} s"
+            );
+        }
     }
 }

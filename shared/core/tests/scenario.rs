@@ -368,3 +368,32 @@ fn errors_chain_to_the_check_that_refused() {
         "{e}"
     );
 }
+
+/// A vehicle with neither a path nor a leader is refused (both is `BadRole` above too).
+#[test]
+fn a_vehicle_with_neither_path_nor_leader_is_refused() {
+    let mut s = section_4();
+    s.vehicles[1].leader = None;
+    s.vehicles[1].offset_m = None;
+    let (kind, field) = refused(&s);
+    assert_eq!(kind, K::BadRole);
+    assert!(field.starts_with("vehicles[1]"), "{field}");
+}
+
+/// The no-inversion bound (31) is a warning, not an error: section-4's lemniscate has maximum
+/// curvature 2 1/m, so for d_x = 0.35 m, arcsin|d_x κ_L| = 0.775 rad; with d_y = 0.35 m,
+/// atan2(d_x, |d_y|) = 0.785 rad holds it, with d_y = 0.40 m (0.719 rad) it fails.
+#[test]
+fn the_no_inversion_bound_31_is_a_warning_naming_the_vehicle() {
+    let held = section_4().validated().expect("valid");
+    assert!(held.warnings().is_empty(), "{:?}", held.warnings());
+    let mut s = section_4();
+    s.vehicles[1].offset_m = Some([0.35, 0.40, -0.3]);
+    let v = s.validated().expect("a warning, not an error");
+    assert_eq!(v.warnings().len(), 1, "{:?}", v.warnings());
+    let w = &v.warnings()[0];
+    assert!(
+        w.starts_with("vehicles[1] (f1): ") && w.contains("(31)"),
+        "{w}"
+    );
+}
