@@ -304,11 +304,13 @@ fn bad_hand_over_fields_are_refused_naming_file_field_and_value() {
     }
 }
 
-/// The bus's files are not writable (nor readable) by other users: while a swarm flies, every
-/// file of its namespace, in its root folder and in /dev/shm, has no permission bit for group or
-/// others except folder traversal (0750). After a clean stop (SIGTERM), nothing of it is left.
+/// The bus's files are private to their user: while a swarm flies, every file of its namespace
+/// has exactly the mode the README lists: folders 0750, static files 0400 (iceoryx2's node
+/// monitor and its owner lock 0600), sockets 0600, shared-memory segments in /dev/shm 0600. After
+/// a clean stop (SIGTERM) no node or service file is left: only the namespace's empty folders and
+/// iceoryx2's one management segment, which `echelon clean` removes, leaving nothing.
 #[test]
-fn the_bus_files_are_private_and_a_clean_stop_leaves_nothing() {
+fn the_bus_files_are_private_and_a_clean_stop_leaves_only_what_clean_removes() {
     use std::os::unix::fs::PermissionsExt;
     let mut swarm = Swarm::new("modes");
     let common = ["--scenario", "section-4", "--clock", "real-time"];
@@ -350,10 +352,34 @@ fn the_bus_files_are_private_and_a_clean_stop_leaves_nothing() {
         ));
     }
     assert!(files.len() > 50, "only {} files", files.len());
+    let mut kinds = std::collections::BTreeMap::<&str, usize>::new();
     for (p, mode) in &files {
-        let dir = std::fs::metadata(p).map(|m| m.is_dir()).unwrap_or(false);
-        let allowed = if dir { 0o750 } else { 0o700 };
-        assert_eq!(mode & !allowed, 0, "{} has mode {mode:o}", p.display());
+        use std::os::unix::fs::FileTypeExt;
+        let meta = std::fs::metadata(p).unwrap();
+        let name = p.file_name().unwrap().to_string_lossy();
+        let (kind, want) = if meta.is_dir() {
+            ("folder", 0o750)
+        } else if meta.file_type().is_socket() {
+            ("socket", 0o600)
+        } else if p.starts_with("/dev/shm") {
+            ("shared memory", 0o600)
+        } else if name.ends_with(".node_monitor") || name.ends_with(".node_monitor_owner_lock") {
+            ("node monitor", 0o600)
+        } else {
+            ("static file", 0o400)
+        };
+        *kinds.entry(kind).or_default() += 1;
+        assert_eq!(*mode, want, "{} ({kind}) has mode {mode:o}", p.display());
+    }
+    eprintln!("modes checked: {kinds:?}");
+    for kind in [
+        "folder",
+        "socket",
+        "shared memory",
+        "node monitor",
+        "static file",
+    ] {
+        assert!(kinds.contains_key(kind), "no {kind} seen: {kinds:?}");
     }
     for i in ids.iter().rev() {
         swarm.signal(*i, libc::SIGTERM);
@@ -364,11 +390,39 @@ fn the_bus_files_are_private_and_a_clean_stop_leaves_nothing() {
             .expect("exited on SIGTERM");
         assert_eq!(st.code(), Some(0), "exit status {st}");
     }
-    let removal = echelon_bus::remove_swarm_namespace(&swarm.name)
-        .expect("namespace removal after a clean stop");
+    // Left: empty folders, and the one management segment.
+    let mut left_files = Vec::new();
+    let mut stack = vec![root.clone()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            if e.metadata().unwrap().is_dir() {
+                stack.push(e.path());
+            } else {
+                left_files.push(e.path());
+            }
+        }
+    }
     assert!(
-        echelon_bus::shm_files_of(&swarm.name).unwrap().is_empty(),
-        "{removal:?}"
+        left_files.is_empty(),
+        "left after a clean stop: {left_files:?}"
     );
-    assert!(!root.exists());
+    let shm = echelon_bus::shm_files_of(&swarm.name).unwrap();
+    assert!(
+        shm.len() == 1 && shm[0].ends_with(".global_mgmt"),
+        "shared memory left after a clean stop: {shm:?}"
+    );
+    // `echelon clean`, as a user runs it, removes the rest.
+    let out = Command::new(bin_dir().join("echelon"))
+        .args(["clean", "--swarm", &swarm.name])
+        .output()
+        .expect("echelon clean");
+    assert!(out.status.success(), "{out:?}");
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(said.contains("and 1 shared-memory file"), "{said}");
+    assert!(echelon_bus::shm_files_of(&swarm.name).unwrap().is_empty());
+    assert!(
+        !root.exists(),
+        "{} left after echelon clean",
+        root.display()
+    );
 }
