@@ -136,6 +136,11 @@ pub struct RunArgs {
     /// where it runs 1.2-3.6x faster), "all", or CPU numbers like "1" or "0,1".
     #[arg(long, default_value = "auto")]
     pub cpus: CpuPlacement,
+    /// Lockstep: wall time after which the mocap drops a silent plant from the barrier, ms.
+    /// Default: the mocap emulator's (1000). A longer one keeps a lockstep run deterministic on
+    /// a machine so loaded that a live plant can be starved for seconds.
+    #[arg(long)]
+    pub barrier_timeout_ms: Option<u64>,
 }
 
 fn open_recording(path: &Path) -> Result<echelon_recorder::Recording, RunError> {
@@ -536,6 +541,9 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     let mut mocap_args = common(&[]);
     if clock == ClockMode::Lockstep {
         mocap_args.extend(["--observers".to_string(), observers.join(",")]);
+        if let Some(ms) = args.barrier_timeout_ms {
+            mocap_args.extend(["--barrier-timeout-ms".to_string(), ms.to_string()]);
+        }
     }
     sup.spawn(
         "mocap-emulator",

@@ -241,9 +241,23 @@ pub struct Run {
     pub summary_json: String,
 }
 
+/// Held by [`echelon_run`] while its swarm flies: exclusively for a real-time swarm.
+static LAUNCHED: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
 /// Runs `echelon run` to completion in its own swarm and returns its output and summary.
 /// Panics, with the command and its output, if it fails.
 pub fn echelon_run(tag: &str, args: &[&str]) -> Run {
+    // A real-time swarm flies alone: on 2 cores, several at once (75 processes with cascade-15's
+    // 31) starve each other for seconds, which a real-time run counts as missed frames. Lockstep
+    // swarms only slow each other down (see the barrier timeout below), so they share.
+    let real_time = !args.contains(&"lockstep");
+    let _exclusive;
+    let _shared;
+    if real_time {
+        _exclusive = LAUNCHED.write().unwrap_or_else(|p| p.into_inner());
+    } else {
+        _shared = LAUNCHED.read().unwrap_or_else(|p| p.into_inner());
+    }
     let dir = TempDir::new(tag);
     let swarm = unique_swarm(tag);
     let summary = dir.path().join("summary.json");
@@ -258,6 +272,11 @@ pub fn echelon_run(tag: &str, args: &[&str]) -> Run {
     cmd.arg("run").args(args);
     if !args.contains(&"--run-dir") {
         cmd.arg("--run-dir").arg(&run_dir);
+    }
+    // A lockstep plant starved for a second under a parallel load must not be dropped from the
+    // barrier (that would change a summary compared bit for bit).
+    if !args.contains(&"--barrier-timeout-ms") {
+        cmd.args(["--barrier-timeout-ms", "20000"]);
     }
     cmd.arg("--swarm")
         .arg(&swarm)
