@@ -13,6 +13,14 @@ pub enum RunError {
     Scenario(ScenarioError),
     /// Something failed while running (exit 1).
     Failed(String),
+    /// Something failed while running because of `source` (exit 1): what was being done, and
+    /// the error that stopped it, kept as [`std::error::Error::source`].
+    FailedBecause {
+        /// What was being done ("opening the bus").
+        context: String,
+        /// The error that stopped it.
+        source: Box<dyn std::error::Error + Send + Sync + 'static>,
+    },
     /// Standard output's reader closed it (`| head`): the command ends quietly, exit 0
     /// ([`crate::output`]).
     OutputClosed,
@@ -23,6 +31,7 @@ impl std::fmt::Display for RunError {
         match self {
             Self::Usage(m) | Self::Failed(m) => f.write_str(m),
             Self::Scenario(e) => e.fmt(f),
+            Self::FailedBecause { context, source } => write!(f, "{context}: {source}"),
             Self::OutputClosed => f.write_str("standard output was closed by its reader"),
         }
     }
@@ -32,6 +41,7 @@ impl std::error::Error for RunError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Self::Scenario(e) => Some(e),
+            Self::FailedBecause { source, .. } => Some(source.as_ref()),
             Self::Usage(_) | Self::Failed(_) | Self::OutputClosed => None,
         }
     }
@@ -45,8 +55,11 @@ impl From<ScenarioError> for RunError {
 
 impl RunError {
     /// A runtime failure with context.
-    pub fn failed(context: &str, e: impl std::fmt::Display) -> Self {
-        Self::Failed(format!("{context}: {e}"))
+    pub fn failed(context: &str, e: impl std::error::Error + Send + Sync + 'static) -> Self {
+        Self::FailedBecause {
+            context: context.to_string(),
+            source: Box::new(e),
+        }
     }
 }
 
@@ -58,9 +71,27 @@ pub fn report(program: &str, result: Result<(), RunError>) -> ExitCode {
             eprintln!("{program}: error: {e}");
             ExitCode::from(2)
         }
-        Err(RunError::Failed(m)) => {
-            eprintln!("{program}: error: {m}");
+        Err(e @ (RunError::Failed(_) | RunError::FailedBecause { .. })) => {
+            eprintln!("{program}: error: {e}");
             ExitCode::from(1)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::RunError;
+    use std::error::Error;
+
+    #[test]
+    fn a_failure_keeps_its_cause_as_source_and_says_both() {
+        let io = std::io::Error::new(std::io::ErrorKind::StorageFull, "disk full");
+        let e = RunError::failed("writing the summary", io);
+        assert_eq!(e.to_string(), "writing the summary: disk full");
+        let cause = e
+            .source()
+            .and_then(|c| c.downcast_ref::<std::io::Error>())
+            .expect("the io error as source()");
+        assert_eq!(cause.kind(), std::io::ErrorKind::StorageFull);
     }
 }
