@@ -9,6 +9,33 @@ use echelon_runtime::placement::CpuPlacement;
 use std::path::PathBuf;
 use std::time::Duration;
 
+/// Writes to standard output; a closed pipe (`| head`) ends the program quietly with status 0,
+/// as every Echelon command does (`echelon_runtime::output`).
+fn say(args: std::fmt::Arguments<'_>) {
+    match echelon_runtime::output::write_out(args) {
+        Ok(()) => {}
+        Err(echelon_runtime::exit::RunError::OutputClosed) => std::process::exit(0),
+        Err(e) => {
+            eprintln!("echelon-bench: {e}");
+            std::process::exit(1);
+        }
+    }
+}
+
+/// `print!` through [`say`].
+macro_rules! say {
+    ($($arg:tt)*) => {
+        say(format_args!($($arg)*))
+    };
+}
+
+/// `println!` through [`say`].
+macro_rules! sayln {
+    ($($arg:tt)*) => {
+        say(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+
 #[derive(Debug, Parser)]
 #[command(
     name = "echelon-bench",
@@ -170,17 +197,17 @@ fn run(cli: Cli) -> Result<(), String> {
         } => {
             let t = transports.unwrap_or(Transport::ALL.to_vec());
             let r = hop::run_all(&exe, messages, &placements(&placement)?, &t)?;
-            print!("{}", report::hop_table(&r));
+            say!("{}", report::hop_table(&r));
             Ok(())
         }
         Cmd::FrameToCommand { vehicles, seconds } => {
             let r = swarm::real_time(&env, vehicles, Duration::from_secs_f64(seconds))?;
             let rs = [r];
-            print!(
+            say!(
                 "{}",
                 report::real_time_table("mocap frame to command, real time, 50 Hz", &rs)
             );
-            print!("{}", report::cost_table(&rs));
+            say!("{}", report::cost_table(&rs));
             Ok(())
         }
         Cmd::Scale { sizes, seconds } => {
@@ -195,11 +222,11 @@ fn run(cli: Cli) -> Result<(), String> {
                     }
                 )
             })?;
-            print!("{}", report::real_time_table("real-time scale", &runs));
-            print!("{}", report::cost_table(&runs));
+            say!("{}", report::real_time_table("real-time scale", &runs));
+            say!("{}", report::cost_table(&runs));
             match best {
-                Some(n) => println!("largest swarm at 50 Hz: {n} vehicles"),
-                None => println!("largest swarm at 50 Hz: none (no size held 50 Hz)"),
+                Some(n) => sayln!("largest swarm at 50 Hz: {n} vehicles"),
+                None => sayln!("largest swarm at 50 Hz: none (no size held 50 Hz)"),
             }
             Ok(())
         }
@@ -209,7 +236,7 @@ fn run(cli: Cli) -> Result<(), String> {
             cpus,
         } => {
             let r = swarm::lockstep(&env, vehicles, sim_s, &cpus)?;
-            print!("{}", report::lockstep_table(&[r]));
+            say!("{}", report::lockstep_table(&[r]));
             Ok(())
         }
         Cmd::All {
@@ -272,14 +299,14 @@ fn run(cli: Cli) -> Result<(), String> {
                     }
                 }
             }
-            print!("{}", report::table(&r));
+            say!("{}", report::table(&r));
             std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
             let json = serde_json::to_string_pretty(&r).map_err(|e| e.to_string())?;
             std::fs::write(out.join("results.json"), json).map_err(|e| e.to_string())?;
             let mut rt = r.frame_to_command.clone();
             rt.extend(r.scale.iter().cloned());
             report::plot(&out.join("bench-scale.png"), &rt, &r.lockstep)?;
-            println!(
+            sayln!(
                 "wrote {} and {}",
                 out.join("results.json").display(),
                 out.join("bench-scale.png").display()
