@@ -2,7 +2,7 @@
 //! says it prints, and each ending quietly when the reader of its output goes away.
 
 use echelon_core::scenario::{BUILTIN, Scenario};
-use echelon_tests::{Swarm, TempDir, bin_dir, unique_swarm};
+use echelon_tests::{Swarm, TempDir, bin_dir, echelon_run, unique_swarm};
 use std::os::fd::{FromRawFd, OwnedFd};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -206,4 +206,214 @@ fn ctrl_c_stops_a_launched_swarm_cleanly() {
     let root =
         echelon_bus::namespace_root_in(&echelon_bus::root_base_from_env(), &swarm.name).unwrap();
     assert!(!root.exists(), "{} left behind", root.display());
+}
+
+/// The summary table's header and units lines exactly as the README's sample shows them.
+const TABLE_HEADER: [&str; 2] = [
+    "vehicle    role      leader     form.rms   form.max  track.rms   min.sep  missed state",
+    "                                     [m]        [m]        [m]       [m] [frames]",
+];
+
+/// The summary table in `text`: its two header lines (trailing blanks trimmed) and the row of
+/// each vehicle, split into columns.
+fn table_rows(text: &str, vehicles: &[&str]) -> Vec<Vec<String>> {
+    let lines: Vec<&str> = text.lines().map(str::trim_end).collect();
+    let at = lines
+        .iter()
+        .position(|l| *l == TABLE_HEADER[0])
+        .unwrap_or_else(|| panic!("no table header {:?} in:\n{text}", TABLE_HEADER[0]));
+    assert_eq!(
+        lines.get(at + 1),
+        Some(&TABLE_HEADER[1]),
+        "units line:\n{text}"
+    );
+    vehicles
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let row: Vec<String> = lines
+                .get(at + 2 + i)
+                .map(|l| l.split_whitespace().map(str::to_string).collect())
+                .unwrap_or_default();
+            assert_eq!(row.len(), 9, "row {i} ({v}) of the table:\n{text}");
+            assert_eq!(row[0], *v, "row {i} of the table:\n{text}");
+            row
+        })
+        .collect()
+}
+
+/// `echelon report`, `export` and `plot` on a recording, run as the README's "Tools" shows them.
+/// The recording is a 32 s lockstep flight of `section-4` (long enough for the summary window,
+/// trigger at 8.32 s + 20 s of settling, to hold about 180 frames).
+/// - `echelon report REC` prints the summary table with the README's header and a row for
+///   leader, f1 and f2 with the same figures as the flight's own table (the recording alone
+///   gives them), and the paper's Section 2.4 check (followers 0.7 m apart) beside ours, met.
+/// - `echelon export REC --csv DIR` prints "N CSV files in DIR", and DIR holds exactly N CSV
+///   files, one per topic (5 per vehicle and the clock), each with a header with units and a row
+///   per message.
+/// - `echelon plot REC --out DIR` prints one path per line, each a PNG file (signature, more than
+///   10 kB), the six figures the README lists, and nothing else in DIR.
+#[test]
+fn report_export_and_plot_read_a_recording_as_a_user_runs_them() {
+    let dir = TempDir::new("tools");
+    let run_dir = dir.path().join("run");
+    let run = echelon_run(
+        "tools",
+        &[
+            "section-4",
+            "--clock",
+            "lockstep",
+            "--duration-s",
+            "32",
+            "--run-dir",
+            &run_dir.display().to_string(),
+        ],
+    );
+    let rec = run_dir.join("recording.mcap");
+    let rec_arg = rec.display().to_string();
+    let vehicles = ["leader", "f1", "f2"];
+    let flown = table_rows(&run.summary.table(), &vehicles);
+
+    // echelon report
+    let out = echelon(&["report", &rec_arg]);
+    let report = text(&out.stdout);
+    assert!(out.status.success(), "{out:?}");
+    assert!(out.stderr.is_empty(), "{}", text(&out.stderr));
+    assert!(
+        report.starts_with(&format!("Recording {rec_arg} (swarm ")),
+        "{report}"
+    );
+    assert!(report.contains("scenario section-4"), "{report}");
+    let reported = table_rows(&report, &vehicles);
+    for (r, f) in reported.iter().zip(&flown) {
+        // vehicle, role, leader, form.rms, form.max, track.rms, min.sep: as flown. state too.
+        assert_eq!(
+            r[..7],
+            f[..7],
+            "report:\n{report}\nflight:\n{}",
+            run.summary.table()
+        );
+        assert_eq!(r[8], "formation", "{report}");
+        // missed: the recording holds one frame more than the flight summarised (a plant's
+        // truth for the instant after the clock's last tick), which a vehicle whose plant had
+        // stopped counts as missed.
+        let (rm, fm): (u64, u64) = (r[7].parse().unwrap(), f[7].parse().unwrap());
+        assert!(
+            (fm..=fm + 1).contains(&rm),
+            "{}: missed {rm} in the report, {fm} in flight:\n{report}",
+            r[0]
+        );
+    }
+    assert_eq!(
+        (reported[1][1].as_str(), reported[1][2].as_str()),
+        ("follower", "leader")
+    );
+    assert!(
+        report.contains("followers f1 and f2: 0.7"),
+        "no sibling line:\n{report}"
+    );
+    assert!(
+        report.contains("The paper beside this run:\n- distance between followers f1-f2 [ok]\n"),
+        "no met Section 2.4 check:\n{report}"
+    );
+    assert!(
+        report.contains("converges to |d_y1 - d_y2| = 0.35 + 0.35 = 0.7 m (Section 2.4)"),
+        "{report}"
+    );
+    assert!(!report.contains("NOT MET"), "{report}");
+
+    // echelon export
+    let csv = dir.path().join("csv");
+    let csv_arg = csv.display().to_string();
+    let out = echelon(&["export", &rec_arg, "--csv", &csv_arg]);
+    assert!(out.status.success(), "{out:?}");
+    let said = text(&out.stdout);
+    let n: usize = said
+        .strip_suffix(&format!(" CSV files in {csv_arg}\n"))
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("not \"N CSV files in {csv_arg}\": {said:?}"));
+    let mut files: Vec<String> = std::fs::read_dir(&csv)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), n, "{said}: {files:?}");
+    assert_eq!(n, 5 * vehicles.len() + 1, "{files:?}");
+    for v in vehicles {
+        for kind in ["truth", "pose", "cmd", "reference", "status"] {
+            assert!(files.contains(&format!("{v}.{kind}.csv")), "{files:?}");
+        }
+    }
+    assert!(files.contains(&"mocap.frame.csv".to_string()), "{files:?}");
+    for f in &files {
+        let body = std::fs::read_to_string(csv.join(f)).unwrap();
+        let header = body.lines().next().unwrap_or("");
+        assert!(header.contains("time_s [s]"), "{f}: header {header:?}");
+        let columns = header.split(',').count();
+        let rows: Vec<&str> = body.lines().skip(1).collect();
+        assert!(rows.len() > 1000, "{f}: {} rows", rows.len());
+        assert!(
+            rows.iter().all(|r| r.split(',').count() == columns),
+            "{f}: a row without {columns} cells"
+        );
+    }
+    let truth = std::fs::read_to_string(csv.join("f1.truth.csv")).unwrap();
+    let header = truth.lines().next().unwrap();
+    for col in [
+        "position_ned_m_x [m]",
+        "velocity_ned_mps_z [m/s]",
+        "attitude_wxyz_w",
+        "thrust_n [N]",
+    ] {
+        assert!(header.split(',').any(|c| c == col), "{col} not in {header}");
+    }
+
+    // echelon plot
+    let png = dir.path().join("png");
+    let out = echelon(&["plot", &rec_arg, "--out", &png.display().to_string()]);
+    assert!(out.status.success(), "{out:?}");
+    let said = text(&out.stdout);
+    let mut printed: Vec<String> = said.lines().map(str::to_string).collect();
+    let names: Vec<String> = printed
+        .iter()
+        .map(|p| {
+            let p = std::path::Path::new(p);
+            assert_eq!(p.parent(), Some(png.as_path()), "{said}");
+            let bytes = std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            assert!(
+                bytes.starts_with(b"\x89PNG\r\n\x1a\n"),
+                "{} is no PNG",
+                p.display()
+            );
+            assert!(
+                bytes.len() > 10_000,
+                "{}: {} bytes",
+                p.display(),
+                bytes.len()
+            );
+            p.file_name().unwrap().to_string_lossy().into_owned()
+        })
+        .collect();
+    for figure in [
+        "xy_paths.png",
+        "height.png",
+        "generator_errors.png",
+        "tracking_errors.png",
+        "velocities.png",
+        "distances.png",
+    ] {
+        assert!(names.iter().any(|n| n == figure), "no {figure}: {said}");
+    }
+    let mut present: Vec<String> = std::fs::read_dir(&png)
+        .unwrap()
+        .map(|e| e.unwrap().path().display().to_string())
+        .collect();
+    present.sort();
+    printed.sort();
+    assert_eq!(
+        present,
+        printed,
+        "files in {} and the lines printed",
+        png.display()
+    );
 }
