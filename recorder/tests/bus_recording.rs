@@ -131,8 +131,33 @@ fn sigkill_leaves_every_complete_chunk_readable() {
             fake.publish_frame(k);
             fake.wait_ack(k, ACK);
         }
-        // Longer than the recorder's flush interval (1 s): frames < SAFE are in a chunk on disk.
-        std::thread::sleep(Duration::from_millis(1600));
+        // Frames < SAFE in a chunk on disk (the recorder closes one every second): wait until
+        // the file, read as it is, holds them all.
+        let started = std::time::Instant::now();
+        loop {
+            let on_disk = Recording::open(&file).ok().map_or(0, |r| {
+                let kinds = [
+                    TopicKind::Truth,
+                    TopicKind::Pose,
+                    TopicKind::Cmd,
+                    TopicKind::Status,
+                ];
+                VEHICLES
+                    .iter()
+                    .flat_map(|v| kinds.map(|k| r.vehicles.get(*v).map_or(0, |t| t.count(k))))
+                    .chain([r.clock.len()])
+                    .min()
+                    .unwrap_or(0)
+            });
+            if on_disk as u64 >= SAFE {
+                break;
+            }
+            assert!(
+                started.elapsed() < Duration::from_secs(30),
+                "after 30 s the file holds {on_disk} of the first {SAFE} frames"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
         for k in SAFE..SAFE + MORE {
             fake.publish_frame(k);
             if k >= 2 {
