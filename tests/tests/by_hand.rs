@@ -330,7 +330,36 @@ fn the_bus_files_are_private_and_a_clean_stop_leaves_only_what_clean_removes() {
     ids.push(swarm.start("leader", "leader-proc", &with(&["--vehicle", "leader"])));
     ids.push(swarm.start("f1", "follower-proc", &with(&["--vehicle", "f1"])));
     ids.push(swarm.start("f2", "follower-proc", &with(&["--vehicle", "f2"])));
-    std::thread::sleep(Duration::from_secs(3));
+    // Every process is on the bus once each brain reports a frame (the mocap ticks, the plants
+    // are tracked, the brains publish): `echelon watch --once`, a process of its own that leaves
+    // no file behind, lists leader, f1 and f2, each with a status.
+    let started = Instant::now();
+    loop {
+        let out = Command::new(bin_dir().join("echelon"))
+            .args(["watch", "--swarm", &swarm.name, "--once"])
+            .output()
+            .expect("echelon watch");
+        let table = String::from_utf8_lossy(&out.stdout).into_owned();
+        let reporting = ["leader", "f1", "f2"].iter().all(|v| {
+            table.lines().any(|l| {
+                let w: Vec<&str> = l.split_whitespace().collect();
+                w.len() == 9 && w[0] == *v && w[2].parse::<u64>().is_ok_and(|f| f > 0)
+            })
+        });
+        if reporting {
+            break;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "the swarm did not come up in 60 s; echelon watch shows:\n{table}"
+        );
+        for i in &ids {
+            assert!(
+                swarm.wait(*i, Duration::ZERO).is_none(),
+                "process {i} exited"
+            );
+        }
+    }
     let root =
         echelon_bus::namespace_root_in(&echelon_bus::root_base_from_env(), &swarm.name).unwrap();
     let mut files: Vec<(std::path::PathBuf, u32)> = Vec::new();
