@@ -6,6 +6,7 @@
 #
 #   scripts/fly-cascade.sh            # 40 s, swarm "cascade"
 #   DURATION=120 SWARM=lab scripts/fly-cascade.sh
+#   BIN=target/debug LOGS=/tmp/logs scripts/fly-cascade.sh   # other binaries, a log folder
 #   (in another terminal)  target/release/echelon watch --swarm lab
 set -euo pipefail
 BIN=${BIN:-"$(cd "$(dirname "$0")/.." && pwd)/target/release"}
@@ -56,6 +57,6 @@ start b-bb "$BIN/follower-proc" --vehicle bb --leader b --offset 0.5,-0.5,0 --es
 
 echo "swarm $SWARM: ${#pids[@]} processes flying for $DURATION s (logs in $LOGS)"
 for ((i = 0; i < DURATION; i += 10)); do
-  sleep 10
+  sleep $((DURATION - i < 10 ? DURATION - i : 10))
   "$BIN/echelon" watch --swarm "$SWARM" --once | head -n 8
 done
