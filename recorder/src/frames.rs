@@ -68,10 +68,16 @@ impl Frames {
                 }
             })
             .collect();
+        // The frames of the flight are the clock's. A plant publishes its truth for the instant
+        // after the last tick too (frame N + 1, which the mocap never published): counted, it
+        // made every follower "miss" a frame. Only a recording without a clock (an in-process
+        // simulation's) takes its frames from the truths.
         let mut times: BTreeMap<u64, f64> = rec.clock.iter().map(|t| (t.frame, t.time_s)).collect();
-        for v in &vehicles {
-            for (k, t) in &v.truth {
-                times.entry(*k).or_insert(t.time_s);
+        if times.is_empty() {
+            for v in &vehicles {
+                for (k, t) in &v.truth {
+                    times.entry(*k).or_insert(t.time_s);
+                }
             }
         }
         Self {

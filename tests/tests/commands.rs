@@ -285,24 +285,12 @@ fn report_export_and_plot_read_a_recording_as_a_user_runs_them() {
     );
     assert!(report.contains("scenario section-4"), "{report}");
     let reported = table_rows(&report, &vehicles);
+    assert_eq!(reported.len(), flown.len(), "{report}");
     for (r, f) in reported.iter().zip(&flown) {
-        // vehicle, role, leader, form.rms, form.max, track.rms, min.sep: as flown. state too.
-        assert_eq!(
-            r[..7],
-            f[..7],
-            "report:\n{report}\nflight:\n{}",
-            run.summary.table()
-        );
+        // Every column as flown: the recording's frames are the clock's (a plant's truth for the
+        // instant after the last tick made the report count one frame more, and a "missed" one).
+        assert_eq!(r, f, "report:\n{report}\nflight:\n{}", run.summary.table());
         assert_eq!(r[8], "formation", "{report}");
-        // missed: the recording holds one frame more than the flight summarised (a plant's
-        // truth for the instant after the clock's last tick), which a vehicle whose plant had
-        // stopped counts as missed.
-        let (rm, fm): (u64, u64) = (r[7].parse().unwrap(), f[7].parse().unwrap());
-        assert!(
-            (fm..=fm + 1).contains(&rm),
-            "{}: missed {rm} in the report, {fm} in flight:\n{report}",
-            r[0]
-        );
     }
     assert_eq!(
         (reported[1][1].as_str(), reported[1][2].as_str()),
