@@ -183,6 +183,25 @@ impl FaultSwarm {
         self.procs.insert(name.to_string(), (i, bin, args));
     }
 
+    /// The log (stdout and stderr) of the newest process started as `name`.
+    pub fn log(&self, name: &str) -> String {
+        self.swarm.log(self.procs[name].0)
+    }
+
+    /// Flies on (acknowledging the clock) until the log of process `name` contains `needle`;
+    /// panics after `timeout`.
+    pub fn fly_until_logged(&mut self, name: &str, needle: &str, timeout: Duration) {
+        let deadline = Instant::now() + timeout;
+        while !self.log(name).contains(needle) {
+            assert!(
+                Instant::now() < deadline,
+                "{name} did not log {needle:?} within {timeout:?}: {}",
+                self.log(name)
+            );
+            self.idle(Duration::from_millis(20));
+        }
+    }
+
     fn wait_for_log(&self, name: &str, needle: &str, timeout: Duration) {
         let i = self.procs[name].0;
         let deadline = Instant::now() + timeout;
@@ -210,6 +229,11 @@ impl FaultSwarm {
     pub fn restart(&mut self, name: &str) {
         let (_, bin, args) = self.procs[name].clone();
         self.launch(name, bin, args);
+    }
+
+    /// The names of the processes started (sorted; a restarted one once).
+    pub fn process_names(&self) -> Vec<String> {
+        self.procs.keys().cloned().collect()
     }
 
     /// Whether process `name` is still running.
@@ -359,4 +383,139 @@ impl FaultSwarm {
             self.poll();
         }
     }
+}
+
+/// The true formation error of one follower over a window of recorded frames (see
+/// [`true_formation_error_with`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrueFormationError {
+    /// RMS over the window, m: eq. (7), (33) from true positions with the follower's virtual
+    /// heading `ψ_r` (its reference's `heading_rad`), the number `echelon report` gives.
+    pub rms_m: f64,
+    /// Largest over the window, m (as `rms_m`).
+    pub max_m: f64,
+    /// RMS over the window, m, with the heading of the leader's true velocity `ψ_L` in place of
+    /// `ψ_r`: from the truth alone (a wrong `ψ_r` puts the follower at the wrong place around
+    /// its leader with `rms_m` small). Larger than `rms_m` on turns, where `ψ_r` and `ψ_L`
+    /// differ.
+    pub leader_heading_rms_m: f64,
+    /// Largest over the window, m (as `leader_heading_rms_m`).
+    pub leader_heading_max_m: f64,
+    /// The window's last frame.
+    pub to: u64,
+}
+
+/// The true formation error of `follower` with respect to `leader` at offset `offset_m` over
+/// the `n` frames ending at frame `to` (inclusive), from the recording's true positions. The
+/// error is [`echelon_core::summary::SummaryBuilder`]'s, eq. (7), (33):
+/// `‖R(ψ)ᵀ (p_L - p_F)_xy - d_xy, p_Lz - p_Fz - d_z‖`, fed with the true positions of each
+/// frame and `ψ` the
+/// follower's virtual heading (its recorded reference) or the heading of the leader's true
+/// horizontal velocity (see [`TrueFormationError`]). Panics unless both have a truth and the
+/// follower a reference in each of the `n` frames, or when the leader's horizontal speed is
+/// below 5 cm/s (its heading undefined): no data is no pass.
+pub fn true_formation_error_with(
+    rec: &echelon_recorder::Recording,
+    follower: &str,
+    leader: &str,
+    offset_m: [f64; 3],
+    to: u64,
+    n: u64,
+) -> TrueFormationError {
+    use echelon_core::summary::{SummaryBuilder, VehicleSample};
+    use echelon_messages::Truth;
+    assert!(
+        n > 0 && to + 1 >= n,
+        "a window of {n} frames ending at {to}"
+    );
+    let in_window = |f: u64| f + n > to && f <= to;
+    let track = |v: &str| {
+        rec.vehicles
+            .get(v)
+            .unwrap_or_else(|| panic!("{}: nothing recorded of {v}", rec.path.display()))
+    };
+    let truths = |v: &str| -> BTreeMap<u64, Truth> {
+        track(v)
+            .truth
+            .iter()
+            .filter(|t| in_window(t.frame))
+            .map(|t| (t.frame, *t))
+            .collect()
+    };
+    let (of_f, of_l) = (truths(follower), truths(leader));
+    let headings: BTreeMap<u64, f64> = track(follower)
+        .reference
+        .iter()
+        .filter(|r| in_window(r.frame))
+        .map(|r| (r.frame, r.heading_rad))
+        .collect();
+    let names = vec![leader.to_string(), follower.to_string()];
+    let leaders = vec![None, Some((0, offset_m.into()))];
+    let mut own = SummaryBuilder::new("own heading", names.clone(), leaders.clone(), 0.0);
+    let mut true_h = SummaryBuilder::new("leader heading", names, leaders, 0.0);
+    let sample = |t: &Truth, h: Option<f64>| {
+        Some(VehicleSample {
+            position_m: t.position(),
+            on_ground: t.has(Truth::ON_GROUND),
+            virtual_heading_rad: h,
+            tracking_error_m: None,
+            formation_started: false,
+            state: "formation",
+        })
+    };
+    let (mut sq, mut max, mut l_sq, mut l_max) = (0.0, 0.0f64, 0.0, 0.0f64);
+    for k in to + 1 - n..=to {
+        let (f, l, h) = (of_f.get(&k), of_l.get(&k), headings.get(&k));
+        let (Some(f), Some(l), Some(h)) = (f, l, h) else {
+            panic!(
+                "{}: at frame {k} (a window of {n} frames to {to}): truth of {follower} {}, \
+                 of {leader} {}, reference of {follower} {}",
+                rec.path.display(),
+                if f.is_some() { "present" } else { "missing" },
+                if l.is_some() { "present" } else { "missing" },
+                if h.is_some() { "present" } else { "missing" },
+            );
+        };
+        let v = l.velocity_ned_mps;
+        assert!(
+            v[0].hypot(v[1]) >= 0.05,
+            "{leader} hovers at frame {k} ({v:?} m/s): its heading is undefined"
+        );
+        let error = |b: &mut SummaryBuilder, h: f64| {
+            b.add_frame(k as f64, &[sample(l, None), sample(f, Some(h))]);
+            let e = b.last_formation_errors()[1].unwrap_or(f64::NAN);
+            assert!(e.is_finite(), "{follower}: no formation error at frame {k}");
+            e
+        };
+        let e = error(&mut own, *h);
+        let el = error(&mut true_h, v[1].atan2(v[0]));
+        sq += e * e;
+        max = max.max(e);
+        l_sq += el * el;
+        l_max = l_max.max(el);
+    }
+    TrueFormationError {
+        rms_m: (sq / n as f64).sqrt(),
+        max_m: max,
+        leader_heading_rms_m: (l_sq / n as f64).sqrt(),
+        leader_heading_max_m: l_max,
+        to,
+    }
+}
+
+/// [`true_formation_error_with`] for `follower`, its leader and its offset in `scenario`.
+pub fn true_formation_error(
+    rec: &echelon_recorder::Recording,
+    scenario: &Scenario,
+    follower: &str,
+    to: u64,
+    n: u64,
+) -> TrueFormationError {
+    let v = scenario
+        .vehicle(follower)
+        .unwrap_or_else(|| panic!("{follower}: not in the scenario"));
+    let (Some(leader), Some(offset)) = (&v.leader, v.offset_m) else {
+        panic!("{follower}: not a follower");
+    };
+    true_formation_error_with(rec, follower, leader, offset, to, n)
 }
