@@ -8,13 +8,106 @@
 use echelon_messages::BrainState;
 use echelon_recorder::Recording;
 use echelon_tests::bin_dir;
-use echelon_tests::faults::FaultSwarm;
+use echelon_tests::faults::{FaultSwarm, true_formation_error};
 use std::collections::BTreeMap;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 const WALL: Duration = Duration::from_secs(120);
 /// Section 4 converges within ~20 s of its trigger (frame ~416): kill at 30 s.
 const KILL_AT: u64 = 1500;
+
+/// "Back in formation" is judged from the truth over this many frames (5 s) after the brains
+/// say so (every test flies them before it stops).
+const WINDOW: u64 = 250;
+
+/// The largest true formation error (RMS over a [`WINDOW`]) of a follower back in formation.
+struct Bound {
+    /// With the follower's virtual heading ψ_r (the number `echelon report` gives).
+    rms_m: f64,
+    /// With the heading of the leader's true velocity ψ_L.
+    leader_heading_rms_m: f64,
+}
+
+/// Section 4 (the paper's 100-tap moving average, whose ~1 s delay dominates): a clean run's
+/// summary gives 0.465 m RMS; its worst 5-s window 0.477 m (ψ_r), 0.957 m (ψ_L, larger on the
+/// lemniscate's turns). Bound: the worst window and 25 %.
+const SECTION_4: Bound = Bound {
+    rms_m: 0.60,
+    leader_heading_rms_m: 1.20,
+};
+
+/// Cascade-15 (Kalman estimator): a clean run's summary gives 0.005 to 0.017 m RMS; the worst
+/// 5-s window of any follower 0.022 m (ψ_r), 0.209 m (ψ_L). Measured 5 s after the brains say
+/// a restarted l1-0's level is back: l2-0 0.032 m (ψ_r; still settling). Bound: twice the clean
+/// worst window (ψ_r: 0.045 m), the clean worst window and 30 % (ψ_L).
+const CASCADE_15: Bound = Bound {
+    rms_m: 0.045,
+    leader_heading_rms_m: 0.27,
+};
+
+/// Every follower of the swarm's scenario is in formation by the truth over the [`WINDOW`]
+/// frames ending at `to`: its true formation error (RMS) below `bound` with both headings.
+/// Panics on a missing frame (see [`true_formation_error`]).
+fn assert_truly_in_formation(rec: &Recording, s: &FaultSwarm, to: u64, bound: &Bound, what: &str) {
+    let followers: Vec<&str> = s
+        .scenario
+        .vehicles
+        .iter()
+        .filter(|v| v.leader.is_some())
+        .map(|v| v.name.as_str())
+        .collect();
+    assert!(!followers.is_empty(), "no followers to judge");
+    for f in followers {
+        let e = true_formation_error(rec, &s.scenario, f, to, WINDOW);
+        eprintln!(
+            "{what}: {f}'s true formation error over frames {}..={to}: {:.4} m RMS (max {:.4}) with ψ_r, {:.4} m RMS (max {:.4}) with ψ_L",
+            to + 1 - WINDOW,
+            e.rms_m,
+            e.max_m,
+            e.leader_heading_rms_m,
+            e.leader_heading_max_m
+        );
+        assert!(
+            e.rms_m < bound.rms_m && e.leader_heading_rms_m < bound.leader_heading_rms_m,
+            "{what}: {f} not in formation by the truth over frames {}..={to}: {:.4} m RMS with ψ_r (bound {}), {:.4} m with ψ_L (bound {})",
+            to + 1 - WINDOW,
+            e.rms_m,
+            bound.rms_m,
+            e.leader_heading_rms_m,
+            bound.leader_heading_rms_m
+        );
+    }
+}
+
+/// Every process still running stopped with status 0 on SIGTERM, and none was missing from
+/// the stop (an empty map is no pass): `dead` are the processes the test left dead.
+fn assert_clean_stop(s: &mut FaultSwarm, dead: &[&str]) {
+    let expected: Vec<String> = s
+        .process_names()
+        .into_iter()
+        .filter(|n| !dead.contains(&n.as_str()))
+        .collect();
+    let codes = s.stop();
+    assert!(!codes.is_empty(), "nothing was running at the stop");
+    assert_eq!(
+        codes.keys().cloned().collect::<Vec<_>>(),
+        expected,
+        "not every process was running at the stop: {codes:?}"
+    );
+    assert!(
+        codes.values().all(|c| *c == Some(0)),
+        "unclean exits on SIGTERM: {codes:?}"
+    );
+}
+
+/// Runs [`WINDOW`] frames on from now (the brains said the formation is back) and 5 more (so
+/// that every process has published the window's last frame before the next kill or the stop),
+/// and returns the end of the window to judge by the truth.
+fn fly_window(s: &mut FaultSwarm) -> u64 {
+    let to = s.frame + WINDOW;
+    s.run_to(to + 5, WALL);
+    to
+}
 
 /// Every status of `vehicle` published up to frame `up_to` (as the observer saw them) is in the
 /// recording, once, in order, with no gap from its first frame.
@@ -42,23 +135,22 @@ fn assert_recorded(rec: &Recording, s: &FaultSwarm, vehicle: &str, up_to: u64) {
     );
 }
 
-fn finish(mut s: FaultSwarm, killed: &str, killed_up_to: u64) {
+/// Checks that nothing crashed, stops the swarm cleanly, and checks that the recording is
+/// complete and holds every status up to `killed_up_to`; returns it.
+fn finish(s: &mut FaultSwarm, killed: &str, killed_up_to: u64) -> Recording {
     assert!(
         s.crashed(&[]).is_empty(),
         "processes died on their own: {:?}",
         s.crashed(&[])
     );
-    let codes = s.stop();
-    assert!(
-        codes.values().all(|c| *c == Some(0)),
-        "unclean exits on SIGTERM: {codes:?}"
-    );
+    assert_clean_stop(s, &[]);
     let rec = Recording::open(&s.recording).expect("recording");
-    assert!(rec.complete);
-    assert_recorded(&rec, &s, killed, killed_up_to);
+    assert!(rec.complete, "the recording is not complete");
+    assert_recorded(&rec, s, killed, killed_up_to);
     for v in &s.scenario.vehicles {
-        assert_recorded(&rec, &s, &v.name, killed_up_to);
+        assert_recorded(&rec, s, &v.name, killed_up_to);
     }
+    rec
 }
 
 /// A follower's brain dies: its leader and sibling fly on; its plant's failsafe lands it; started
@@ -83,7 +175,9 @@ fn a_follower_brain_killed_and_restarted() {
         "not back in formation: {:?}",
         s.states()
     );
-    finish(s, "f1", last);
+    let to = fly_window(&mut s);
+    let rec = finish(&mut s, "f1", last);
+    assert_truly_in_formation(&rec, &s, to, &SECTION_4, "f1's brain restarted");
 }
 
 /// The leader's brain dies: both followers hold within 3 frames of its last status. Started
@@ -112,7 +206,9 @@ fn the_leader_brain_killed_and_restarted() {
         "not back in formation: {:?}",
         s.states()
     );
-    finish(s, "leader", last);
+    let to = fly_window(&mut s);
+    let rec = finish(&mut s, "leader", last);
+    assert_truly_in_formation(&rec, &s, to, &SECTION_4, "the leader's brain restarted");
 }
 
 /// A follower's plant dies: the mocap stops tracking it, its brain fails (no own pose) and its
@@ -141,7 +237,9 @@ fn a_plant_killed_and_restarted() {
         "not back in formation: {:?}",
         s.states()
     );
-    finish(s, "f2", last);
+    let to = fly_window(&mut s);
+    let rec = finish(&mut s, "f2", last);
+    assert_truly_in_formation(&rec, &s, to, &SECTION_4, "f2's plant restarted");
 }
 
 /// The mocap emulator dies: the clock stops and nothing moves in lockstep. Started again, it
@@ -167,39 +265,135 @@ fn the_mocap_emulator_killed_and_restarted() {
         "not back in formation: {:?}",
         s.states()
     );
-    finish(s, "leader", at.saturating_sub(1));
+    let to = fly_window(&mut s);
+    let rec = finish(&mut s, "leader", at.saturating_sub(1));
+    assert_truly_in_formation(&rec, &s, to, &SECTION_4, "the mocap restarted");
 }
 
 /// The recorder dies: the clock stops waiting for it after its timeout and the swarm flies on;
 /// the killed recorder's file reads back, frames contiguous from 0, up to its last complete
 /// chunk (chunks close every second of wall time). Started again with the same arguments, the
-/// recorder keeps that file and records into `recording-1.mcap`, which is complete at the end.
+/// recorder keeps that file and records into `recording-1.mcap`, which is complete at the end
+/// and holds every vehicle's truth for every frame from its first (after the kill) to its last,
+/// in which the formation is back by the truth over the last 5 s.
 #[test]
 fn the_recorder_killed() {
     let mut s = FaultSwarm::start("kre", "section-4");
     s.run_to(KILL_AT, WALL);
-    s.idle(Duration::from_millis(1500));
+    // Until the file holds the leader's statuses up to KILL_AT (a chunk closed), flying on.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let flushed = Recording::open(&s.recording).ok().is_some_and(|r| {
+            r.vehicles
+                .get("leader")
+                .and_then(|t| t.status.last())
+                .is_some_and(|st| st.frame >= KILL_AT)
+        });
+        if flushed {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the recorder wrote no chunk reaching frame {KILL_AT} within 60 s (at frame {})",
+            s.frame
+        );
+        s.idle(Duration::from_millis(100));
+    }
     s.kill("recorder");
     let at = s.frame;
     s.run_to(at + 200, WALL);
     s.restart("recorder");
-    s.run_to(at + 400, WALL);
+    s.fly_until_logged("recorder", "recording swarm", Duration::from_secs(60));
+    let ready = s.frame;
+    // Two windows after the new recorder is ready (its first frames may miss a topic it is
+    // still subscribing to), and 5 frames on, so every brain has published the last frame.
+    let to = ready + 2 * WINDOW;
+    s.run_to(to + 5, WALL);
     assert!(s.all_in_formation(0.05), "{:?}", s.states());
     assert!(
         s.crashed(&["recorder"]).is_empty(),
         "{:?}",
         s.crashed(&["recorder"])
     );
-    let codes = s.stop();
-    assert!(codes.values().all(|c| *c == Some(0)), "{codes:?}");
+    assert_clean_stop(&mut s, &[]);
     let rec = Recording::open(&s.recording).expect("a killed recorder's file reads back");
-    assert!(!rec.complete);
+    assert!(!rec.complete, "the killed recorder's file has a summary");
     let last = rec.vehicles["leader"]
         .status
         .last()
         .expect("nothing recorded")
         .frame;
+    // The observer's newest frame may trail the clock by a few frames (measured up to 6).
+    assert!(
+        (KILL_AT..=at + 20).contains(&last),
+        "the killed recorder's file ends at frame {last} (flushed {KILL_AT}, killed at {at})"
+    );
     assert_recorded(&rec, &s, "leader", last);
+
+    // The restarted recorder's file: every vehicle's truth for every frame from its first
+    // recorded frame (after the kill, before the recorder said it was ready: it subscribes
+    // topic by topic, measured 3 frames apart) to its last, once; the vehicles' last frames at
+    // most 2 apart (the processes stop one after the other).
+    let path = s.recording.with_file_name("recording-1.mcap");
+    let rec1 = Recording::open(&path).expect("the restarted recorder's recording-1.mcap");
+    assert!(rec1.complete, "{}: not complete", path.display());
+    let mut spans = BTreeMap::new();
+    for v in &s.scenario.vehicles {
+        let got: Vec<u64> = rec1
+            .vehicles
+            .get(&v.name)
+            .unwrap_or_else(|| panic!("{}: nothing of {}", path.display(), v.name))
+            .truth
+            .iter()
+            .map(|t| t.frame)
+            .collect();
+        let (Some(&first), Some(&end)) = (got.first(), got.last()) else {
+            panic!("{}: no truth of {}", path.display(), v.name);
+        };
+        let missing: Vec<u64> = (first..=end).filter(|k| !got.contains(k)).collect();
+        eprintln!(
+            "recording-1.mcap: {}'s truths {first}..={end} ({} of them), missing {missing:?} (killed at {at}, restarted at {}, ready at {ready}, stopped at {})",
+            v.name,
+            got.len(),
+            at + 200,
+            s.frame
+        );
+        assert!(
+            got.iter().copied().eq(first..=end),
+            "{}: {}'s truths are not every frame of {first}..={end} once (missing {missing:?})",
+            path.display(),
+            v.name
+        );
+        assert!(
+            first > at,
+            "{}: {}'s truths start at frame {first}, before the kill at {at}",
+            path.display(),
+            v.name
+        );
+        spans.insert(v.name.clone(), (first, end));
+    }
+    let ends: Vec<u64> = spans.values().map(|s| s.1).collect();
+    let spread =
+        |x: &[u64]| x.iter().max().copied().unwrap_or(0) - x.iter().min().copied().unwrap_or(0);
+    assert!(
+        spans.values().all(|(first, _)| *first <= ready),
+        "recording-1 misses frames after the recorder said it was ready (frame {ready}): {spans:?}"
+    );
+    assert!(
+        spread(&ends) <= 2,
+        "recording-1's vehicles end far apart: {spans:?}"
+    );
+    assert!(
+        ends.iter().min().copied().unwrap_or(0) >= to,
+        "recording-1 ends before the frame the test flew to: {spans:?}"
+    );
+    assert_truly_in_formation(
+        &rec1,
+        &s,
+        to,
+        &SECTION_4,
+        "recorder restarted (recording-1)",
+    );
 }
 
 /// A follower in the middle of a depth-3 cascade loses its brain: its two followers hold within
@@ -228,7 +422,9 @@ fn a_mid_cascade_brain_killed_and_restarted() {
         "not back in formation: {:?}",
         s.states()
     );
-    finish(s, "l1-0", last);
+    let to = fly_window(&mut s);
+    let rec = finish(&mut s, "l1-0", last);
+    assert_truly_in_formation(&rec, &s, to, &CASCADE_15, "l1-0's brain restarted");
 }
 
 /// The launcher dies (SIGKILL): its children get SIGTERM from the kernel (PR_SET_PDEATHSIG) and
@@ -319,7 +515,8 @@ fn the_launchers_children_stop_when_it_dies() {
 }
 
 /// Feed it anything: a rogue process publishes on the leader's topics. Poses with a non-finite
-/// number are rejected and counted by the followers, which fly on in formation. Then the leader's
+/// number are rejected and counted by the followers, which fly on in formation (by their word
+/// and by the truth over those 5 s). Then the leader's
 /// brain dies and the rogue publishes only non-finite statuses in its name: the followers treat
 /// a leader that sends only bad data as lost and hold within 3 frames of its last good status.
 #[test]
@@ -335,7 +532,7 @@ fn a_rogue_publisher_is_rejected_and_a_leader_sending_only_bad_data_is_lost() {
         .publisher::<Pose>("leader", TopicKind::Pose)
         .expect("rogue pose");
     let start = s.frame;
-    while s.frame < start + 100 {
+    while s.frame < start + WINDOW {
         let bad = Pose {
             frame: s.frame,
             time_s: f64::NAN,
@@ -381,13 +578,21 @@ fn a_rogue_publisher_is_rejected_and_a_leader_sending_only_bad_data_is_lost() {
         );
     }
     drop(rogue_status);
-    assert!(s.crashed(&["brain:leader"]).is_empty());
-    s.stop();
+    assert!(
+        s.crashed(&["brain:leader"]).is_empty(),
+        "{:?}",
+        s.crashed(&["brain:leader"])
+    );
+    assert_clean_stop(&mut s, &["brain:leader"]);
+    let rec = Recording::open(&s.recording).expect("recording");
+    assert!(rec.complete, "the recording is not complete");
+    assert_truly_in_formation(&rec, &s, start + WINDOW, &SECTION_4, "under bad poses");
 }
 
 /// Twenty times, a random process of a flying swarm (a brain, a plant or the mocap emulator) is
 /// killed with SIGKILL and started again; after each restart the formation is back (every brain
-/// in formation, generator error < 5 cm) within 80 s of sim time. At the end nothing crashed,
+/// in formation, generator error < 5 cm) within 80 s of sim time, and by the truth over the
+/// 5 s that follow. At the end nothing crashed,
 /// everything stops cleanly, and no dead node is left for anyone to clean up.
 #[test]
 fn twenty_random_kills_and_restarts() {
@@ -403,6 +608,7 @@ fn twenty_random_kills_and_restarts() {
         "mocap",
     ];
     let mut seed: u64 = 0x9e37_79b9_7f4a_7c15;
+    let mut windows = Vec::new();
     for round in 0..20 {
         seed ^= seed << 13;
         seed ^= seed >> 7;
@@ -421,11 +627,23 @@ fn twenty_random_kills_and_restarts() {
             "round {round}: not back in formation after {victim}: {:?}",
             s.states()
         );
+        windows.push((round, victim, fly_window(&mut s)));
     }
     assert!(s.crashed(&[]).is_empty(), "{:?}", s.crashed(&[]));
     assert_eq!(s.stale_nodes(), 0, "dead nodes left behind");
-    let codes = s.stop();
-    assert!(codes.values().all(|c| *c == Some(0)), "{codes:?}");
+    assert_clean_stop(&mut s, &[]);
+    let rec = Recording::open(&s.recording).expect("recording");
+    assert!(rec.complete, "the recording is not complete");
+    assert_eq!(windows.len(), 20);
+    for (round, victim, to) in windows {
+        assert_truly_in_formation(
+            &rec,
+            &s,
+            to,
+            &SECTION_4,
+            &format!("round {round} ({victim})"),
+        );
+    }
 }
 
 /// A built-in scenario, optionally cut down to the vehicles `keep`, in which `leader` names
@@ -459,14 +677,29 @@ fn is_in(s: &FaultSwarm, vehicle: &str, state: BrainState, max_error_m: f64) -> 
         .is_some_and(|(f, st, e)| f + 5 >= s.frame && st == state && e < max_error_m)
 }
 
-/// The states `vehicle` reported after frame `from`.
+/// The states `vehicle` reported after frame `from`; panics when there are none (an empty list
+/// would pass any `all`).
 fn states_after(s: &FaultSwarm, vehicle: &str, from: u64) -> Vec<BrainState> {
-    s.traces[vehicle]
+    let states: Vec<BrainState> = s.traces[vehicle]
         .statuses
         .iter()
         .filter(|(f, ..)| *f > from)
         .map(|(_, st, _)| *st)
-        .collect()
+        .collect();
+    assert!(
+        !states.is_empty(),
+        "{vehicle} reported nothing after frame {from}"
+    );
+    states
+}
+
+/// `states` is some `Formation` then at least one `Leading`, and only that.
+fn formation_then_leading(states: &[BrainState]) -> bool {
+    let rest: Vec<&BrainState> = states
+        .iter()
+        .skip_while(|st| **st == BrainState::Formation)
+        .collect();
+    !rest.is_empty() && rest.iter().all(|st| **st == BrainState::Leading)
 }
 
 /// The true position and velocity of `vehicle` at `frame` from a recording.
@@ -563,9 +796,7 @@ fn the_leader_lost_for_good_and_its_successor_leads() {
     // Formation until it noticed, then leading, never holding.
     let f1 = states_after(&s, "f1", last);
     assert!(
-        f1.iter()
-            .skip_while(|st| **st == BrainState::Formation)
-            .all(|st| *st == BrainState::Leading),
+        formation_then_leading(&f1),
         "f1 held or left the lead: {f1:?}"
     );
     assert!(
@@ -600,8 +831,7 @@ fn the_leader_lost_for_good_and_its_successor_leads() {
     );
     let mut s = s;
     assert!(s.crashed(&[]).is_empty(), "{:?}", s.crashed(&[]));
-    let codes = s.stop();
-    assert!(codes.values().all(|c| *c == Some(0)), "{codes:?}");
+    assert_clean_stop(&mut s, &[]);
     let rec = Recording::open(&s.recording).expect("recording");
     assert!(rec.complete);
     for v in &s.scenario.vehicles {
@@ -723,9 +953,7 @@ fn a_hand_over_at_the_top_of_a_cascade() {
     }
     let l10 = states_after(&s, "l1-0", last);
     assert!(
-        l10.iter()
-            .skip_while(|st| **st == BrainState::Formation)
-            .all(|st| *st == BrainState::Leading),
+        formation_then_leading(&l10),
         "l1-0 held or left the lead: {l10:?}"
     );
     eprintln!(
@@ -735,9 +963,12 @@ fn a_hand_over_at_the_top_of_a_cascade() {
         rejoined - last
     );
     let mut s = s;
-    assert!(s.crashed(&["brain:leader", "plant:leader"]).is_empty());
-    let codes = s.stop();
-    assert!(codes.values().all(|c| *c == Some(0)), "{codes:?}");
+    assert!(
+        s.crashed(&["brain:leader", "plant:leader"]).is_empty(),
+        "{:?}",
+        s.crashed(&["brain:leader", "plant:leader"])
+    );
+    assert_clean_stop(&mut s, &["brain:leader", "plant:leader"]);
     let rec = Recording::open(&s.recording).expect("recording");
     assert!(rec.complete);
     for v in &s.scenario.vehicles {
