@@ -624,8 +624,12 @@ fn twenty_random_kills_and_restarts() {
         s.restart(victim);
         assert!(
             s.run_until(4000, |s| s.all_in_formation(0.05)),
-            "round {round}: not back in formation after {victim}: {:?}",
-            s.states()
+            "round {round}: not back in formation after {victim} (frame {}): {:?}",
+            s.frame,
+            s.traces
+                .iter()
+                .map(|(n, t)| (n.clone(), t.last()))
+                .collect::<BTreeMap<_, _>>()
         );
         windows.push((round, victim, fly_window(&mut s)));
     }
