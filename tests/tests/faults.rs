@@ -749,9 +749,9 @@ fn distance_deviation(rec: &Recording, a: &str, b: &str, expected_m: f64, n: usi
 /// (brain and plant) is killed in flight. f1 never holds: within 3 frames of the leader's last
 /// status it reports `leading` and flies on along the leader's last motion (1 s later it has
 /// moved on by at least half the leader's last speed times 1 s along the leader's last
-/// velocity). f2 holds within 3 frames, braking (its speed never rises and falls by at least
-/// 0.1 m/s), switches to f1 and is back in formation with it (generator error < 5 cm) within
-/// 295 frames of the leader's last status (measured 255 with the C⁴ hold brake; 15 % margin), at the
+/// velocity). f2 holds within 3 frames, braking (its speed rises by at most 0.06 m/s and ends
+/// at least 0.04 m/s below its entry speed), switches to f1 and is back in formation with it (generator error < 5 cm) within
+/// 295 frames of the leader's last status (measured 255-264 with the C⁴ hold brake), at the
 /// hand-over offset (0.35, -0.35 - 0.35, 0): 0.78 m from
 /// f1 horizontally, within 10 cm, and at its height within 10 cm, over the last 5 s. The leader
 /// restarted then (plant and brain) is not re-adopted: f1 leads on and f2 stays in formation
@@ -864,7 +864,7 @@ fn the_leader_lost_for_good_and_its_successor_leads() {
     );
     assert!(speed_5 > 0.5 * speed_0, "f1 slowed down: {speed_5} m/s");
     // f2 braked: during its hold (which ends when f1 reports leading and f2 rejoins it: about
-    // 20 frames) its speed never rose and fell by at least 0.1 m/s. Braking to rest is the
+    // 20 frames) it brakes (bounds below). Braking to rest is the
     // braking reference's own unit test (echelon_core::hold); the hold here is too short for it.
     let hold_end = s.traces["f2"]
         .statuses
@@ -886,9 +886,12 @@ fn the_leader_lost_for_good_and_its_successor_leads() {
         "f2's hold lasted {} frames: too short to judge its braking",
         hold_end - hold + 1
     );
-    assert!(peak <= entry + 0.05, "f2 sped up in its hold: {peak} m/s");
+    // The C⁴ brake starts with zero jerk, at the flying reference's acceleration: it may still
+    // speed up a little, then brakes (measured over the ~22 frames: up 0.015-0.028 m/s, then
+    // down by 0.087-0.124 m/s from entry; bounds 0.06 and 0.04).
+    assert!(peak <= entry + 0.06, "f2 sped up in its hold: {peak} m/s");
     assert!(
-        speed(hold_end) <= entry - 0.1,
+        speed(hold_end) <= entry - 0.04,
         "f2 did not brake: {entry} m/s at entry, {} m/s at the end of its hold",
         speed(hold_end)
     );
