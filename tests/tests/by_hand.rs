@@ -366,7 +366,9 @@ fn the_bus_files_are_private_and_a_clean_stop_leaves_only_what_clean_removes() {
     let mut stack = vec![root.clone()];
     while let Some(d) = stack.pop() {
         for e in std::fs::read_dir(&d).unwrap().flatten() {
-            let m = e.metadata().unwrap();
+            let Ok(m) = e.metadata() else {
+                continue; // gone since it was listed: a transient file
+            };
             if m.is_dir() {
                 stack.push(e.path());
             }
@@ -375,16 +377,21 @@ fn the_bus_files_are_private_and_a_clean_stop_leaves_only_what_clean_removes() {
     }
     for f in echelon_bus::shm_files_of(&swarm.name).unwrap() {
         let p = std::path::Path::new("/dev/shm").join(&f);
-        files.push((
-            p.clone(),
-            std::fs::metadata(&p).unwrap().permissions().mode() & 0o777,
-        ));
+        // A segment listed and gone before its stat was a transient one (a port being opened or
+        // closed while the swarm flies): nothing to judge.
+        match std::fs::metadata(&p) {
+            Ok(m) => files.push((p.clone(), m.permissions().mode() & 0o777)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => panic!("{}: {e}", p.display()),
+        }
     }
     assert!(files.len() > 50, "only {} files", files.len());
     let mut kinds = std::collections::BTreeMap::<&str, usize>::new();
     for (p, mode) in &files {
         use std::os::unix::fs::FileTypeExt;
-        let meta = std::fs::metadata(p).unwrap();
+        let Ok(meta) = std::fs::metadata(p) else {
+            continue; // gone since it was listed: a transient file
+        };
         let name = p.file_name().unwrap().to_string_lossy();
         let (kind, want) = if meta.is_dir() {
             ("folder", 0o750)
