@@ -125,10 +125,9 @@ impl Swarm {
 
     /// Starts binary `bin` with `args` (the swarm is passed as `--swarm`); returns its index.
     pub fn start(&mut self, label: &str, bin: &str, args: &[&str]) -> usize {
-        let mut all = vec!["--swarm", self.name.as_str()];
+        let name = self.name.clone();
+        let mut all = vec!["--swarm", name.as_str()];
         all.extend_from_slice(args);
-        let all: Vec<String> = all.into_iter().map(str::to_string).collect();
-        let all: Vec<&str> = all.iter().map(String::as_str).collect();
         self.start_exactly(label, bin, &all)
     }
 

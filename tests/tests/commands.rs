@@ -3,7 +3,6 @@
 
 use echelon_core::scenario::{BUILTIN, Scenario};
 use echelon_tests::{Swarm, TempDir, bin_dir, echelon_run, unique_swarm};
-use std::os::fd::{FromRawFd, OwnedFd};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
@@ -19,11 +18,7 @@ fn echelon(args: &[&str]) -> Output {
 /// Runs `echelon ARGS` with its standard output a pipe whose reader has already closed it, as
 /// in `echelon ... | head -n 0`: every write gets EPIPE.
 fn echelon_into_a_closed_pipe(args: &[&str]) -> Output {
-    let mut fds = [0; 2];
-    // SAFETY: pipe(2) fills two new descriptors, which are owned below and closed once.
-    assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0, "pipe(2)");
-    // SAFETY: both descriptors were just made by pipe(2) and are owned by nothing else.
-    let (read, write) = unsafe { (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1])) };
+    let (read, write) = std::io::pipe().expect("pipe(2)");
     drop(read);
     Command::new(bin_dir().join("echelon"))
         .args(args)
