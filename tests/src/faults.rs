@@ -61,6 +61,22 @@ pub struct FaultSwarm {
     _serial: std::sync::MutexGuard<'static, ()>,
 }
 
+/// The clock mode a [`FaultSwarm`] flies in.
+#[derive(Debug, Clone, Copy)]
+enum Clock {
+    Lockstep,
+    RealTime,
+}
+
+impl Clock {
+    fn flag(self) -> &'static str {
+        match self {
+            Self::Lockstep => "lockstep",
+            Self::RealTime => "real-time",
+        }
+    }
+}
+
 /// The barrier timeout: long enough that a loaded machine (tests run in parallel on 2 cores) does not
 /// drop a live observer, short enough that a killed process costs the test little.
 const TIMEOUT_MS: &str = "2000";
@@ -70,19 +86,32 @@ impl FaultSwarm {
     /// "mocap", "recorder", `plant:<vehicle>` and `brain:<vehicle>`.
     pub fn start(tag: &str, scenario: &str) -> Self {
         let sc = Scenario::parse_builtin(scenario).expect("built-in scenario");
-        Self::start_spec(tag, sc, |_| scenario.to_string())
+        Self::start_spec(tag, sc, Clock::Lockstep, |_| scenario.to_string())
+    }
+
+    /// Starts `scenario` (a built-in name) in real time, as [`FaultSwarm::start`] does in
+    /// lockstep: the test's observer then only watches (the clock does not wait for it), and
+    /// its verbs count frames as they come.
+    pub fn start_real_time(tag: &str, scenario: &str) -> Self {
+        let sc = Scenario::parse_builtin(scenario).expect("built-in scenario");
+        Self::start_spec(tag, sc, Clock::RealTime, |_| scenario.to_string())
     }
 
     /// Starts a scenario given in full (written into the test's folder, every process reads
     /// that file), as [`FaultSwarm::start`] does a built-in one.
     pub fn start_scenario(tag: &str, scenario: Scenario) -> Self {
         let text = scenario.to_toml();
-        Self::start_spec(tag, scenario, |dir| {
+        Self::start_spec(tag, scenario, Clock::Lockstep, |dir| {
             crate::write_scenario(dir, "scenario", &text)
         })
     }
 
-    fn start_spec(tag: &str, sc: Scenario, spec: impl FnOnce(&std::path::Path) -> String) -> Self {
+    fn start_spec(
+        tag: &str,
+        sc: Scenario,
+        mode: Clock,
+        spec: impl FnOnce(&std::path::Path) -> String,
+    ) -> Self {
         let serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
         let swarm = Swarm::new(tag);
         let scenario = spec(swarm.dir.path());
@@ -120,7 +149,7 @@ impl FaultSwarm {
             frame: 0,
         };
         let common = |extra: &[&str]| -> Vec<String> {
-            let mut v: Vec<String> = ["--scenario", scenario, "--clock", "lockstep"]
+            let mut v: Vec<String> = ["--scenario", scenario, "--clock", mode.flag()]
                 .iter()
                 .map(|s| s.to_string())
                 .collect();
@@ -140,22 +169,23 @@ impl FaultSwarm {
             ],
         );
         me.wait_for_log("recorder", "recording swarm", Duration::from_secs(20));
-        me.launch(
-            "mocap",
-            "mocap-emulator",
-            common(&[
-                "--observers",
-                "recorder,test",
-                "--barrier-timeout-ms",
-                TIMEOUT_MS,
-            ]),
-        );
+        let (mocap, plant): (&[&str], &[&str]) = match mode {
+            Clock::Lockstep => (
+                &[
+                    "--observers",
+                    "recorder,test",
+                    "--barrier-timeout-ms",
+                    TIMEOUT_MS,
+                ],
+                &["--barrier-timeout-ms", TIMEOUT_MS],
+            ),
+            Clock::RealTime => (&[], &[]),
+        };
+        me.launch("mocap", "mocap-emulator", common(mocap));
         for v in &sc.vehicles {
-            me.launch(
-                &format!("plant:{}", v.name),
-                "plant-proc",
-                common(&["--vehicle", &v.name, "--barrier-timeout-ms", TIMEOUT_MS]),
-            );
+            let mut args = common(&["--vehicle", &v.name]);
+            args.extend(plant.iter().map(|a| a.to_string()));
+            me.launch(&format!("plant:{}", v.name), "plant-proc", args);
         }
         for v in &sc.vehicles {
             let bin = if v.path.is_some() {
@@ -223,6 +253,18 @@ impl FaultSwarm {
             self.swarm.wait(i, Duration::from_secs(5)).is_some(),
             "{name} did not die"
         );
+    }
+
+    /// Stops process `name` with SIGSTOP (frozen, not dead: it keeps its ports and its claim).
+    pub fn freeze(&mut self, name: &str) {
+        let i = self.procs[name].0;
+        self.swarm.signal(i, libc::SIGSTOP);
+    }
+
+    /// Continues process `name` (SIGCONT) after [`FaultSwarm::freeze`].
+    pub fn thaw(&mut self, name: &str) {
+        let i = self.procs[name].0;
+        self.swarm.signal(i, libc::SIGCONT);
     }
 
     /// Starts process `name` again with the same arguments.

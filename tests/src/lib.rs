@@ -194,6 +194,8 @@ impl Swarm {
         for p in &self.procs {
             if p.status.is_none() {
                 signal(p.child.id(), libc::SIGTERM);
+                // A process a test froze (SIGSTOP) acts on the SIGTERM once continued.
+                signal(p.child.id(), libc::SIGCONT);
             }
         }
         let deadline = Instant::now() + Duration::from_secs(2);

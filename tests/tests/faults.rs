@@ -989,3 +989,199 @@ fn a_hand_over_at_the_top_of_a_cascade() {
         "l1-1 not at the hand-over offset: {dh} m, {dz} m"
     );
 }
+
+/// Frozen, not dead: how long a test stops a process (SIGSTOP) before it continues it (SIGCONT).
+const FREEZE: Duration = Duration::from_secs(2);
+
+/// Freezes process `name` for [`FREEZE`] of wall time and at least `frames` frames of the
+/// lockstep clock, flying on meanwhile (for the frames) and then holding the clock (the test is
+/// its observer) for what is left of the wall time, and continues it. Returns the frame at the
+/// thaw.
+fn freeze_for(s: &mut FaultSwarm, name: &str, frames: u64) -> u64 {
+    let at = Instant::now();
+    s.freeze(name);
+    s.run_to(s.frame + frames, WALL);
+    std::thread::sleep(FREEZE.saturating_sub(at.elapsed()));
+    s.thaw(name);
+    s.frame
+}
+
+/// The leader's brain frozen for 2 s (100 frames of lockstep sim time, its plant's failsafe
+/// levels it and starts its descent): both followers hold within 3 frames of its last status
+/// before the freeze. Continued, it finds itself far from its path and flies back onto it, the
+/// followers rejoin, and all are in formation (by their word and by the truth) within 60 s.
+#[test]
+fn the_leader_brain_frozen_for_2_s() {
+    let mut s = FaultSwarm::start("flb", "section-4");
+    s.run_to(KILL_AT, WALL);
+    assert!(s.all_in_formation(0.05), "{:?}", s.states());
+    let before = s.traces["leader"].last().unwrap().0;
+    let thawed = freeze_for(&mut s, "brain:leader", 100);
+    let last = s.traces["leader"].last().unwrap().0;
+    assert!(
+        last <= before + 3,
+        "the frozen leader published statuses up to frame {last} (frozen at {before}, thawed at {thawed})"
+    );
+    for f in ["f1", "f2"] {
+        let hold = s.traces[f]
+            .first_in(BrainState::Hold, last)
+            .unwrap_or_else(|| panic!("{f} never held"));
+        assert!(
+            hold <= last + 3,
+            "{f} held at frame {hold}, the leader's last status at {last}"
+        );
+    }
+    assert!(
+        s.run_until(3000, |s| s.all_in_formation(0.05)),
+        "not back in formation after the thaw at frame {thawed}: {:?}",
+        s.states()
+    );
+    let to = fly_window(&mut s);
+    let rec = finish(&mut s, "leader", last);
+    assert_truly_in_formation(&rec, &s, to, &SECTION_4, "the leader's brain continued");
+}
+
+/// A follower in the middle of a depth-3 cascade frozen for 2 s: its two followers hold within
+/// 3 frames of its last status; continued, every level is back in formation within 60 s.
+#[test]
+fn a_mid_cascade_brain_frozen_for_2_s() {
+    let mut s = FaultSwarm::start("fca", "cascade-15");
+    s.run_to(2000, WALL);
+    assert!(s.all_in_formation(0.05), "{:?}", s.states());
+    let thawed = freeze_for(&mut s, "brain:l1-0", 100);
+    let last = s.traces["l1-0"]
+        .statuses
+        .iter()
+        .take_while(|(f, ..)| *f < 2000 + 100)
+        .last()
+        .unwrap()
+        .0;
+    for f in ["l2-0", "l2-1"] {
+        let hold = s.traces[f]
+            .first_in(BrainState::Hold, last)
+            .unwrap_or_else(|| panic!("{f} never held"));
+        assert!(
+            hold <= last + 3,
+            "{f} held at frame {hold}, its leader's last status at {last}"
+        );
+    }
+    assert!(
+        s.run_until(3000, |s| s.all_in_formation(0.05)),
+        "not back in formation after the thaw at frame {thawed}: {:?}",
+        s.states()
+    );
+    let to = fly_window(&mut s);
+    let rec = finish(&mut s, "l1-0", last);
+    assert_truly_in_formation(&rec, &s, to, &CASCADE_15, "l1-0's brain continued");
+}
+
+/// A follower's plant frozen for 2 s in lockstep: the clock waits for it for the barrier
+/// timeout (2 s here), then goes on without it; its brain fails (no own pose) and the others
+/// fly on. Continued, the plant rejoins the clock at its newest frame, and all are in
+/// formation within 40 s.
+#[test]
+fn a_plant_frozen_for_2_s() {
+    let mut s = FaultSwarm::start("fpl", "section-4");
+    s.run_to(KILL_AT, WALL);
+    assert!(s.all_in_formation(0.05), "{:?}", s.states());
+    let last = s.traces["f2"].last().unwrap().0;
+    let at = Instant::now();
+    s.freeze("plant:f2");
+    assert!(
+        s.run_until(200, |s| s.states()["f2"] == BrainState::Failed),
+        "f2 did not notice: {:?}",
+        s.states()
+    );
+    let st = s.states();
+    assert_eq!(
+        (st["leader"], st["f1"]),
+        (BrainState::Formation, BrainState::Formation)
+    );
+    while at.elapsed() < FREEZE {
+        s.idle(Duration::from_millis(20));
+    }
+    s.thaw("plant:f2");
+    assert!(
+        s.run_until(2000, |s| s.all_in_formation(0.05)),
+        "not back in formation: {:?}",
+        s.states()
+    );
+    let to = fly_window(&mut s);
+    let rec = finish(&mut s, "f2", last);
+    assert_truly_in_formation(&rec, &s, to, &SECTION_4, "f2's plant continued");
+}
+
+/// The mocap emulator frozen for 2 s in real time: no frames, so no poses and no commands; every
+/// plant's failsafe takes over (its truth says so) within its command timeout. Continued, the
+/// frames resume, the brains command again, every plant leaves its failsafe and the formation
+/// is back (by the brains' word and by the truth) within 40 s.
+#[test]
+fn the_mocap_frozen_for_2_s_in_real_time() {
+    use echelon_messages::Truth;
+    let mut s = FaultSwarm::start_real_time("fmr", "section-4");
+    s.run_to(KILL_AT, WALL);
+    assert!(s.all_in_formation(0.05), "{:?}", s.states());
+    let at = s.frame;
+    let last = s.traces["leader"].last().unwrap().0;
+    s.freeze("mocap");
+    s.idle(FREEZE);
+    assert!(
+        s.frame <= at + 2,
+        "the clock went on while the mocap was frozen: {at} -> {}",
+        s.frame
+    );
+    s.thaw("mocap");
+    s.run_to(at + 50, WALL);
+    assert!(
+        s.run_until(2000, |s| s.all_in_formation(0.05)),
+        "not back in formation: {:?}",
+        s.states()
+    );
+    fly_window(&mut s);
+    // Real time on a shared machine may miss a frame now and then: no frame-by-frame check of
+    // the recording here (the lockstep tests make it), only what the freeze did.
+    assert!(s.crashed(&[]).is_empty(), "{:?}", s.crashed(&[]));
+    assert_clean_stop(&mut s, &[]);
+    let rec = Recording::open(&s.recording).expect("recording");
+    assert!(rec.complete, "the recording is not complete");
+    // The last frame before the freeze: the clock's one gap of more than a second of wall time.
+    let gaps: Vec<&[echelon_messages::Tick]> = rec
+        .clock
+        .windows(2)
+        .filter(|w| w[1].stamp_wall_ns.saturating_sub(w[0].stamp_wall_ns) > 1_000_000_000)
+        .collect();
+    assert_eq!(gaps.len(), 1, "the clock's gaps of more than 1 s: {gaps:?}");
+    let last_frame_s = gaps[0][0].time_s;
+    for v in &s.scenario.vehicles {
+        let truths = &rec.vehicles[&v.name].truth;
+        let failsafe: Vec<&Truth> = truths.iter().filter(|t| t.has(Truth::FAILSAFE)).collect();
+        let first = failsafe
+            .first()
+            .unwrap_or_else(|| panic!("{}: no truth in failsafe", v.name));
+        let frozen_s = last_frame_s;
+        eprintln!(
+            "{}: failsafe from {:.2} s ({} truths), the last frame before the freeze at {:.2} s",
+            v.name,
+            first.time_s,
+            failsafe.len(),
+            frozen_s
+        );
+        // README: 0.50 s after the last frame (the 0.5 s command timeout, evaluated at
+        // the plant's own instants); bound: the timeout and a frame either side, and 0.08 s.
+        let after_s = first.time_s - frozen_s;
+        assert!(
+            first.frame >= last && (0.45..=0.6).contains(&after_s),
+            "{}: failsafe at {:.2} s (frame {}), the last frame before the freeze at {frozen_s:.2} s",
+            v.name,
+            first.time_s,
+            first.frame
+        );
+        let end = truths.last().expect("truths");
+        assert!(
+            !end.has(Truth::FAILSAFE) && !end.has(Truth::ON_GROUND) && end.time_s > first.time_s,
+            "{}: not flying on commands at the end: flags {:#x}",
+            v.name,
+            end.flags
+        );
+    }
+}
