@@ -6,33 +6,36 @@ use echelon_bench::report::{self, Results};
 use echelon_bench::swarm::{self, Env};
 use echelon_core::scenario::ClockMode;
 use echelon_runtime::placement::CpuPlacement;
+use echelon_runtime::{say, say_part};
 use std::path::PathBuf;
 use std::time::Duration;
 
 /// Writes to standard output; a closed pipe (`| head`) ends the program quietly with status 0,
-/// as every Echelon command does (`echelon_runtime::output`).
-fn say(args: std::fmt::Arguments<'_>) {
+/// as every Echelon command does (`echelon_runtime::output`). Diagnostics go to standard error
+/// through `echelon_runtime::say!`, which never fails the program.
+fn show(args: std::fmt::Arguments<'_>) {
     match echelon_runtime::output::write_out(args) {
         Ok(()) => {}
         Err(echelon_runtime::exit::RunError::OutputClosed) => std::process::exit(0),
         Err(e) => {
-            eprintln!("echelon-bench: {e}");
+            say!("echelon-bench: {e}");
+            echelon_bus::diagnostics::report_dropped();
             std::process::exit(1);
         }
     }
 }
 
-/// `print!` through [`say`].
-macro_rules! say {
+/// `print!` through [`show`].
+macro_rules! out {
     ($($arg:tt)*) => {
-        say(format_args!($($arg)*))
+        show(format_args!($($arg)*))
     };
 }
 
-/// `println!` through [`say`].
-macro_rules! sayln {
+/// `println!` through [`show`].
+macro_rules! outln {
     ($($arg:tt)*) => {
-        say(format_args!("{}\n", format_args!($($arg)*)))
+        show(format_args!("{}\n", format_args!($($arg)*)))
     };
 }
 
@@ -197,22 +200,22 @@ fn run(cli: Cli) -> Result<(), String> {
         } => {
             let t = transports.unwrap_or(Transport::ALL.to_vec());
             let r = hop::run_all(&exe, messages, &placements(&placement)?, &t)?;
-            say!("{}", report::hop_table(&r));
+            out!("{}", report::hop_table(&r));
             Ok(())
         }
         Cmd::FrameToCommand { vehicles, seconds } => {
             let r = swarm::real_time(&env, vehicles, Duration::from_secs_f64(seconds))?;
             let rs = [r];
-            say!(
+            out!(
                 "{}",
                 report::real_time_table("mocap frame to command, real time, 50 Hz", &rs)
             );
-            say!("{}", report::cost_table(&rs));
+            out!("{}", report::cost_table(&rs));
             Ok(())
         }
         Cmd::Scale { sizes, seconds } => {
             let (best, runs) = swarm::scale(&env, &sizes, Duration::from_secs_f64(seconds), |r| {
-                eprintln!(
+                say!(
                     "echelon-bench: {} vehicles: {}",
                     r.vehicles,
                     if r.held_rate {
@@ -222,11 +225,11 @@ fn run(cli: Cli) -> Result<(), String> {
                     }
                 )
             })?;
-            say!("{}", report::real_time_table("real-time scale", &runs));
-            say!("{}", report::cost_table(&runs));
+            out!("{}", report::real_time_table("real-time scale", &runs));
+            out!("{}", report::cost_table(&runs));
             match best {
-                Some(n) => sayln!("largest swarm at 50 Hz: {n} vehicles"),
-                None => sayln!("largest swarm at 50 Hz: none (no size held 50 Hz)"),
+                Some(n) => outln!("largest swarm at 50 Hz: {n} vehicles"),
+                None => outln!("largest swarm at 50 Hz: none (no size held 50 Hz)"),
             }
             Ok(())
         }
@@ -236,7 +239,7 @@ fn run(cli: Cli) -> Result<(), String> {
             cpus,
         } => {
             let r = swarm::lockstep(&env, vehicles, sim_s, &cpus)?;
-            say!("{}", report::lockstep_table(&[r]));
+            out!("{}", report::lockstep_table(&[r]));
             Ok(())
         }
         Cmd::All {
@@ -253,11 +256,11 @@ fn run(cli: Cli) -> Result<(), String> {
                 command: std::env::args().collect::<Vec<_>>().join(" "),
                 ..Results::default()
             };
-            eprintln!("echelon-bench: one hop, {messages} round trips per transport and placement");
+            say!("echelon-bench: one hop, {messages} round trips per transport and placement");
             r.hop = hop::run_all(&exe, messages, &placements("both")?, &Transport::ALL)?;
-            eprint!("{}", report::hop_table(&r.hop));
+            say_part!("{}", report::hop_table(&r.hop));
             for &n in &sizes {
-                eprintln!("echelon-bench: frame to command, {n} vehicles, {f2c_seconds} s");
+                say!("echelon-bench: frame to command, {n} vehicles, {f2c_seconds} s");
                 match swarm::real_time(&env, n, Duration::from_secs_f64(f2c_seconds)) {
                     Ok(x) => r.frame_to_command.push(x),
                     Err(e) => r
@@ -265,15 +268,16 @@ fn run(cli: Cli) -> Result<(), String> {
                         .push(format!("frame to command, {n} vehicles: {e}")),
                 }
             }
-            eprintln!("echelon-bench: scale, {scale_sizes:?} vehicles, {scale_seconds} s each");
+            say!("echelon-bench: scale, {scale_sizes:?} vehicles, {scale_seconds} s each");
             match swarm::scale(
                 &env,
                 &scale_sizes,
                 Duration::from_secs_f64(scale_seconds),
                 |x| {
-                    eprintln!(
+                    say!(
                         "echelon-bench:   {} vehicles: held 50 Hz: {}",
-                        x.vehicles, x.held_rate
+                        x.vehicles,
+                        x.held_rate
                     )
                 },
             ) {
@@ -290,23 +294,21 @@ fn run(cli: Cli) -> Result<(), String> {
                     placements.push(CpuPlacement::All);
                 }
                 for p in &placements {
-                    eprintln!(
-                        "echelon-bench: lockstep, {n} vehicles, {lockstep_sim_s} sim s, cpus {p}"
-                    );
+                    say!("echelon-bench: lockstep, {n} vehicles, {lockstep_sim_s} sim s, cpus {p}");
                     match swarm::lockstep(&env, n, lockstep_sim_s, p) {
                         Ok(x) => r.lockstep.push(x),
                         Err(e) => r.errors.push(format!("lockstep, {n} vehicles: {e}")),
                     }
                 }
             }
-            say!("{}", report::table(&r));
+            out!("{}", report::table(&r));
             std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
             let json = serde_json::to_string_pretty(&r).map_err(|e| e.to_string())?;
             std::fs::write(out.join("results.json"), json).map_err(|e| e.to_string())?;
             let mut rt = r.frame_to_command.clone();
             rt.extend(r.scale.iter().cloned());
             report::plot(&out.join("bench-scale.png"), &rt, &r.lockstep)?;
-            sayln!(
+            outln!(
                 "wrote {} and {}",
                 out.join("results.json").display(),
                 out.join("bench-scale.png").display()
@@ -318,8 +320,12 @@ fn run(cli: Cli) -> Result<(), String> {
 
 fn main() {
     let cli = Cli::parse();
-    if let Err(e) = run(cli) {
-        eprintln!("echelon-bench: {e}");
+    let result = run(cli);
+    if let Err(e) = &result {
+        say!("echelon-bench: {e}");
+    }
+    echelon_bus::diagnostics::report_dropped();
+    if result.is_err() {
         std::process::exit(1);
     }
 }

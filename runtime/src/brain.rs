@@ -482,7 +482,7 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
                     && let Some(last) = last_frame
                     && last_tick_wall.elapsed() > Duration::from_secs(1)
                 {
-                    eprintln!(
+                    crate::say!(
                         "{name}: no motion-capture frame for 1 s (last frame {last}): waiting for the mocap emulator"
                     );
                     mocap_silent = true;
@@ -494,7 +494,7 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
             WaitOutcome::Fired(_) => {}
         }
         if mocap_silent {
-            eprintln!("{name}: motion-capture frames are back");
+            crate::say!("{name}: motion-capture frames are back");
             mocap_silent = false;
         }
         last_tick_wall = Instant::now();

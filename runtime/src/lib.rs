@@ -4,7 +4,9 @@
 //! [`plant`] (an airframe), [`mocap`] (the emulated VICON and, in lockstep, the clock master),
 //! [`brain`] (a leader or a follower), and [`launcher`] (`echelon run`). Each binary's `main`
 //! parses its arguments with clap and calls `run` here; [`exit`] maps errors to exit codes in
-//! one place.
+//! one place. Every process's diagnostics on standard error go through [`say!`] (from the bus
+//! crate, re-exported here), which never panics: a line that cannot be written (a full disk, a
+//! closed pipe) is counted and reported once, and the process flies on.
 //!
 //! Clock modes (DESIGN.md): in **real time** the mocap ticks at its rate on the wall clock,
 //! plants integrate continuously on the wall clock with the latest command held, and brains react
@@ -28,3 +30,5 @@ pub mod output;
 pub mod placement;
 pub mod plant;
 pub mod signals;
+
+pub use echelon_bus::{say, say_part};

@@ -278,7 +278,7 @@ impl<'a> Mocap<'a> {
             HousekeepingUpdate::Cleaned(_) => {}
         });
         if let Some(e) = failure {
-            eprintln!("mocap-emulator: cannot list the swarm's plants (will retry): {e}");
+            crate::say!("mocap-emulator: cannot list the swarm's plants (will retry): {e}");
         }
         if self.discovered.is_empty() {
             return Ok(());
@@ -310,7 +310,7 @@ impl<'a> Mocap<'a> {
                 self.attached += 1;
                 self.keyed.push(Keyed::Body(name.clone()));
             } else {
-                eprintln!(
+                crate::say!(
                     "mocap-emulator: plant {name:?}: the waiter is full; its truths are polled"
                 );
                 self.fired = None;
@@ -475,7 +475,7 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
             if !plants_ready && now >= plant_deadline {
                 for (name, b) in m.bodies.iter_mut() {
                     if barrier.drop_if_silent(&mut b.seat) {
-                        eprintln!(
+                        crate::say!(
                             "mocap-emulator: plant {name:?} silent for {timeout:?} at frame {frame}: dropped from the barrier"
                         );
                     }
@@ -485,7 +485,7 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
             if !observers_ready && now >= observer_deadline {
                 for (o, name) in m.observers.iter_mut().zip(&m.config.observers) {
                     if barrier.stop_waiting_if_silent(&mut o.seat) {
-                        eprintln!(
+                        crate::say!(
                             "mocap-emulator: observer {name:?} silent for {:?}: no longer waited for",
                             m.config.observer_timeout
                         );

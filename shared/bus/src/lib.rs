@@ -20,7 +20,8 @@
 //!
 //! One job per file: `namespace` (prefix, root folder, iceoryx2 config), `qos` (sizing),
 //! `node` ([`Bus`]), `retry` (transient failures of opening a service), `discovery`,
-//! `permissions` (private files), `signals` (signal set-up), `publisher`, `subscriber`,
+//! `permissions` (private files), `signals` (signal set-up), `diagnostics` (a process's lines on
+//! standard error, [`say!`], never fatal), `publisher`, `subscriber`,
 //! `filter` (the frame check), `error` (iceoryx2's errors in words), `waiter`, `housekeeping` (a thread for discovery and dead-node
 //! clean-up), `removal` (deleting a swarm's namespace). Everything public is re-exported here.
 //!
@@ -59,6 +60,7 @@ pub use echelon_core::names::{MAX_NAME_LEN, NameError, validate_name};
 pub use echelon_messages::topic::{CLOCK_SOURCE, ParseTopicKindError, TopicKind, service_name};
 pub use echelon_messages::{Message, monotonic_ns};
 
+pub mod diagnostics;
 mod discovery;
 mod error;
 mod filter;
