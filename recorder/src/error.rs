@@ -46,6 +46,12 @@ impl fmt::Display for RecordingError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Io { path, source } => write!(f, "{}: {source}", path.display()),
+            // mcap's I/O error does not show its cause ("I/O error from writing, or reading a
+            // compression stream"): the OS's words are what the user needs (a full disk).
+            Self::Mcap {
+                path,
+                source: mcap::McapError::Io(e),
+            } => write!(f, "{}: {e}", path.display()),
             Self::Mcap { path, source } => write!(f, "{}: mcap: {source}", path.display()),
             Self::NotMcap { path, reason } => {
                 write!(f, "{}: not an MCAP recording: {reason}", path.display())

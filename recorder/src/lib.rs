@@ -7,6 +7,8 @@
 //!   `<swarm>/<vehicle>/<kind>` topic and the clock, discovering late joiners, and writes
 //!   [MCAP](https://mcap.dev) with JSON messages and JSON Schemas (Foxglove opens it), the
 //!   scenario as an attachment; lockstep flow control through an observer acknowledgement.
+//!   A file that cannot be written (a full disk) stops the recording, not the recorder
+//!   ([`RecordingStopped`]): it goes on acknowledging the clock, so the flight goes on.
 //! - [`RecordingWriter`]: the file format, also fed from the single-process simulator
 //!   ([`record_simulation`]).
 //! - [`Recording::open`]: reads a recording back into the bus payload types, also from a file
@@ -48,6 +50,9 @@ pub use error::RecordingError;
 pub use export::export_csv;
 pub use plot::plot;
 pub use reader::{ChannelInfo, Recording, VehicleTrack};
-pub use record::{RecorderConfig, RecorderStats, StopReason, run_recorder, run_recorder_with};
+pub use record::{
+    RecorderConfig, RecorderEvent, RecorderStats, RecordingStopped, StopReason, run_recorder,
+    run_recorder_with,
+};
 pub use report::{PairStat, PaperCheck, Report, report};
 pub use writer::{RecordingInfo, RecordingWriter, WriteStats, record_simulation};

@@ -1,5 +1,9 @@
 //! `echelon-recorder`: records every topic of a swarm into one MCAP file until SIGINT/SIGTERM
 //! (or `--duration-s`). Parses arguments and calls [`echelon_recorder::run_recorder`].
+//!
+//! Exit status: 0; 1 when the recording cannot start (the file cannot be created, the bus
+//! fails); 2 for bad arguments; 5 when the file could not be written during the run (a full
+//! disk): the recording stopped early, the recorder went on acknowledging the clock to the end.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -8,8 +12,9 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use clap::Parser;
+use echelon_bus::say;
 use echelon_core::scenario::Scenario;
-use echelon_recorder::{RecorderConfig, run_recorder_with};
+use echelon_recorder::{RecorderConfig, RecorderEvent, run_recorder_with};
 
 /// Records every topic of an Echelon swarm into one MCAP file (Foxglove-readable).
 #[derive(Debug, Parser)]
@@ -38,19 +43,33 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    let code = run();
+    // Lines its standard error could not take (a full disk under its log) are said last.
+    echelon_bus::diagnostics::report_dropped();
+    code
+}
+
+/// Writes `line` on standard output for a launcher (or test) reading it. A closed or full
+/// standard output must not stop the recording: the line is best effort.
+fn tell(line: &str) {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{line}").and_then(|()| out.flush());
+}
+
+fn run() -> ExitCode {
     let args = Args::parse();
     let scenario = match args.scenario.as_deref().map(Scenario::load_or_builtin) {
         None => None,
         Some(Ok(s)) => Some(s.into_scenario()),
         Some(Err(e)) => {
-            eprintln!("echelon-recorder: {e}");
+            say!("echelon-recorder: {e}");
             return ExitCode::from(2);
         }
     };
     if let Some(d) = args.duration_s
         && !(d.is_finite() && d > 0.0)
     {
-        eprintln!("echelon-recorder: --duration-s must be a positive number of seconds, got {d}");
+        say!("echelon-recorder: --duration-s must be a positive number of seconds, got {d}");
         return ExitCode::from(2);
     }
     let stop = Arc::new(AtomicBool::new(false));
@@ -58,7 +77,7 @@ fn main() -> ExitCode {
     echelon_bus::prepare_signal_handling();
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         if let Err(e) = signal_hook::flag::register(sig, Arc::clone(&stop)) {
-            eprintln!("echelon-recorder: cannot handle signal {sig}: {e}");
+            say!("echelon-recorder: cannot handle signal {sig}: {e}");
             return ExitCode::FAILURE;
         }
     }
@@ -69,36 +88,57 @@ fn main() -> ExitCode {
         node_name: args.node_name,
         ..RecorderConfig::new(&args.swarm, free_path(&args.out))
     };
-    let ready = |topics: usize| {
+    let on_event = |event: RecorderEvent<'_>| match event {
         // One line on stdout once subscribed: launchers and tests start their clock after it.
-        // A closed or full standard output must not stop the recording: the line is best effort.
-        let mut out = std::io::stdout().lock();
-        let _ = writeln!(
-            out,
+        RecorderEvent::Ready { topics } => tell(&format!(
             "echelon-recorder: recording swarm {} into {} ({topics} topics)",
             config.swarm,
             config.out.display()
-        )
-        .and_then(|()| out.flush());
-    };
-    match run_recorder_with(&config, &stop, ready) {
-        Ok(stats) => {
-            eprintln!(
-                "echelon-recorder: {} messages on {} topics into {} ({}; last frame {}, {} acknowledgements, {} rejected)",
-                stats.written.messages,
-                stats.topics,
-                config.out.display(),
-                stats.reason,
-                stats
-                    .last_frame
-                    .map_or_else(|| "-".to_string(), |f| f.to_string()),
-                stats.acks,
-                stats.rejected,
+        )),
+        // Once, on stdout for the launcher (`echelon run` prints when and why), and in the log.
+        RecorderEvent::Stopped(s) => {
+            say!(
+                "echelon-recorder: {s}; {} is readable up to its last complete chunk; still \
+                 acknowledging the clock, so the flight goes on",
+                config.out.display()
             );
-            ExitCode::SUCCESS
+            tell(&s.line());
+        }
+    };
+    match run_recorder_with(&config, &stop, on_event) {
+        Ok(stats) => {
+            let last = stats
+                .last_frame
+                .map_or_else(|| "-".to_string(), |f| f.to_string());
+            match &stats.stopped {
+                None => say!(
+                    "echelon-recorder: {} messages on {} topics into {} ({}; last frame {last}, {} acknowledgements, {} rejected)",
+                    stats.written.messages,
+                    stats.topics,
+                    config.out.display(),
+                    stats.reason,
+                    stats.acks,
+                    stats.rejected,
+                ),
+                Some(s) => say!(
+                    "echelon-recorder: {s}: {} holds what its complete chunks hold of {} messages on {} topics ({}; last frame {last}, {} acknowledgements, {} rejected)",
+                    config.out.display(),
+                    stats.written.messages,
+                    stats.topics,
+                    stats.reason,
+                    stats.acks,
+                    stats.rejected,
+                ),
+            }
+            if stats.stopped.is_some() {
+                // The flight went on, the recording did not: the launcher's code for it.
+                ExitCode::from(5)
+            } else {
+                ExitCode::SUCCESS
+            }
         }
         Err(e) => {
-            eprintln!("echelon-recorder: {e}");
+            say!("echelon-recorder: {e}");
             ExitCode::FAILURE
         }
     }

@@ -17,6 +17,14 @@
 //! take the messages of that frame), or once the duration has passed on the wall clock and the
 //! clock has been silent for [`RecorderConfig::clock_silence`]. The file is then finished
 //! (summary and index). Without a duration the recorder never stops by itself.
+//!
+//! A write that fails (a full disk, EIO) stops the recording, not the recorder: the file is
+//! given up as it is ([`RecordingWriter::abandon`]: readable up to its last complete chunk,
+//! at most [`RecorderConfig::flush_every`] behind), the caller hears it once
+//! ([`RecorderEvent::Stopped`], with when and why: [`RecordingStopped`]), and the loop goes on
+//! draining every topic and acknowledging the clock, so that a lockstep flight is neither
+//! slowed nor stopped, until it would have stopped anyway. [`RecorderStats::stopped`] says so
+//! at the end.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -29,6 +37,8 @@ use echelon_messages::{Command, Pose, Reference, Status, Tick, Truth};
 use crate::codec::Payload;
 use crate::error::RecordingError;
 use crate::writer::{RecordingInfo, RecordingWriter, WriteStats};
+
+use echelon_bus::say;
 
 /// What [`run_recorder`] does.
 #[derive(Debug, Clone)]
@@ -118,6 +128,85 @@ pub struct RecorderStats {
     pub topics: usize,
     /// Why it stopped.
     pub reason: StopReason,
+    /// When the recording stopped early because its file could not be written: when and why
+    /// (`written` then counts what was handed to the file before; the messages of its last,
+    /// incomplete chunk are not in it).
+    pub stopped: Option<RecordingStopped>,
+}
+
+/// A recording that stopped early because its file could not be written: when (the newest
+/// clock frame the recorder had when the write failed) and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordingStopped {
+    /// The newest clock frame received when the write failed (`None`: before the first).
+    pub frame: Option<u64>,
+    /// Its sim time, s.
+    pub time_s: Option<f64>,
+    /// Why: the write error, with the file (`runs/x/recording.mcap: No space left on device
+    /// (os error 28)`).
+    pub reason: String,
+}
+
+impl RecordingStopped {
+    /// What [`Self::line`] starts with.
+    pub const LINE_PREFIX: &'static str = "echelon-recorder: recording stopped ";
+
+    /// The line the recorder prints on its standard output for its launcher
+    /// (`echelon-recorder: recording stopped at t = 5.32 s (frame 266): REASON`), which
+    /// [`Self::parse_line`] reads back.
+    pub fn line(&self) -> String {
+        format!("echelon-recorder: {self}")
+    }
+
+    /// Reads a [`Self::line`]; `None` for any other line.
+    pub fn parse_line(line: &str) -> Option<Self> {
+        let rest = line.trim_end().strip_prefix(Self::LINE_PREFIX)?;
+        if let Some(reason) = rest.strip_prefix("before the first frame: ") {
+            return Some(Self {
+                frame: None,
+                time_s: None,
+                reason: reason.to_string(),
+            });
+        }
+        let rest = rest.strip_prefix("at t = ")?;
+        let (time, rest) = rest.split_once(" s (frame ")?;
+        let (frame, reason) = rest.split_once("): ")?;
+        Some(Self {
+            frame: Some(frame.parse().ok()?),
+            time_s: Some(time.parse().ok()?),
+            reason: reason.to_string(),
+        })
+    }
+
+    /// `at t = 5.32 s (frame 266)`, or `before the first frame`.
+    pub fn when(&self) -> String {
+        match (self.time_s, self.frame) {
+            (Some(t), Some(k)) => format!("at t = {t:.2} s (frame {k})"),
+            _ => "before the first frame".to_string(),
+        }
+    }
+}
+
+/// `recording stopped at t = 5.32 s (frame 266): REASON`.
+impl std::fmt::Display for RecordingStopped {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "recording stopped {}: {}", self.when(), self.reason)
+    }
+}
+
+/// What [`run_recorder_with`] tells its caller while it runs.
+#[derive(Debug, Clone, Copy)]
+pub enum RecorderEvent<'a> {
+    /// The initial subscriptions and the acknowledgement publisher exist (a launcher or test may
+    /// start its clock now: nothing published from then on is missed), with the number of
+    /// topics subscribed to.
+    Ready {
+        /// Topics subscribed to (the clock included).
+        topics: usize,
+    },
+    /// The file could not be written: the recording stopped (the recorder goes on
+    /// acknowledging the clock). Told once.
+    Stopped(&'a RecordingStopped),
 }
 
 /// A subscriber of any per-vehicle kind.
@@ -135,19 +224,53 @@ struct Topic {
     sub: AnySubscriber,
 }
 
+/// The file being written, or `None` once the recording stopped (everything is then drained
+/// and dropped).
+type Sink = Option<RecordingWriter>;
+
+/// Writes `m` unless the recording stopped or a write of this pass already failed.
+fn write_one<T: Payload>(
+    writer: &mut Sink,
+    vehicle: &str,
+    m: &T,
+    first_error: &mut Option<RecordingError>,
+) {
+    if first_error.is_none()
+        && let Some(w) = writer
+        && let Err(e) = w.write(vehicle, m)
+    {
+        *first_error = Some(e);
+    }
+}
+
 fn drain_into<T: Payload>(
     sub: &mut Subscriber<T>,
     vehicle: &str,
-    writer: &mut RecordingWriter,
+    writer: &mut Sink,
     first_error: &mut Option<RecordingError>,
 ) {
-    sub.drain(|m| {
-        if first_error.is_none()
-            && let Err(e) = writer.write(vehicle, &m)
-        {
-            *first_error = Some(e);
+    sub.drain(|m| write_one(writer, vehicle, &m, first_error));
+}
+
+/// Gives the file up after `error` (module doc) and says when and why.
+fn stop_recording(
+    writer: &mut Sink,
+    written: &mut WriteStats,
+    error: &RecordingError,
+    last: Option<Tick>,
+) -> RecordingStopped {
+    if let Some(w) = writer.take() {
+        *written = w.stats().clone();
+        // Nothing more is written: not the buffer's rest (part of the broken chunk), no summary.
+        if let Some(buffered) = w.abandon() {
+            drop(buffered.into_parts());
         }
-    });
+    }
+    RecordingStopped {
+        frame: last.map(|t| t.frame),
+        time_s: last.map(|t| t.time_s),
+        reason: error.to_string(),
+    }
 }
 
 impl Topic {
@@ -176,7 +299,7 @@ impl Topic {
         })
     }
 
-    fn drain(&mut self, writer: &mut RecordingWriter, first_error: &mut Option<RecordingError>) {
+    fn drain(&mut self, writer: &mut Sink, first_error: &mut Option<RecordingError>) {
         let v = self.vehicle.as_str();
         match &mut self.sub {
             AnySubscriber::Truth(s) => drain_into(s, v, writer, first_error),
@@ -225,7 +348,7 @@ fn discover(
     let listed = match bus.discover_topics(&RECORDED_KINDS) {
         Ok(v) => v,
         Err(e) => {
-            eprintln!("echelon-recorder: cannot list the swarm's topics: {e}");
+            say!("echelon-recorder: cannot list the swarm's topics: {e}");
             Vec::new()
         }
     };
@@ -250,7 +373,7 @@ fn discover(
                 Err(e) => {
                     let key = format!("{vehicle}/{kind}");
                     if !warned.contains(&key) {
-                        eprintln!("echelon-recorder: cannot subscribe to {key} (will retry): {e}");
+                        say!("echelon-recorder: cannot subscribe to {key} (will retry): {e}");
                         warned.push(key);
                     }
                 }
@@ -268,13 +391,14 @@ pub fn run_recorder(
     run_recorder_with(config, stop, |_| {})
 }
 
-/// Like [`run_recorder`], calling `on_ready` with the number of topics subscribed to once the
-/// initial subscriptions and the acknowledgement publisher exist (a launcher or test may start
-/// its clock then: nothing published from then on is missed).
+/// Like [`run_recorder`], telling `on_event` when it is ready and when the recording stopped
+/// early ([`RecorderEvent`]). An error is returned only when the recording cannot start (the
+/// file cannot be created, the bus cannot be opened) or the bus fails; a file that cannot be
+/// written later stops the recording, not the recorder (module doc).
 pub fn run_recorder_with(
     config: &RecorderConfig,
     stop: &AtomicBool,
-    on_ready: impl FnOnce(usize),
+    mut on_event: impl FnMut(RecorderEvent<'_>),
 ) -> Result<RecorderStats, RecordingError> {
     let info = match &config.scenario {
         Some(s) => RecordingInfo::with_scenario(&config.swarm, s),
@@ -286,7 +410,9 @@ pub fn run_recorder_with(
     };
     // Declared first: dropped last, after every port.
     let bus = Bus::open(&config.swarm, &config.node_name).map_err(|e| bus_err("open", e))?;
-    let mut writer = RecordingWriter::create(&config.out, &info)?;
+    let mut writer: Sink = Some(RecordingWriter::create(&config.out, &info)?);
+    let mut written = WriteStats::default();
+    let mut stopped: Option<RecordingStopped> = None;
     let mut clock = bus
         .subscriber::<Tick>(CLOCK_SOURCE, TopicKind::Frame)
         .map_err(|e| bus_err("clock", e))?;
@@ -304,14 +430,16 @@ pub fn run_recorder_with(
     };
     let mut waiter = Waiter::new().map_err(|e| bus_err("waiter", e))?;
     waiter.attach(&clock).map_err(|e| bus_err("waiter", e))?;
-    on_ready(topics.len() + 1);
+    on_event(RecorderEvent::Ready {
+        topics: topics.len() + 1,
+    });
 
     let start = Instant::now();
     let mut last_discover = Instant::now();
     let mut last_flush = Instant::now();
     let mut last_clock = Instant::now();
     let mut discoveries = 0u64;
-    let mut last_frame: Option<u64> = None;
+    let mut last_tick: Option<Tick> = None;
     let mut acked: Option<u64> = None;
     let mut acks = 0u64;
     let mut grace_until: Option<Instant> = None;
@@ -332,22 +460,20 @@ pub fn run_recorder_with(
         // The clock first: everything published before these ticks is in the queues now.
         let mut newest: Option<Tick> = None;
         clock.drain(|t| {
-            if first_error.is_none()
-                && let Err(e) = writer.write(CLOCK_SOURCE, &t)
-            {
-                first_error = Some(e);
-            }
+            write_one(&mut writer, CLOCK_SOURCE, &t, &mut first_error);
             newest = Some(t);
         });
         for topic in &mut topics {
             topic.drain(&mut writer, &mut first_error);
         }
         if let Some(e) = first_error.take() {
-            return Err(e);
+            let s = stop_recording(&mut writer, &mut written, &e, newest.or(last_tick));
+            on_event(RecorderEvent::Stopped(&s));
+            stopped = Some(s);
         }
         if let Some(t) = newest {
             last_clock = Instant::now();
-            last_frame = Some(t.frame);
+            last_tick = Some(t);
             if let Some(ack) = &mut ack
                 && acked != Some(t.frame)
             {
@@ -388,23 +514,26 @@ pub fn run_recorder_with(
             last_discover = now;
         }
         if now.duration_since(last_flush) >= config.flush_every {
-            writer.flush()?;
+            if let Some(Err(e)) = writer.as_mut().map(RecordingWriter::flush) {
+                let s = stop_recording(&mut writer, &mut written, &e, last_tick);
+                on_event(RecorderEvent::Stopped(&s));
+                stopped = Some(s);
+            }
             last_flush = now;
         }
     };
     // Whatever arrived since the last pass.
     clock.drain(|t| {
-        if first_error.is_none()
-            && let Err(e) = writer.write(CLOCK_SOURCE, &t)
-        {
-            first_error = Some(e);
-        }
+        write_one(&mut writer, CLOCK_SOURCE, &t, &mut first_error);
+        last_tick = Some(t);
     });
     for topic in &mut topics {
         topic.drain(&mut writer, &mut first_error);
     }
     if let Some(e) = first_error.take() {
-        return Err(e);
+        let s = stop_recording(&mut writer, &mut written, &e, last_tick);
+        on_event(RecorderEvent::Stopped(&s));
+        stopped = Some(s);
     }
     let rejected = topics.iter().map(Topic::rejected).sum::<u64>() + clock.counters().rejected();
     let topic_count = topics.len() + 1;
@@ -412,14 +541,31 @@ pub fn run_recorder_with(
     drop(ack);
     drop(topics);
     drop(clock);
-    let written = writer.finish()?;
+    if let Some(w) = writer.take() {
+        let counted = w.stats().clone();
+        match w.finish() {
+            Ok(stats) => written = stats,
+            Err(e) => {
+                // The summary could not be written: the chunks before it are in the file.
+                written = counted;
+                let s = RecordingStopped {
+                    frame: last_tick.map(|t| t.frame),
+                    time_s: last_tick.map(|t| t.time_s),
+                    reason: e.to_string(),
+                };
+                on_event(RecorderEvent::Stopped(&s));
+                stopped = Some(s);
+            }
+        }
+    }
     drop(bus);
     Ok(RecorderStats {
         written,
-        last_frame,
+        last_frame: last_tick.map(|t| t.frame),
         acks,
         rejected,
         topics: topic_count,
         reason,
+        stopped,
     })
 }

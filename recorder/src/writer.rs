@@ -9,6 +9,12 @@
 //! - [`RecordingWriter::finish`] writes the summary section (statistics, chunk, attachment and
 //!   metadata indexes) and the footer. Dropping the writer without it also tries to finish
 //!   (the `mcap` writer's `Drop`), but swallows the error.
+//! - A write that fails (a full disk: ENOSPC; EIO) fails that call and leaves the file as it was
+//!   written up to there: its complete chunks, and the start of the chunk being written (a
+//!   placeholder header and part of its data), which the reader skips. After such an error,
+//!   [`RecordingWriter::abandon`] gives the file up without writing anything more; its last
+//!   complete chunk is the last one closed by a successful [`RecordingWriter::flush`] (or by
+//!   size) before the error (unit-tested with a sink that fails on purpose).
 //!
 //! ```
 //! use echelon_recorder::{Recording, RecordingInfo, RecordingWriter};
@@ -288,6 +294,16 @@ impl<W: Write + Seek> RecordingWriter<W> {
         Ok(stats)
     }
 
+    /// Gives the file up after a write error, without finishing it: the sink is handed back
+    /// with nothing more written to it (finishing would only try more writes on a disk that has
+    /// just refused one, and could patch a chunk header after data that never reached the
+    /// file). The file holds its complete chunks and a half-written last one, which
+    /// [`crate::Recording::open`] skips. A `BufWriter`'s unwritten bytes (only ever those of
+    /// that last chunk) are kept out too with [`BufWriter::into_parts`].
+    pub fn abandon(mut self) -> Option<W> {
+        self.mcap.take().map(mcap::Writer::into_inner)
+    }
+
     /// Writes one frame of the single-process simulator as the processes would publish it:
     /// the clock tick, and per vehicle its truth, pose (when measured), command, reference
     /// (followers) and status. `names` are the scenario's vehicle names, in its order.
@@ -371,4 +387,159 @@ pub fn record_simulation(
     });
     result?;
     writer.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    //! A writer whose file fails on purpose: the file reads back up to its last complete chunk.
+
+    use super::{RecordingInfo, RecordingWriter};
+    use crate::Recording;
+    use echelon_messages::{Tick, Truth};
+    use std::cell::RefCell;
+    use std::io::{self, BufWriter, Seek, SeekFrom, Write};
+    use std::path::Path;
+    use std::rc::Rc;
+
+    /// A file on a disk of `capacity` bytes: a write past it writes what fits, the next one
+    /// fails with OS error `errno` (as tmpfs does with ENOSPC); overwriting written bytes
+    /// always works.
+    struct SmallDisk {
+        data: Rc<RefCell<Vec<u8>>>,
+        pos: usize,
+        capacity: usize,
+        errno: i32,
+    }
+
+    impl Write for SmallDisk {
+        fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+            let mut data = self.data.borrow_mut();
+            let room = self.capacity.saturating_sub(self.pos);
+            let n = buf.len().min(room);
+            if n == 0 && !buf.is_empty() {
+                return Err(io::Error::from_raw_os_error(self.errno));
+            }
+            let end = self.pos + n;
+            if data.len() < end {
+                data.resize(end, 0);
+            }
+            data[self.pos..end].copy_from_slice(&buf[..n]);
+            self.pos = end;
+            Ok(n)
+        }
+        fn flush(&mut self) -> io::Result<()> {
+            Ok(())
+        }
+    }
+
+    impl Seek for SmallDisk {
+        fn seek(&mut self, to: SeekFrom) -> io::Result<u64> {
+            let len = self.data.borrow().len() as i64;
+            let p = match to {
+                SeekFrom::Start(p) => p as i64,
+                SeekFrom::End(d) => len + d,
+                SeekFrom::Current(d) => self.pos as i64 + d,
+            };
+            self.pos =
+                usize::try_from(p).map_err(|_| io::Error::from(io::ErrorKind::InvalidInput))?;
+            Ok(self.pos as u64)
+        }
+    }
+
+    const VEHICLES: [&str; 3] = ["leader", "f1", "f2"];
+
+    /// Writes frames (a tick and three truths each), closing a chunk every 10 frames, until the
+    /// disk fails; returns the file's bytes, the last frame of the last chunk whose flush
+    /// succeeded, and the error.
+    fn record_until_full(capacity: usize, errno: i32) -> (Vec<u8>, Option<u64>, String) {
+        let data = Rc::new(RefCell::new(Vec::new()));
+        let disk = SmallDisk {
+            data: Rc::clone(&data),
+            pos: 0,
+            capacity,
+            errno,
+        };
+        let info = RecordingInfo {
+            // Only flush closes chunks: the test knows where each one ends.
+            chunk_size: 64 * 1024 * 1024,
+            ..RecordingInfo::new("full")
+        };
+        let path = Path::new("full.mcap");
+        let mut w = RecordingWriter::new(BufWriter::new(disk), path, &info).expect("header fits");
+        let mut flushed: Option<u64> = None;
+        let mut failure = None;
+        'frames: for k in 0..100_000u64 {
+            let t = k as f64 * 0.02;
+            let tick = Tick {
+                frame: k,
+                time_s: t,
+                ..Tick::default()
+            };
+            if let Err(e) = w.write("mocap", &tick) {
+                failure = Some(e);
+                break;
+            }
+            for (i, v) in VEHICLES.iter().enumerate() {
+                let mut truth = Truth {
+                    frame: k,
+                    time_s: t,
+                    ..Truth::default()
+                };
+                truth.set_position(&nalgebra::Vector3::new(t.sin(), t.cos(), -(i as f64)));
+                if let Err(e) = w.write(v, &truth) {
+                    failure = Some(e);
+                    break 'frames;
+                }
+            }
+            if k % 10 == 9 {
+                match w.flush() {
+                    Ok(()) => flushed = Some(k),
+                    Err(e) => {
+                        failure = Some(e);
+                        break;
+                    }
+                }
+            }
+        }
+        let failure = failure.expect("the disk filled up");
+        // Nothing more reaches the disk: not the BufWriter's rest, not a finishing summary.
+        let sink = w.abandon().expect("a sink");
+        let (disk, _unwritten) = sink.into_parts();
+        drop(disk);
+        let bytes = data.borrow().clone();
+        assert!(bytes.len() <= capacity);
+        (bytes, flushed, failure.to_string())
+    }
+
+    fn check_reads_back_to_the_last_complete_chunk(errno: i32) {
+        let capacity = 48 * 1024;
+        let (bytes, flushed, failure) = record_until_full(capacity, errno);
+        let last = flushed.expect("at least one chunk was complete before the disk filled up");
+        assert!(last >= 29, "only {last} frames fit in {capacity} bytes");
+        assert!(
+            failure.contains(&io::Error::from_raw_os_error(errno).to_string()),
+            "the error names the OS's reason: {failure}"
+        );
+        let rec = Recording::from_bytes(&bytes, Path::new("full.mcap")).expect("opens");
+        assert!(!rec.complete, "no summary was written");
+        // Every frame of the complete chunks, and none of the half-written one.
+        let frames: Vec<u64> = rec.clock.iter().map(|t| t.frame).collect();
+        assert_eq!(frames, (0..=last).collect::<Vec<_>>());
+        for v in VEHICLES {
+            let truth: Vec<u64> = rec.vehicles[v].truth.iter().map(|t| t.frame).collect();
+            assert_eq!(truth, (0..=last).collect::<Vec<_>>(), "{v}");
+        }
+        assert_eq!(rec.undecodable, 0);
+        assert_eq!(rec.metadata["echelon"]["swarm"], "full");
+    }
+
+    #[test]
+    fn a_full_disk_leaves_the_file_readable_up_to_its_last_complete_chunk() {
+        check_reads_back_to_the_last_complete_chunk(libc::ENOSPC);
+    }
+
+    #[test]
+    fn an_io_error_leaves_the_file_readable_up_to_its_last_complete_chunk() {
+        check_reads_back_to_the_last_complete_chunk(libc::EIO);
+    }
 }

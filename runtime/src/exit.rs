@@ -2,6 +2,7 @@
 
 use std::process::ExitCode;
 
+use echelon_bus::say;
 use echelon_core::scenario::ScenarioError;
 
 /// Why a process stopped with an error.
@@ -21,6 +22,9 @@ pub enum RunError {
         /// The error that stopped it.
         source: Box<dyn std::error::Error + Send + Sync + 'static>,
     },
+    /// The flight went to its end but its recording stopped early (a full disk, a write error)
+    /// (exit 5): when and why.
+    RecordingStopped(String),
     /// Standard output's reader closed it (`| head`): the command ends quietly, exit 0
     /// ([`crate::output`]).
     OutputClosed,
@@ -29,7 +33,7 @@ pub enum RunError {
 impl std::fmt::Display for RunError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Self::Usage(m) | Self::Failed(m) => f.write_str(m),
+            Self::Usage(m) | Self::Failed(m) | Self::RecordingStopped(m) => f.write_str(m),
             Self::Scenario(e) => e.fmt(f),
             Self::FailedBecause { context, source } => write!(f, "{context}: {source}"),
             Self::OutputClosed => f.write_str("standard output was closed by its reader"),
@@ -42,7 +46,9 @@ impl std::error::Error for RunError {
         match self {
             Self::Scenario(e) => Some(e),
             Self::FailedBecause { source, .. } => Some(source.as_ref()),
-            Self::Usage(_) | Self::Failed(_) | Self::OutputClosed => None,
+            Self::Usage(_) | Self::Failed(_) | Self::RecordingStopped(_) | Self::OutputClosed => {
+                None
+            }
         }
     }
 }
@@ -63,19 +69,26 @@ impl RunError {
     }
 }
 
-/// Maps a run's result to the process exit code, printing the error.
+/// Maps a run's result to the process exit code, printing the error, and says how many log
+/// lines could not be written, if any ([`echelon_bus::diagnostics::report_dropped`]).
 pub fn report(program: &str, result: Result<(), RunError>) -> ExitCode {
-    match result {
+    let code = match result {
         Ok(()) | Err(RunError::OutputClosed) => ExitCode::SUCCESS,
         Err(e @ (RunError::Usage(_) | RunError::Scenario(_))) => {
-            eprintln!("{program}: error: {e}");
+            say!("{program}: error: {e}");
             ExitCode::from(2)
         }
         Err(e @ (RunError::Failed(_) | RunError::FailedBecause { .. })) => {
-            eprintln!("{program}: error: {e}");
+            say!("{program}: error: {e}");
             ExitCode::from(1)
         }
-    }
+        Err(e @ RunError::RecordingStopped(_)) => {
+            say!("{program}: error: {e}");
+            ExitCode::from(5)
+        }
+    };
+    echelon_bus::diagnostics::report_dropped();
+    code
 }
 
 #[cfg(test)]

@@ -22,8 +22,9 @@ use echelon_core::names::validate_name as check_name;
 use echelon_core::scenario::{ClockMode, DEFAULT_SCENARIO, Scenario};
 use echelon_core::summary::{RunSummary, SummaryBuilder, VehicleSample};
 use echelon_messages::{BrainState, Reference, Status, Tick, Truth};
+use echelon_recorder::RecordingStopped;
 use std::collections::VecDeque;
-use std::io::{IsTerminal, Write};
+use std::io::IsTerminal;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -147,7 +148,7 @@ fn open_recording(path: &Path) -> Result<echelon_recorder::Recording, RunError> 
     let rec = echelon_recorder::Recording::open(path)
         .map_err(|e| RunError::Usage(format!("{}: {e}", path.display())))?;
     if !rec.complete {
-        eprintln!(
+        crate::say!(
             "echelon: {} was not closed properly (recorder killed?); reading what was written",
             path.display()
         );
@@ -162,7 +163,7 @@ pub fn run(args: EchelonArgs) -> Result<(), RunError> {
         EchelonCommand::Check { scenario } => {
             let s = Scenario::load_or_builtin(&scenario)?;
             for w in s.warnings() {
-                eprintln!("warning: {w}");
+                crate::say!("warning: {w}");
             }
             crate::out!("{}", s.to_toml())
         }
@@ -196,7 +197,7 @@ pub fn run(args: EchelonArgs) -> Result<(), RunError> {
         EchelonCommand::Clean { swarm } => {
             check_name(&swarm).map_err(|m| RunError::Usage(format!("--swarm: {m}")))?;
             remove_swarm_namespace(&swarm)
-                .map(|r| eprintln!("echelon: swarm {swarm:?}: {r}"))
+                .map(|r| crate::say!("echelon: swarm {swarm:?}: {r}"))
                 .map_err(|e| RunError::failed(&format!("cleaning swarm {swarm:?}"), e))
         }
         EchelonCommand::Scenarios => {
@@ -271,14 +272,14 @@ impl Supervisor {
     }
 
     /// Spawns a process that prints one line on stdout once it is ready, and waits for it
-    /// (10 s at most).
+    /// (10 s at most); the lines it prints after that arrive on the returned channel.
     fn spawn_and_wait_ready(
         &mut self,
         name: &str,
         bin: &Path,
         args: &[String],
         log: &Path,
-    ) -> Result<(), RunError> {
+    ) -> Result<std::sync::mpsc::Receiver<String>, RunError> {
         let file = std::fs::File::create(log)
             .map_err(|e| RunError::failed(&format!("creating {}", log.display()), e))?;
         let mut cmd = supervised(bin, args);
@@ -296,15 +297,17 @@ impl Supervisor {
         std::thread::spawn(move || {
             use std::io::BufRead;
             if let Some(out) = stdout {
-                let mut lines = std::io::BufReader::new(out).lines();
-                let first = lines.next();
-                let _ = tx.send(first);
-                for _ in lines {} // keep the pipe drained
+                // Every line, until the process closes its end; the pipe stays drained after
+                // the launcher stopped listening.
+                for line in std::io::BufReader::new(out).lines() {
+                    let Ok(line) = line else { break };
+                    let _ = tx.send(line);
+                }
             }
         });
         match rx.recv_timeout(Duration::from_secs(10)) {
-            Ok(Some(Ok(_))) => Ok(()),
-            _ => Err(RunError::Failed(format!(
+            Ok(_) => Ok(rx),
+            Err(_) => Err(RunError::Failed(format!(
                 "{name} did not become ready in 10 s; see {}",
                 log.display()
             ))),
@@ -432,7 +435,7 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         }
     })?;
     for w in scenario.warnings() {
-        eprintln!("warning: {w}");
+        crate::say!("warning: {w}");
     }
     let clock = args.clock.unwrap_or(scenario.clock);
     let duration = scenario.duration_s;
@@ -456,7 +459,7 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         .map_err(|e| RunError::failed(&format!("writing {}", scenario_file.display()), e))?;
     let bins = bin_dir(args)?;
     let stop = StopFlag::install().map_err(|e| RunError::failed("signal handlers", e))?;
-    eprintln!(
+    crate::say!(
         "echelon: flying {:?} ({} vehicles, {}) as swarm {swarm:?} for {duration} s; files in {}",
         scenario.name,
         scenario.vehicles.len(),
@@ -518,6 +521,10 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     let exe = |n: &str| bins.join(n);
     let mut observers = vec![observer.to_string()];
     let recording = run_dir.join("recording.mcap");
+    // The recorder's standard output after its ready line: it says there when its file could
+    // not be written (a full disk) and the recording stopped.
+    let mut recorder_lines = None;
+    let mut recording_stopped: Option<RecordingStopped> = None;
     if !args.no_record {
         let rec_args = vec![
             "--swarm".to_string(),
@@ -529,14 +536,14 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
             "--observer-name".into(),
             "recorder".into(),
         ];
-        sup.spawn_and_wait_ready(
+        recorder_lines = Some(sup.spawn_and_wait_ready(
             "echelon-recorder",
             &exe("echelon-recorder"),
             &rec_args,
             &logs.join("recorder.log"),
-        )?;
+        )?);
         observers.push("recorder".into());
-        eprintln!("echelon: recording into {}", recording.display());
+        crate::say!("echelon: recording into {}", recording.display());
     }
     let mut mocap_args = common(&[]);
     if clock == ClockMode::Lockstep {
@@ -600,12 +607,17 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     let mut done = false;
     while !done && !stop.is_set() {
         for (name, st) in sup.poll() {
-            eprintln!(
+            crate::say!(
                 "{}echelon: {name} exited ({st}); see {}",
                 if tty { "\n" } else { "" },
                 logs.display()
             );
             failures.push(format!("{name} exited ({st})"));
+        }
+        if let Some(rx) = &recorder_lines {
+            while let Ok(line) = rx.try_recv() {
+                heard_from_recorder(&line, &mut recording_stopped, tty);
+            }
         }
         if last_tick.is_none() && started.elapsed() > Duration::from_secs(30) {
             return Err(RunError::Failed(format!(
@@ -724,43 +736,57 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                     t.time_s, t.frame
                 );
                 if tty {
-                    eprint!("\r{line:<100}");
-                    let _ = std::io::stderr().flush();
+                    crate::say_part!("\r{line:<100}");
                 } else {
-                    eprintln!("{line}");
+                    crate::say!("{line}");
                 }
                 last_line = Instant::now();
             }
         }
     }
     if tty {
-        eprintln!();
+        crate::say!();
     }
     let killed = sup.stop_all(Duration::from_secs(5));
     for k in &killed {
-        eprintln!("echelon: {k} ignored SIGTERM for 5 s and was killed");
+        crate::say!("echelon: {k} ignored SIGTERM for 5 s and was killed");
     }
     drop(sup);
+    if let Some(rx) = &recorder_lines {
+        // The recorder has exited: what it said last (a summary it could not write) is in the
+        // pipe, which its exit closed.
+        let deadline = Instant::now() + Duration::from_secs(2);
+        while let Ok(line) = rx.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
+            heard_from_recorder(&line, &mut recording_stopped, false);
+        }
+    }
     drop(watched);
     drop(tick_sub);
     drop(ack);
     drop(waiter);
     drop(bus);
     if let Err(e) = remove_swarm_namespace(&swarm) {
-        eprintln!("echelon: could not remove the swarm's iceoryx2 namespace: {e}");
+        crate::say!("echelon: could not remove the swarm's iceoryx2 namespace: {e}");
     }
     let result = summary.finish();
     // The table is printed before the summary file is written, but a closed standard output
     // must not lose the file: its error is returned after.
     let printed = crate::out!("{}", result.table())
-        .and_then(|()| {
-            if args.no_record {
-                return Ok(());
-            }
-            crate::outln!(
+        .and_then(|()| match (&recording_stopped, args.no_record) {
+            (_, true) => Ok(()),
+            (None, false) => crate::outln!(
                 "recording: {} (echelon plot / report / export it)",
                 recording.display()
-            )
+            ),
+            (Some(s), false) => {
+                let file = format!("{}: ", recording.display());
+                crate::outln!(
+                    "recording: {} stopped early {}: {}; it holds the flight up to its last complete chunk (echelon plot / report / export it)",
+                    recording.display(),
+                    s.when(),
+                    s.reason.strip_prefix(&file).unwrap_or(&s.reason)
+                )
+            }
         })
         .and_then(|()| {
             if failures.is_empty() {
@@ -771,17 +797,47 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                 failures.join("; ")
             )
         });
-    if let Some(path) = &args.summary {
-        let json = serde_json::to_string_pretty(&result)
-            .map_err(|e| RunError::failed("encoding the summary", e))?;
-        std::fs::write(path, json)
-            .map_err(|e| RunError::failed(&format!("writing {}", path.display()), e))?;
-    }
+    let summary_written = match &args.summary {
+        None => Ok(()),
+        Some(path) => serde_json::to_string_pretty(&result)
+            .map_err(|e| RunError::failed("encoding the summary", e))
+            .and_then(|json| {
+                std::fs::write(path, json)
+                    .map_err(|e| RunError::failed(&format!("writing {}", path.display()), e))
+            }),
+    };
     if stop.is_set() {
-        eprintln!("echelon: stopped by signal");
+        crate::say!("echelon: stopped by signal");
     }
+    if let Some(s) = recording_stopped {
+        // Exit 5 says it; any other error of the end is still said.
+        for e in [summary_written.err(), printed.err()].into_iter().flatten() {
+            if !matches!(e, RunError::OutputClosed) {
+                crate::say!("echelon: error: {e}");
+            }
+        }
+        return Err(RunError::RecordingStopped(format!(
+            "{s}; the flight went on without it"
+        )));
+    }
+    summary_written?;
     printed?;
     Ok(result)
+}
+
+/// One line of the recorder's standard output: a stopped recording is said once, with when and
+/// why.
+fn heard_from_recorder(line: &str, stopped: &mut Option<RecordingStopped>, tty: bool) {
+    if stopped.is_some() {
+        return;
+    }
+    if let Some(s) = RecordingStopped::parse_line(line) {
+        crate::say!(
+            "{}echelon: {s}; flying on to the end without it (the file holds the flight up to its last complete chunk)",
+            if tty { "\n" } else { "" }
+        );
+        *stopped = Some(s);
+    }
 }
 
 /// `echelon watch`: every brain's newest status, refreshed every second.
