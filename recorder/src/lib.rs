@@ -55,4 +55,4 @@ pub use record::{
     run_recorder_with,
 };
 pub use report::{PairStat, PaperCheck, Report, report};
-pub use writer::{RecordingInfo, RecordingWriter, WriteStats, record_simulation};
+pub use writer::{RecordingInfo, RecordingWriter, WriteStats, record_simulation, seal_stopped};

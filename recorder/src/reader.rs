@@ -3,7 +3,10 @@
 //! [`Recording::open`] reads the whole file linearly (no index needed): every message of every
 //! complete chunk, the attachments and metadata records. A file whose recorder was killed
 //! (no summary, no footer, a half-written last chunk) is read up to its last complete record;
-//! [`Recording::complete`] is false then and [`Recording::stopped_at`] says where and why.
+//! [`Recording::complete`] is false then and [`Recording::stopped_at`] says where and why. A
+//! recording whose file could not be written (a full disk) was ended by its recorder after its
+//! last complete chunk ([`crate::writer::seal_stopped`]): it reads the same way, and
+//! [`Recording::stopped_early`] says when and why it stopped.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -16,7 +19,8 @@ use mcap::records::Record;
 
 use crate::codec::Payload;
 use crate::error::RecordingError;
-use crate::writer::{METADATA_NAME, SCENARIO_ATTACHMENT};
+use crate::record::RecordingStopped;
+use crate::writer::{METADATA_NAME, SCENARIO_ATTACHMENT, STOPPED_METADATA_NAME};
 
 /// Everything one vehicle published, each in recording order (sorted by frame, stable).
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -94,8 +98,12 @@ pub struct Recording {
     pub channels: Vec<ChannelInfo>,
     /// True when the file has its summary section and footer (the recorder finished it).
     pub complete: bool,
-    /// Where reading stopped early (a truncated file): what `mcap` said.
+    /// Where reading stopped early (a truncated file): what `mcap` said, or, for a recording
+    /// that stopped early, when and why ([`Self::stopped_early`]).
     pub stopped_at: Option<String>,
+    /// The recording stopped early because its file could not be written: when and why (its
+    /// recorder ended the file after the last complete chunk with this, as metadata).
+    pub stopped_early: Option<RecordingStopped>,
     /// Messages that could not be decoded (unknown topic kind or bad JSON).
     pub undecodable: u64,
 }
@@ -212,6 +220,13 @@ impl Recording {
         }
         if let Some(text) = &rec.scenario_toml {
             rec.scenario = Scenario::parse(text, None).ok();
+        }
+        rec.stopped_early = rec
+            .metadata
+            .get(STOPPED_METADATA_NAME)
+            .and_then(RecordingStopped::from_metadata);
+        if let Some(s) = &rec.stopped_early {
+            rec.stopped_at.get_or_insert_with(|| s.to_string());
         }
         push_sorted(&mut rec.clock);
         for track in rec.vehicles.values_mut() {

@@ -178,6 +178,28 @@ impl RecordingStopped {
         })
     }
 
+    /// The metadata record that ends a stopped recording's file
+    /// ([`crate::writer::seal_stopped`]): `frame`, `time_s` (absent before the first frame) and
+    /// `reason`.
+    pub fn to_metadata(&self) -> std::collections::BTreeMap<String, String> {
+        let mut m = std::collections::BTreeMap::new();
+        if let (Some(k), Some(t)) = (self.frame, self.time_s) {
+            m.insert("frame".to_string(), k.to_string());
+            m.insert("time_s".to_string(), t.to_string());
+        }
+        m.insert("reason".to_string(), self.reason.clone());
+        m
+    }
+
+    /// Reads [`Self::to_metadata`] back; `None` without a `reason`.
+    pub fn from_metadata(m: &std::collections::BTreeMap<String, String>) -> Option<Self> {
+        Some(Self {
+            frame: m.get("frame").and_then(|k| k.parse().ok()),
+            time_s: m.get("time_s").and_then(|t| t.parse().ok()),
+            reason: m.get("reason")?.clone(),
+        })
+    }
+
     /// `at t = 5.32 s (frame 266)`, or `before the first frame`.
     pub fn when(&self) -> String {
         match (self.time_s, self.frame) {
@@ -252,12 +274,14 @@ fn drain_into<T: Payload>(
     sub.drain(|m| write_one(writer, vehicle, &m, first_error));
 }
 
-/// Gives the file up after `error` (module doc) and says when and why.
+/// Gives the file up after `error` (module doc), ends it cleanly ([`seal`]) and says when and
+/// why.
 fn stop_recording(
     writer: &mut Sink,
     written: &mut WriteStats,
     error: &RecordingError,
     last: Option<Tick>,
+    path: &std::path::Path,
 ) -> RecordingStopped {
     if let Some(w) = writer.take() {
         *written = w.stats().clone();
@@ -266,10 +290,23 @@ fn stop_recording(
             drop(buffered.into_parts());
         }
     }
-    RecordingStopped {
+    let stopped = RecordingStopped {
         frame: last.map(|t| t.frame),
         time_s: last.map(|t| t.time_s),
         reason: error.to_string(),
+    };
+    seal(path, &stopped);
+    stopped
+}
+
+/// Ends a stopped recording's file as a valid MCAP file ([`crate::writer::seal_stopped`]);
+/// when that fails too, the file stays readable up to its last complete chunk all the same.
+fn seal(path: &std::path::Path, stopped: &RecordingStopped) {
+    if let Err(e) = crate::writer::seal_stopped(path, &stopped.to_metadata()) {
+        say!(
+            "echelon-recorder: could not end {} after the failed write ({e}); it is readable up to its last complete chunk all the same",
+            path.display()
+        );
     }
 }
 
@@ -467,7 +504,13 @@ pub fn run_recorder_with(
             topic.drain(&mut writer, &mut first_error);
         }
         if let Some(e) = first_error.take() {
-            let s = stop_recording(&mut writer, &mut written, &e, newest.or(last_tick));
+            let s = stop_recording(
+                &mut writer,
+                &mut written,
+                &e,
+                newest.or(last_tick),
+                &config.out,
+            );
             on_event(RecorderEvent::Stopped(&s));
             stopped = Some(s);
         }
@@ -515,7 +558,7 @@ pub fn run_recorder_with(
         }
         if now.duration_since(last_flush) >= config.flush_every {
             if let Some(Err(e)) = writer.as_mut().map(RecordingWriter::flush) {
-                let s = stop_recording(&mut writer, &mut written, &e, last_tick);
+                let s = stop_recording(&mut writer, &mut written, &e, last_tick, &config.out);
                 on_event(RecorderEvent::Stopped(&s));
                 stopped = Some(s);
             }
@@ -531,7 +574,7 @@ pub fn run_recorder_with(
         topic.drain(&mut writer, &mut first_error);
     }
     if let Some(e) = first_error.take() {
-        let s = stop_recording(&mut writer, &mut written, &e, last_tick);
+        let s = stop_recording(&mut writer, &mut written, &e, last_tick, &config.out);
         on_event(RecorderEvent::Stopped(&s));
         stopped = Some(s);
     }
@@ -553,6 +596,7 @@ pub fn run_recorder_with(
                     time_s: last_tick.map(|t| t.time_s),
                     reason: e.to_string(),
                 };
+                seal(&config.out, &s);
                 on_event(RecorderEvent::Stopped(&s));
                 stopped = Some(s);
             }
@@ -568,4 +612,48 @@ pub fn run_recorder_with(
         reason,
         stopped,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::RecordingStopped;
+
+    #[test]
+    fn a_stopped_recording_reads_back_from_its_line_and_its_metadata() {
+        let s = RecordingStopped {
+            frame: Some(266),
+            time_s: Some(5.32),
+            reason: "runs/x/recording.mcap: No space left on device (os error 28)".into(),
+        };
+        let line = s.line();
+        assert_eq!(
+            line,
+            "echelon-recorder: recording stopped at t = 5.32 s (frame 266): runs/x/recording.mcap: No space left on device (os error 28)"
+        );
+        assert_eq!(
+            RecordingStopped::parse_line(&format!("{line}\n")),
+            Some(s.clone())
+        );
+        assert_eq!(RecordingStopped::from_metadata(&s.to_metadata()), Some(s));
+        let early = RecordingStopped {
+            frame: None,
+            time_s: None,
+            reason: "x: Input/output error (os error 5)".into(),
+        };
+        assert_eq!(
+            RecordingStopped::parse_line(&early.line()),
+            Some(early.clone())
+        );
+        assert_eq!(
+            RecordingStopped::from_metadata(&early.to_metadata()),
+            Some(early)
+        );
+        for other in [
+            "echelon-recorder: recording swarm s into f (16 topics)",
+            "echelon-recorder: recording stopped at t = x s (frame 1): why",
+            "",
+        ] {
+            assert_eq!(RecordingStopped::parse_line(other), None, "{other:?}");
+        }
+    }
 }

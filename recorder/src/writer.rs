@@ -14,7 +14,10 @@
 //!   placeholder header and part of its data), which the reader skips. After such an error,
 //!   [`RecordingWriter::abandon`] gives the file up without writing anything more; its last
 //!   complete chunk is the last one closed by a successful [`RecordingWriter::flush`] (or by
-//!   size) before the error (unit-tested with a sink that fails on purpose).
+//!   size) before the error (unit-tested with a sink that fails on purpose). [`seal_stopped`]
+//!   then ends the file as a valid MCAP file, so that every reader opens it: PyPI's
+//!   `make_reader(f).iter_messages()` refuses a file without a footer outright (it seeks to
+//!   the footer first), and reads a sealed one linearly.
 //!
 //! ```
 //! use echelon_recorder::{Recording, RecordingInfo, RecordingWriter};
@@ -34,7 +37,7 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
-use std::io::{BufWriter, Seek, Write};
+use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 use echelon_bus::{CLOCK_SOURCE, TopicKind, service_name};
@@ -54,6 +57,9 @@ pub const METADATA_NAME: &str = "echelon";
 pub const PROFILE: &str = "echelon";
 /// Default uncompressed chunk size, bytes.
 pub const DEFAULT_CHUNK_SIZE: u64 = 256 * 1024;
+/// Name of the metadata record that ends a recording stopped by a failed write
+/// ([`seal_stopped`]): when and why (`frame`, `time_s`, `reason`).
+pub const STOPPED_METADATA_NAME: &str = "echelon-stopped";
 
 /// What a recording is of.
 #[derive(Debug, Clone, PartialEq)]
@@ -368,6 +374,95 @@ impl<W: Write + Seek> Drop for RecordingWriter<W> {
     }
 }
 
+/// Appends one MCAP record (opcode, length, body).
+fn put_record(out: &mut Vec<u8>, op: u8, body: &[u8]) {
+    out.push(op);
+    out.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    out.extend_from_slice(body);
+}
+
+/// Appends an MCAP string (length-prefixed UTF-8).
+fn put_string(out: &mut Vec<u8>, s: &str) {
+    out.extend_from_slice(&(s.len() as u32).to_le_bytes());
+    out.extend_from_slice(s.as_bytes());
+}
+
+/// The end of the last complete top-level record of the data section of `file` (`len` bytes),
+/// from the start: a half-written chunk (its length still the placeholder, or past the end of
+/// the file) and whatever follows are not part of it, nor is a Data End record and what follows
+/// it (a summary that could not be finished).
+fn end_of_complete_records(file: &mut File, len: u64) -> std::io::Result<u64> {
+    let mut magic = [0u8; 8];
+    file.seek(SeekFrom::Start(0))?;
+    file.read_exact(&mut magic)?;
+    if magic[..] != *mcap::MAGIC {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            "no MCAP magic at the start",
+        ));
+    }
+    let mut pos = mcap::MAGIC.len() as u64;
+    while pos + 9 <= len {
+        let mut head = [0u8; 9];
+        file.seek(SeekFrom::Start(pos))?;
+        file.read_exact(&mut head)?;
+        let mut length = [0u8; 8];
+        length.copy_from_slice(&head[1..]);
+        let end = (pos + 9).checked_add(u64::from_le_bytes(length));
+        match end {
+            Some(end)
+                if end <= len
+                    && head[0] != mcap::records::op::DATA_END
+                    && head[0] != mcap::records::op::FOOTER =>
+            {
+                pos = end;
+            }
+            _ => break,
+        }
+    }
+    Ok(pos)
+}
+
+/// Ends the file of a recording whose writing failed (after [`RecordingWriter::abandon`], or a
+/// failed [`RecordingWriter::finish`]) as a valid MCAP file: cuts off what follows its last
+/// complete record (the half-written chunk), then appends a metadata record
+/// [`STOPPED_METADATA_NAME`] holding `why`, a Data End record, a footer without a summary
+/// section and the closing magic (a few hundred bytes). Every MCAP reader then opens it and
+/// reads its complete chunks linearly; [`crate::Recording::open`] sees the metadata as
+/// [`crate::Recording::stopped_early`]. Returns the length kept before the appended end.
+///
+/// Cutting frees the broken chunk's space first, so on a full disk the end fits; if it does not
+/// (or the disk fails again), the file is left cut at a record boundary, readable as before.
+pub fn seal_stopped(path: &Path, why: &BTreeMap<String, String>) -> std::io::Result<u64> {
+    let mut file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(path)?;
+    let len = file.metadata()?.len();
+    let keep = end_of_complete_records(&mut file, len)?;
+    file.set_len(keep)?;
+    let mut meta = Vec::new();
+    put_string(&mut meta, STOPPED_METADATA_NAME);
+    let mut map = Vec::new();
+    for (k, v) in why {
+        put_string(&mut map, k);
+        put_string(&mut map, v);
+    }
+    meta.extend_from_slice(&(map.len() as u32).to_le_bytes());
+    meta.extend_from_slice(&map);
+    let mut end = Vec::new();
+    put_record(&mut end, mcap::records::op::METADATA, &meta);
+    // A data section CRC of 0: not computed.
+    put_record(&mut end, mcap::records::op::DATA_END, &0u32.to_le_bytes());
+    // No summary section: summary_start, summary_offset_start and summary_crc all 0.
+    put_record(&mut end, mcap::records::op::FOOTER, &[0u8; 20]);
+    end.extend_from_slice(mcap::MAGIC);
+    file.seek(SeekFrom::Start(keep))?;
+    file.write_all(&end)?;
+    file.flush()?;
+    Ok(keep)
+}
+
 /// Runs the single-process simulator on `scenario` for `duration_s` of sim time and records
 /// every frame into `path` as swarm `swarm` (for tests and figures without processes).
 pub fn record_simulation(
@@ -531,6 +626,40 @@ mod tests {
         }
         assert_eq!(rec.undecodable, 0);
         assert_eq!(rec.metadata["echelon"]["swarm"], "full");
+
+        // Ended by the recorder: a valid MCAP file, which a strict reader (end magic required,
+        // no error tolerated) reads to its end, with the same messages; ours says why.
+        let path = std::env::temp_dir().join(format!(
+            "echelon-sealed-{}-{errno}.mcap",
+            std::process::id()
+        ));
+        std::fs::write(&path, &bytes).expect("write");
+        let stopped = crate::RecordingStopped {
+            frame: Some(last + 3),
+            time_s: Some((last + 3) as f64 * 0.02),
+            reason: failure.clone(),
+        };
+        let kept = super::seal_stopped(&path, &stopped.to_metadata()).expect("sealed");
+        assert!(
+            kept < bytes.len() as u64,
+            "the half-written chunk is cut off"
+        );
+        let sealed = std::fs::read(&path).expect("read");
+        let _ = std::fs::remove_file(&path);
+        let strict: Vec<u64> = mcap::MessageStream::new(&sealed)
+            .expect("a valid MCAP file")
+            .map(|m| m.expect("every record reads").log_time)
+            .collect();
+        assert_eq!(
+            strict.len(),
+            rec.channels.iter().map(|c| c.messages).sum::<u64>() as usize
+        );
+        let again = Recording::from_bytes(&sealed, Path::new("full.mcap")).expect("opens");
+        assert_eq!(again.clock, rec.clock);
+        assert_eq!(again.vehicles, rec.vehicles);
+        assert!(!again.complete, "no summary section");
+        assert_eq!(again.stopped_early.as_ref(), Some(&stopped));
+        assert_eq!(again.stopped_at, Some(stopped.to_string()));
     }
 
     #[test]

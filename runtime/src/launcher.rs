@@ -148,10 +148,13 @@ fn open_recording(path: &Path) -> Result<echelon_recorder::Recording, RunError> 
     let rec = echelon_recorder::Recording::open(path)
         .map_err(|e| RunError::Usage(format!("{}: {e}", path.display())))?;
     if !rec.complete {
-        crate::say!(
-            "echelon: {} was not closed properly (recorder killed?); reading what was written",
-            path.display()
-        );
+        match &rec.stopped_early {
+            Some(s) => crate::say!("echelon: {}: {s}; reading what it holds", path.display()),
+            None => crate::say!(
+                "echelon: {} was not closed properly (recorder killed?); reading what was written",
+                path.display()
+            ),
+        }
     }
     Ok(rec)
 }
