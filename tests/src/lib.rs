@@ -131,16 +131,35 @@ impl Swarm {
         self.start_exactly(label, bin, &all)
     }
 
+    /// Starts binary `bin` with `args` (the swarm is passed as `--swarm`) and its standard
+    /// error on `stderr` (its standard output still goes to its log); returns its index.
+    pub fn start_with_stderr(
+        &mut self,
+        label: &str,
+        bin: &str,
+        args: &[&str],
+        stderr: Stdio,
+    ) -> usize {
+        let name = self.name.clone();
+        let mut all = vec!["--swarm", name.as_str()];
+        all.extend_from_slice(args);
+        self.spawn(label, bin, &all, Some(stderr))
+    }
+
     /// Starts binary `bin` with exactly `args` (for `echelon run ... --swarm NAME`, whose
     /// subcommand comes first); returns its index.
     pub fn start_exactly(&mut self, label: &str, bin: &str, args: &[&str]) -> usize {
+        self.spawn(label, bin, args, None)
+    }
+
+    fn spawn(&mut self, label: &str, bin: &str, args: &[&str], stderr: Option<Stdio>) -> usize {
         let log = self.dir.path().join(format!("{label}.log"));
         let file = std::fs::File::create(&log).expect("log file");
         let mut cmd = Command::new(bin_dir().join(bin));
         cmd.args(args);
         cmd.stdin(Stdio::null())
             .stdout(file.try_clone().expect("log"))
-            .stderr(file);
+            .stderr(stderr.unwrap_or_else(|| file.into()));
         let command = format!("{bin} {}", args.join(" "));
         let child = cmd
             .spawn()
