@@ -20,7 +20,9 @@
 //!
 //! A write that fails (a full disk, EIO) stops the recording, not the recorder: the file is
 //! given up as it is ([`RecordingWriter::abandon`]: readable up to its last complete chunk,
-//! at most [`RecorderConfig::flush_every`] behind), the caller hears it once
+//! closed at most [`RecorderConfig::flush_every`] of wall time or [`RecorderConfig::chunk_size`]
+//! bytes before), ended as a valid MCAP file ([`crate::writer::seal_stopped`]), the caller
+//! hears it once
 //! ([`RecorderEvent::Stopped`], with when and why: [`RecordingStopped`]), and the loop goes on
 //! draining every topic and acknowledging the clock, so that a lockstep flight is neither
 //! slowed nor stopped, until it would have stopped anyway. [`RecorderStats::stopped`] says so
