@@ -9,6 +9,15 @@
 //! - [`RecordingWriter::finish`] writes the summary section (statistics, chunk, attachment and
 //!   metadata indexes) and the footer. Dropping the writer without it also tries to finish
 //!   (the `mcap` writer's `Drop`), but swallows the error.
+//! - A write that fails (a full disk: ENOSPC; EIO) fails that call and leaves the file as it was
+//!   written up to there: its complete chunks, and the start of the chunk being written (a
+//!   placeholder header and part of its data), which the reader skips. After such an error,
+//!   [`RecordingWriter::abandon`] gives the file up without writing anything more; its last
+//!   complete chunk is the last one closed by a successful [`RecordingWriter::flush`] (or by
+//!   size) before the error (unit-tested with a sink that fails on purpose). [`seal_stopped`]
+//!   then ends the file as a valid MCAP file, so that every reader opens it: PyPI's
+//!   `make_reader(f).iter_messages()` refuses a file without a footer outright (it seeks to
+//!   the footer first), and reads a sealed one linearly.
 //!
 //! ```
 //! use echelon_recorder::{Recording, RecordingInfo, RecordingWriter};
@@ -28,7 +37,7 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
-use std::io::{BufWriter, Seek, Write};
+use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 use echelon_bus::{CLOCK_SOURCE, TopicKind, service_name};
@@ -48,6 +57,9 @@ pub const METADATA_NAME: &str = "echelon";
 pub const PROFILE: &str = "echelon";
 /// Default uncompressed chunk size, bytes.
 pub const DEFAULT_CHUNK_SIZE: u64 = 256 * 1024;
+/// Name of the metadata record that ends a recording stopped by a failed write
+/// ([`seal_stopped`]): when and why (`frame`, `time_s`, `reason`).
+pub const STOPPED_METADATA_NAME: &str = "echelon-stopped";
 
 /// What a recording is of.
 #[derive(Debug, Clone, PartialEq)]
@@ -288,6 +300,16 @@ impl<W: Write + Seek> RecordingWriter<W> {
         Ok(stats)
     }
 
+    /// Gives the file up after a write error, without finishing it: the sink is handed back
+    /// with nothing more written to it (finishing would only try more writes on a disk that has
+    /// just refused one, and could patch a chunk header after data that never reached the
+    /// file). The file holds its complete chunks and a half-written last one, which
+    /// [`crate::Recording::open`] skips. A `BufWriter`'s unwritten bytes (only ever those of
+    /// that last chunk) are kept out too with [`BufWriter::into_parts`].
+    pub fn abandon(mut self) -> Option<W> {
+        self.mcap.take().map(mcap::Writer::into_inner)
+    }
+
     /// Writes one frame of the single-process simulator as the processes would publish it:
     /// the clock tick, and per vehicle its truth, pose (when measured), command, reference
     /// (followers) and status. `names` are the scenario's vehicle names, in its order.
@@ -352,6 +374,95 @@ impl<W: Write + Seek> Drop for RecordingWriter<W> {
     }
 }
 
+/// Appends one MCAP record (opcode, length, body).
+fn put_record(out: &mut Vec<u8>, op: u8, body: &[u8]) {
+    out.push(op);
+    out.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    out.extend_from_slice(body);
+}
+
+/// Appends an MCAP string (length-prefixed UTF-8).
+fn put_string(out: &mut Vec<u8>, s: &str) {
+    out.extend_from_slice(&(s.len() as u32).to_le_bytes());
+    out.extend_from_slice(s.as_bytes());
+}
+
+/// The end of the last complete top-level record of the data section of `file` (`len` bytes),
+/// from the start: a half-written chunk (its length still the placeholder, or past the end of
+/// the file) and whatever follows are not part of it, nor is a Data End record and what follows
+/// it (a summary that could not be finished).
+fn end_of_complete_records(file: &mut File, len: u64) -> std::io::Result<u64> {
+    let mut magic = [0u8; 8];
+    file.seek(SeekFrom::Start(0))?;
+    file.read_exact(&mut magic)?;
+    if magic[..] != *mcap::MAGIC {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            "no MCAP magic at the start",
+        ));
+    }
+    let mut pos = mcap::MAGIC.len() as u64;
+    while pos + 9 <= len {
+        let mut head = [0u8; 9];
+        file.seek(SeekFrom::Start(pos))?;
+        file.read_exact(&mut head)?;
+        let mut length = [0u8; 8];
+        length.copy_from_slice(&head[1..]);
+        let end = (pos + 9).checked_add(u64::from_le_bytes(length));
+        match end {
+            Some(end)
+                if end <= len
+                    && head[0] != mcap::records::op::DATA_END
+                    && head[0] != mcap::records::op::FOOTER =>
+            {
+                pos = end;
+            }
+            _ => break,
+        }
+    }
+    Ok(pos)
+}
+
+/// Ends the file of a recording whose writing failed (after [`RecordingWriter::abandon`], or a
+/// failed [`RecordingWriter::finish`]) as a valid MCAP file: cuts off what follows its last
+/// complete record (the half-written chunk), then appends a metadata record
+/// [`STOPPED_METADATA_NAME`] holding `why`, a Data End record, a footer without a summary
+/// section and the closing magic (a few hundred bytes). Every MCAP reader then opens it and
+/// reads its complete chunks linearly; [`crate::Recording::open`] sees the metadata as
+/// [`crate::Recording::stopped_early`]. Returns the length kept before the appended end.
+///
+/// Cutting frees the broken chunk's space first, so on a full disk the end fits; if it does not
+/// (or the disk fails again), the file is left cut at a record boundary, readable as before.
+pub fn seal_stopped(path: &Path, why: &BTreeMap<String, String>) -> std::io::Result<u64> {
+    let mut file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(path)?;
+    let len = file.metadata()?.len();
+    let keep = end_of_complete_records(&mut file, len)?;
+    file.set_len(keep)?;
+    let mut meta = Vec::new();
+    put_string(&mut meta, STOPPED_METADATA_NAME);
+    let mut map = Vec::new();
+    for (k, v) in why {
+        put_string(&mut map, k);
+        put_string(&mut map, v);
+    }
+    meta.extend_from_slice(&(map.len() as u32).to_le_bytes());
+    meta.extend_from_slice(&map);
+    let mut end = Vec::new();
+    put_record(&mut end, mcap::records::op::METADATA, &meta);
+    // A data section CRC of 0: not computed.
+    put_record(&mut end, mcap::records::op::DATA_END, &0u32.to_le_bytes());
+    // No summary section: summary_start, summary_offset_start and summary_crc all 0.
+    put_record(&mut end, mcap::records::op::FOOTER, &[0u8; 20]);
+    end.extend_from_slice(mcap::MAGIC);
+    file.seek(SeekFrom::Start(keep))?;
+    file.write_all(&end)?;
+    file.flush()?;
+    Ok(keep)
+}
+
 /// Runs the single-process simulator on `scenario` for `duration_s` of sim time and records
 /// every frame into `path` as swarm `swarm` (for tests and figures without processes).
 pub fn record_simulation(
@@ -371,4 +482,193 @@ pub fn record_simulation(
     });
     result?;
     writer.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    //! A writer whose file fails on purpose: the file reads back up to its last complete chunk.
+
+    use super::{RecordingInfo, RecordingWriter};
+    use crate::Recording;
+    use echelon_messages::{Tick, Truth};
+    use std::cell::RefCell;
+    use std::io::{self, BufWriter, Seek, SeekFrom, Write};
+    use std::path::Path;
+    use std::rc::Rc;
+
+    /// A file on a disk of `capacity` bytes: a write past it writes what fits, the next one
+    /// fails with OS error `errno` (as tmpfs does with ENOSPC); overwriting written bytes
+    /// always works.
+    struct SmallDisk {
+        data: Rc<RefCell<Vec<u8>>>,
+        pos: usize,
+        capacity: usize,
+        errno: i32,
+    }
+
+    impl Write for SmallDisk {
+        fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+            let mut data = self.data.borrow_mut();
+            let room = self.capacity.saturating_sub(self.pos);
+            let n = buf.len().min(room);
+            if n == 0 && !buf.is_empty() {
+                return Err(io::Error::from_raw_os_error(self.errno));
+            }
+            let end = self.pos + n;
+            if data.len() < end {
+                data.resize(end, 0);
+            }
+            data[self.pos..end].copy_from_slice(&buf[..n]);
+            self.pos = end;
+            Ok(n)
+        }
+        fn flush(&mut self) -> io::Result<()> {
+            Ok(())
+        }
+    }
+
+    impl Seek for SmallDisk {
+        fn seek(&mut self, to: SeekFrom) -> io::Result<u64> {
+            let len = self.data.borrow().len() as i64;
+            let p = match to {
+                SeekFrom::Start(p) => p as i64,
+                SeekFrom::End(d) => len + d,
+                SeekFrom::Current(d) => self.pos as i64 + d,
+            };
+            self.pos =
+                usize::try_from(p).map_err(|_| io::Error::from(io::ErrorKind::InvalidInput))?;
+            Ok(self.pos as u64)
+        }
+    }
+
+    const VEHICLES: [&str; 3] = ["leader", "f1", "f2"];
+
+    /// Writes frames (a tick and three truths each), closing a chunk every 10 frames, until the
+    /// disk fails; returns the file's bytes, the last frame of the last chunk whose flush
+    /// succeeded, and the error.
+    fn record_until_full(capacity: usize, errno: i32) -> (Vec<u8>, Option<u64>, String) {
+        let data = Rc::new(RefCell::new(Vec::new()));
+        let disk = SmallDisk {
+            data: Rc::clone(&data),
+            pos: 0,
+            capacity,
+            errno,
+        };
+        let info = RecordingInfo {
+            // Only flush closes chunks: the test knows where each one ends.
+            chunk_size: 64 * 1024 * 1024,
+            ..RecordingInfo::new("full")
+        };
+        let path = Path::new("full.mcap");
+        let mut w = RecordingWriter::new(BufWriter::new(disk), path, &info).expect("header fits");
+        let mut flushed: Option<u64> = None;
+        let mut failure = None;
+        'frames: for k in 0..100_000u64 {
+            let t = k as f64 * 0.02;
+            let tick = Tick {
+                frame: k,
+                time_s: t,
+                ..Tick::default()
+            };
+            if let Err(e) = w.write("mocap", &tick) {
+                failure = Some(e);
+                break;
+            }
+            for (i, v) in VEHICLES.iter().enumerate() {
+                let mut truth = Truth {
+                    frame: k,
+                    time_s: t,
+                    ..Truth::default()
+                };
+                truth.set_position(&nalgebra::Vector3::new(t.sin(), t.cos(), -(i as f64)));
+                if let Err(e) = w.write(v, &truth) {
+                    failure = Some(e);
+                    break 'frames;
+                }
+            }
+            if k % 10 == 9 {
+                match w.flush() {
+                    Ok(()) => flushed = Some(k),
+                    Err(e) => {
+                        failure = Some(e);
+                        break;
+                    }
+                }
+            }
+        }
+        let failure = failure.expect("the disk filled up");
+        // Nothing more reaches the disk: not the BufWriter's rest, not a finishing summary.
+        let sink = w.abandon().expect("a sink");
+        let (disk, _unwritten) = sink.into_parts();
+        drop(disk);
+        let bytes = data.borrow().clone();
+        assert!(bytes.len() <= capacity);
+        (bytes, flushed, failure.to_string())
+    }
+
+    fn check_reads_back_to_the_last_complete_chunk(errno: i32) {
+        let capacity = 48 * 1024;
+        let (bytes, flushed, failure) = record_until_full(capacity, errno);
+        let last = flushed.expect("at least one chunk was complete before the disk filled up");
+        assert!(last >= 29, "only {last} frames fit in {capacity} bytes");
+        assert!(
+            failure.contains(&io::Error::from_raw_os_error(errno).to_string()),
+            "the error names the OS's reason: {failure}"
+        );
+        let rec = Recording::from_bytes(&bytes, Path::new("full.mcap")).expect("opens");
+        assert!(!rec.complete, "no summary was written");
+        // Every frame of the complete chunks, and none of the half-written one.
+        let frames: Vec<u64> = rec.clock.iter().map(|t| t.frame).collect();
+        assert_eq!(frames, (0..=last).collect::<Vec<_>>());
+        for v in VEHICLES {
+            let truth: Vec<u64> = rec.vehicles[v].truth.iter().map(|t| t.frame).collect();
+            assert_eq!(truth, (0..=last).collect::<Vec<_>>(), "{v}");
+        }
+        assert_eq!(rec.undecodable, 0);
+        assert_eq!(rec.metadata["echelon"]["swarm"], "full");
+
+        // Ended by the recorder: a valid MCAP file, which a strict reader (end magic required,
+        // no error tolerated) reads to its end, with the same messages; ours says why.
+        let path = std::env::temp_dir().join(format!(
+            "echelon-sealed-{}-{errno}.mcap",
+            std::process::id()
+        ));
+        std::fs::write(&path, &bytes).expect("write");
+        let stopped = crate::RecordingStopped {
+            frame: Some(last + 3),
+            time_s: Some((last + 3) as f64 * 0.02),
+            reason: failure.clone(),
+        };
+        let kept = super::seal_stopped(&path, &stopped.to_metadata()).expect("sealed");
+        assert!(
+            kept < bytes.len() as u64,
+            "the half-written chunk is cut off"
+        );
+        let sealed = std::fs::read(&path).expect("read");
+        let _ = std::fs::remove_file(&path);
+        let strict: Vec<u64> = mcap::MessageStream::new(&sealed)
+            .expect("a valid MCAP file")
+            .map(|m| m.expect("every record reads").log_time)
+            .collect();
+        assert_eq!(
+            strict.len(),
+            rec.channels.iter().map(|c| c.messages).sum::<u64>() as usize
+        );
+        let again = Recording::from_bytes(&sealed, Path::new("full.mcap")).expect("opens");
+        assert_eq!(again.clock, rec.clock);
+        assert_eq!(again.vehicles, rec.vehicles);
+        assert!(!again.complete, "no summary section");
+        assert_eq!(again.stopped_early.as_ref(), Some(&stopped));
+        assert_eq!(again.stopped_at, Some(stopped.to_string()));
+    }
+
+    #[test]
+    fn a_full_disk_leaves_the_file_readable_up_to_its_last_complete_chunk() {
+        check_reads_back_to_the_last_complete_chunk(libc::ENOSPC);
+    }
+
+    #[test]
+    fn an_io_error_leaves_the_file_readable_up_to_its_last_complete_chunk() {
+        check_reads_back_to_the_last_complete_chunk(libc::EIO);
+    }
 }
