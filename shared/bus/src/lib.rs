@@ -14,14 +14,20 @@
 //!   sends, then notifies. [`Subscriber`] checks what it gets (finite numbers, frames that do
 //!   not go backwards) and counts what it rejects ([`RxCounters`]). [`Waiter`] blocks on the
 //!   listeners of several subscribers at once.
+//! - Owners: a name of a swarm (its launcher, its mocap emulator, a vehicle's brain or plant, a
+//!   recorder's observer name) has one live process, which takes its [`Claim`] when it starts; a
+//!   second claimant is refused with the holder's pid. A subscriber opened with
+//!   [`Bus::subscriber_owned_by`] accepts samples only from the claim holder's publishers (a
+//!   vehicle's commands from its brain, poses and the clock from the mocap emulator) and counts
+//!   what it ignores.
 //! - Nodes and wait sets are built with `SignalHandlingMode::Disabled`: iceoryx2 installs no
 //!   signal handler, the process owns SIGINT/SIGTERM (signal-hook), and a blocked
 //!   [`Waiter::wait`] returns [`WaitOutcome::Interrupted`] when a handled signal arrives.
 //!
 //! One job per file: `namespace` (prefix, root folder, iceoryx2 config), `qos` (sizing),
-//! `node` ([`Bus`]), `retry` (transient failures of opening a service), `discovery`,
+//! `node` ([`Bus`]), `claim` ([`Claim`]: one live owner per name), `retry` (transient failures of opening a service), `discovery`,
 //! `permissions` (private files), `signals` (signal set-up), `publisher`, `subscriber`,
-//! `filter` (the frame check), `error` (iceoryx2's errors in words), `waiter`, `housekeeping` (a thread for discovery and dead-node
+//! `filter` (the frame check), `owner` (a topic's owner check), `error` (iceoryx2's errors in words), `waiter`, `housekeeping` (a thread for discovery and dead-node
 //! clean-up), `removal` (deleting a swarm's namespace). Everything public is re-exported here.
 //!
 //! ```
@@ -59,12 +65,14 @@ pub use echelon_core::names::{MAX_NAME_LEN, NameError, validate_name};
 pub use echelon_messages::topic::{CLOCK_SOURCE, ParseTopicKindError, TopicKind, service_name};
 pub use echelon_messages::{Message, monotonic_ns};
 
+mod claim;
 mod discovery;
 mod error;
 mod filter;
 mod housekeeping;
 mod namespace;
 mod node;
+mod owner;
 mod permissions;
 mod publisher;
 mod qos;
@@ -74,6 +82,7 @@ mod signals;
 mod subscriber;
 mod waiter;
 
+pub use claim::{CLAIMS_DIR, Claim, ClaimError, Holder, Role, claim_holder, claim_holder_in};
 pub use discovery::DiscoverError;
 pub use housekeeping::{CleanupReport, Housekeeping, HousekeepingConfig, HousekeepingUpdate};
 pub use namespace::{
@@ -81,6 +90,7 @@ pub use namespace::{
     namespace_root_in, root_base_from_env, shm_files_of,
 };
 pub use node::{Bus, BusOpenError};
+pub use owner::{ForeignPublisher, MAX_FOREIGN};
 pub use permissions::private_files;
 pub use publisher::{PublishError, Publisher, PublisherOpenError};
 pub use qos::{Qos, qos_of};

@@ -43,7 +43,7 @@ pub const SHM_DIR: &str = "/dev/shm";
 pub const READABLE_PREFIX_MAX: usize = 12;
 
 /// FNV-1a, 64 bit: stable across builds and processes.
-fn fnv1a64(bytes: &[u8]) -> u64 {
+pub(crate) fn fnv1a64(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for b in bytes {
         h ^= u64::from(*b);

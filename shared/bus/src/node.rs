@@ -179,6 +179,11 @@ impl Bus {
         &self.config
     }
 
+    /// The iceoryx2 id of this process's node (what its claim records, [`Claim::record_node`](crate::Claim::record_node)).
+    pub fn node_id(&self) -> u128 {
+        self.node.id().value()
+    }
+
     /// The underlying iceoryx2 node (for anything this module does not wrap).
     pub fn node(&self) -> &Node<ipc::Service> {
         &self.node

@@ -7,9 +7,13 @@ use std::path::{Path, PathBuf};
 use iceoryx2::node::NodeListFailure;
 use iceoryx2::prelude::{CallbackProgression, Node, NodeState, ipc};
 
+use crate::claim::{RootLock, held_claims};
 use crate::error::Words;
 use crate::namespace::swarm_config;
-use crate::{BusOpenError, NameError, SHM_DIR, namespace_prefix, root_base_from_env};
+use crate::{
+    BusOpenError, ClaimError, Holder, NameError, Role, SHM_DIR, namespace_prefix,
+    root_base_from_env,
+};
 
 /// Why [`remove_swarm_namespace`] failed.
 #[derive(Debug)]
@@ -25,6 +29,15 @@ pub enum NamespaceRemoveError {
         /// What iceoryx2 said.
         source: NodeListFailure,
     },
+    /// Some process holds a name of the swarm ([`Claim`](crate::Claim)): nothing was removed.
+    ClaimsHeld {
+        /// The swarm.
+        swarm: String,
+        /// The names held, with what their files say of their holders.
+        held: Vec<(Role, Holder)>,
+    },
+    /// The swarm's claims could not be checked.
+    Claims(ClaimError),
     /// Some node of the swarm is still alive: nothing was removed.
     NodesAlive {
         /// The swarm.
@@ -65,6 +78,18 @@ impl fmt::Display for NamespaceRemoveError {
                     Words(source)
                 )
             }
+            Self::ClaimsHeld { swarm, held } => {
+                write!(f, "swarm {swarm:?} is in use: ")?;
+                for (i, (role, holder)) in held.iter().enumerate() {
+                    let sep = if i == 0 { "" } else { ", " };
+                    match holder.pid {
+                        Some(pid) => write!(f, "{sep}{role} runs as pid {pid}")?,
+                        None => write!(f, "{sep}{role} runs")?,
+                    }
+                }
+                write!(f, ": not removing its namespace")
+            }
+            Self::Claims(e) => write!(f, "{e}"),
             Self::NodesAlive { swarm, alive } => write!(
                 f,
                 "swarm {swarm:?} still has {alive} live node(s): not removing its namespace"
@@ -86,7 +111,8 @@ impl std::error::Error for NamespaceRemoveError {
             Self::InvalidSwarmName(e) => Some(e),
             Self::Config(e) => Some(e),
             Self::ListNodes { source, .. } => Some(source),
-            Self::NodesAlive { .. } => None,
+            Self::Claims(e) => Some(e),
+            Self::NodesAlive { .. } | Self::ClaimsHeld { .. } => None,
             Self::RemoveRoot { source, .. } => Some(source),
             Self::ReadShm { source } => Some(source),
             Self::RemoveShm { source, .. } => Some(source),
@@ -148,8 +174,10 @@ pub fn remove_swarm_namespace(swarm: &str) -> Result<NamespaceRemoval, Namespace
 /// `..._node..global_mgmt` file iceoryx2 leaves behind even on a clean exit). Only files of
 /// the swarm's own prefix are touched.
 ///
-/// Refuses (removing nothing) while a node of the swarm is alive. Nodes of killed processes
-/// are fine: their files go with the folder.
+/// Refuses (removing nothing) while a process holds a name of the swarm ([`Claim`](crate::Claim))
+/// or a node of the swarm is alive. Nodes and claims of killed processes are fine: their files
+/// go with the folder. It holds the root folder's exclusive lock while it checks and removes,
+/// so no claim is taken meanwhile (see [`crate::Claim`]).
 pub fn remove_namespace_in(
     base: &Path,
     swarm: &str,
@@ -162,7 +190,15 @@ pub fn remove_namespace_in(
         ..NamespaceRemoval::default()
     };
 
-    if root.exists() {
+    let root_lock = RootLock::lock(&root, true).map_err(NamespaceRemoveError::Claims)?;
+    if root_lock.is_some() {
+        let held = held_claims(&root).map_err(NamespaceRemoveError::Claims)?;
+        if !held.is_empty() {
+            return Err(NamespaceRemoveError::ClaimsHeld {
+                swarm: swarm.to_string(),
+                held,
+            });
+        }
         let mut alive = 0usize;
         Node::<ipc::Service>::list(&config, |state| {
             if matches!(state, NodeState::Alive(_)) {
@@ -186,6 +222,7 @@ pub fn remove_namespace_in(
         })?;
         removal.root_removed = true;
     }
+    drop(root_lock);
 
     let entries = match std::fs::read_dir(SHM_DIR) {
         Ok(entries) => entries,

@@ -10,9 +10,12 @@ use iceoryx2::prelude::ipc;
 use iceoryx2::service::builder::event::EventOpenOrCreateError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 
+use crate::ForeignPublisher;
+use crate::claim::claim_path;
 use crate::error::Words;
 use crate::filter::{FrameFilter, Verdict};
-use crate::{Bus, Message, NameError, TopicKind, qos_of};
+use crate::owner::OwnerGate;
+use crate::{Bus, Message, NameError, Role, TopicKind, qos_of};
 
 /// Why [`Bus::subscriber`] failed.
 #[derive(Debug)]
@@ -166,7 +169,30 @@ impl Bus {
             service,
             counters: RxCounters::default(),
             filter: FrameFilter::default(),
+            gate: None,
         })
+    }
+
+    /// Like [`Bus::subscriber`], accepting samples only from the publishers of the process that
+    /// holds `owner`'s claim ([`crate::Claim`]): a vehicle's commands only from its brain, poses
+    /// and the clock only from the mocap emulator. Samples of any other publisher are ignored
+    /// and counted (`rejected_foreign`, [`Subscriber::next_foreign`]).
+    ///
+    /// The check costs nothing for a publisher already judged: the owner's claim file is read
+    /// only when a publisher not seen before sends (a restarted owner's new publisher is
+    /// accepted once its claim names its node).
+    pub fn subscriber_owned_by<T: Message>(
+        &self,
+        vehicle: &str,
+        kind: TopicKind,
+        owner: &Role,
+    ) -> Result<Subscriber<T>, SubscriberOpenError> {
+        let mut sub = self.subscriber(vehicle, kind)?;
+        sub.gate = Some(Box::new(OwnerGate::new(
+            owner.clone(),
+            claim_path(self.root(), owner),
+        )));
+        Ok(sub)
     }
 }
 
@@ -181,6 +207,9 @@ pub struct RxCounters {
     pub rejected_backwards: u64,
     /// Rejected: from a publisher that a restarted publisher has replaced.
     pub rejected_superseded: u64,
+    /// Ignored: from a publisher of a process that does not hold the topic's owner claim
+    /// ([`Bus::subscriber_owned_by`]).
+    pub rejected_foreign: u64,
     /// Accepted restarts: the frame number dropped to a much lower value (see [`Subscriber`]).
     pub restarts: u64,
     /// iceoryx2 receive failures (the drain stopped there).
@@ -194,13 +223,18 @@ impl RxCounters {
     }
     /// Samples rejected, for any reason.
     pub fn rejected(&self) -> u64 {
-        self.rejected_nonfinite + self.rejected_backwards + self.rejected_superseded
+        self.rejected_nonfinite
+            + self.rejected_backwards
+            + self.rejected_superseded
+            + self.rejected_foreign
     }
 }
 
 /// Receives `T` from one topic, with receive-side checks.
 ///
 /// Checks, in order, on every sample taken from the port:
+/// 0. with an owner ([`Bus::subscriber_owned_by`]), from a publisher of the owner's process,
+///    else `rejected_foreign`;
 /// 1. every floating-point field finite, else `rejected_nonfinite`;
 /// 2. not from a publisher that a newer one replaced, else `rejected_superseded`;
 /// 3. the frame number does not go backwards: equal frames are accepted (a plant publishes
@@ -221,6 +255,7 @@ pub struct Subscriber<T: Message> {
     service: String,
     counters: RxCounters,
     filter: FrameFilter,
+    gate: Option<Box<OwnerGate>>,
 }
 
 impl<T: Message> fmt::Debug for Subscriber<T> {
@@ -245,6 +280,12 @@ impl<T: Message> Subscriber<T> {
             }
         };
         self.counters.received += 1;
+        if let Some(gate) = &mut self.gate
+            && !gate.admits(origin, &self.service_factory)
+        {
+            self.counters.rejected_foreign += 1;
+            return Some(None);
+        }
         if !value.is_finite() {
             self.counters.rejected_nonfinite += 1;
             return Some(None);
@@ -296,6 +337,26 @@ impl<T: Message> Subscriber<T> {
     /// What this subscriber received and rejected so far.
     pub fn counters(&self) -> RxCounters {
         self.counters
+    }
+
+    /// The claim whose holder's publishers alone it accepts ([`Bus::subscriber_owned_by`]).
+    pub fn owner(&self) -> Option<&Role> {
+        self.gate.as_deref().map(OwnerGate::owner)
+    }
+
+    /// A publisher it ignored that no earlier call returned (each once, in the order they were
+    /// first ignored), for a process to say so in its log; `None` at once when there is none.
+    pub fn next_foreign(&mut self) -> Option<ForeignPublisher> {
+        self.gate
+            .as_deref_mut()
+            .and_then(OwnerGate::next_unreported)
+    }
+
+    /// Every publisher it ignored, with how many of its samples (the first
+    /// [`MAX_FOREIGN`](crate::MAX_FOREIGN) by name; the others only in
+    /// `rejected_foreign`).
+    pub fn foreign(&self) -> &[ForeignPublisher] {
+        self.gate.as_deref().map_or(&[], OwnerGate::foreign)
     }
 
     /// The service name `<swarm>/<vehicle>/<kind>`.

@@ -435,6 +435,84 @@ fn rejections_are_counted() -> TestResult {
     Ok(())
 }
 
+/// A topic with an owner ([`Bus::subscriber_owned_by`]) accepts only the publishers of the
+/// node its owner's claim names: a second node's commands are ignored, counted and named once
+/// (with this process's pid); a restarted owner (new node, new claim) is accepted from its
+/// first sample, the replaced one's leftovers rejected as superseded; with no claim at all
+/// nothing is accepted. And while the claim is held, the namespace cannot be removed.
+#[test]
+fn a_topic_with_an_owner_ignores_every_other_publisher() -> TestResult {
+    use echelon_bus::{Claim, NamespaceRemoveError, Role};
+    let swarm = swarm_name("owner");
+    let _ns = Namespace(swarm.clone());
+    let owner = Role::Brain("v1".into());
+    let plant = Bus::open_in(&base(), &swarm, "plant")?;
+    let mut rx = plant.subscriber_owned_by::<Command>("v1", TopicKind::Cmd, &owner)?;
+    assert_eq!(rx.owner(), Some(&owner));
+    let cmd = |frame: u64| Command {
+        frame,
+        mode: CommandMode::ThrustBodyRates as u8,
+        ..Command::default()
+    };
+    let mut got = Vec::new();
+    // Nobody holds the claim: nothing is accepted.
+    let stranger = Bus::open_in(&base(), &swarm, "stranger")?;
+    let mut foreign = stranger.publisher::<Command>("v1", TopicKind::Cmd)?;
+    foreign.publish(&cmd(1))?;
+    rx.drain(|c| got.push(c.frame));
+    assert!(got.is_empty(), "accepted {got:?} with no owner");
+    // The owner: its claim names its node before it publishes.
+    let mut claim = Claim::take_in(&base(), &swarm, owner.clone())?;
+    let brain = Bus::open_in(&base(), &swarm, "brain")?;
+    claim.record_node(&brain)?;
+    let mut tx = brain.publisher::<Command>("v1", TopicKind::Cmd)?;
+    for f in 2..5 {
+        tx.publish(&cmd(f))?;
+        foreign.publish(&cmd(100 + f))?;
+    }
+    rx.drain(|c| got.push(c.frame));
+    assert_eq!(got, vec![2, 3, 4]);
+    let c = rx.counters();
+    assert_eq!((c.rejected_foreign, c.accepted()), (4, 3));
+    let named = rx
+        .next_foreign()
+        .ok_or("the foreign publisher is not named")?;
+    assert_eq!(named.pid, Some(std::process::id()));
+    assert_eq!(named.owner_pid, None, "no owner when it was first ignored");
+    assert_eq!(rx.next_foreign(), None, "named twice");
+    assert_eq!(rx.foreign().len(), 1);
+    assert_eq!(rx.foreign()[0].ignored, 4);
+    // The swarm's namespace stays while the claim is held.
+    match remove_namespace_in(&base(), &swarm) {
+        Err(NamespaceRemoveError::ClaimsHeld { held, .. }) => {
+            assert_eq!(held.len(), 1);
+            assert_eq!(held[0].0, owner);
+        }
+        other => panic!("removed a held claim's namespace: {other:?}"),
+    }
+    // The owner restarts (a new node and claim): accepted from its first sample; what the old
+    // port still sends is superseded.
+    drop(claim);
+    let mut claim = Claim::take_in(&base(), &swarm, owner.clone())?;
+    let brain2 = Bus::open_in(&base(), &swarm, "brain2")?;
+    claim.record_node(&brain2)?;
+    let mut tx2 = brain2.publisher::<Command>("v1", TopicKind::Cmd)?;
+    tx2.publish(&cmd(0))?;
+    rx.drain(|c| got.push(c.frame));
+    tx.publish(&cmd(5))?;
+    rx.drain(|c| got.push(c.frame));
+    tx2.publish(&cmd(1))?;
+    rx.drain(|c| got.push(c.frame));
+    assert_eq!(got, vec![2, 3, 4, 0, 1]);
+    let c = rx.counters();
+    assert_eq!(
+        (c.restarts, c.rejected_superseded, c.rejected_foreign),
+        (1, 1, 4)
+    );
+    drop((tx, tx2, foreign, claim));
+    Ok(())
+}
+
 #[test]
 fn namespace_cleanup_leaves_nothing() -> TestResult {
     let swarm = swarm_name("cleanup");
