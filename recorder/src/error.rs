@@ -40,6 +40,9 @@ pub enum RecordingError {
     },
     /// A bug: an internal invariant did not hold.
     Internal(String),
+    /// The recorder's observer name could not be claimed: another live recorder holds it
+    /// ([`echelon_bus::ClaimError::Held`]), or its claim file could not be made.
+    Claim(echelon_bus::ClaimError),
 }
 
 impl fmt::Display for RecordingError {
@@ -56,6 +59,7 @@ impl fmt::Display for RecordingError {
                 write!(f, "cannot draw {}: {reason}", path.display())
             }
             Self::Internal(e) => write!(f, "internal error: {e}"),
+            Self::Claim(e) => write!(f, "{e}"),
         }
     }
 }
@@ -65,6 +69,7 @@ impl std::error::Error for RecordingError {
         match self {
             Self::Io { source, .. } => Some(source),
             Self::Mcap { source, .. } => Some(source),
+            Self::Claim(e) => Some(e),
             _ => None,
         }
     }

@@ -97,6 +97,11 @@ fn main() -> ExitCode {
             );
             ExitCode::SUCCESS
         }
+        // Another recorder holds the observer name: refused, exit 3 (runtime/src/exit.rs).
+        Err(echelon_recorder::RecordingError::Claim(e)) if e.is_held() => {
+            eprintln!("echelon-recorder: {e}");
+            ExitCode::from(3)
+        }
         Err(e) => {
             eprintln!("echelon-recorder: {e}");
             ExitCode::FAILURE

@@ -22,7 +22,7 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use echelon_bus::{Bus, CLOCK_SOURCE, Subscriber, TopicKind, WaitOutcome, Waiter};
+use echelon_bus::{Bus, CLOCK_SOURCE, Claim, Role, Subscriber, TopicKind, WaitOutcome, Waiter};
 use echelon_core::scenario::Scenario;
 use echelon_messages::{Command, Pose, Reference, Status, Tick, Truth};
 
@@ -284,8 +284,20 @@ pub fn run_recorder_with(
         chunk_size: config.chunk_size,
         ..info
     };
-    // Declared first: dropped last, after every port.
+    // One recorder per observer name (it acknowledges the clock under it): refused before it
+    // makes its file. Declared first: dropped last, after the bus.
+    let mut claim = match &config.observer_name {
+        Some(name) => Some(
+            Claim::take(&config.swarm, Role::Recorder(name.clone()))
+                .map_err(RecordingError::Claim)?,
+        ),
+        None => None,
+    };
+    // Dropped after every port.
     let bus = Bus::open(&config.swarm, &config.node_name).map_err(|e| bus_err("open", e))?;
+    if let Some(c) = &mut claim {
+        c.record_node(&bus).map_err(RecordingError::Claim)?;
+    }
     let mut writer = RecordingWriter::create(&config.out, &info)?;
     let mut clock = bus
         .subscriber::<Tick>(CLOCK_SOURCE, TopicKind::Frame)

@@ -11,6 +11,7 @@ use crate::args::{
 };
 use crate::exit::RunError;
 use crate::signals::StopFlag;
+use echelon_bus::Role as Owner;
 use echelon_bus::{Bus, CLOCK_SOURCE, Subscriber, TopicKind, WaitOutcome, Waiter};
 use echelon_core::brain::{Brain, BrainConfig, BrainInput, PeerStatus, Role};
 use echelon_core::estimator::EstimatorConfig;
@@ -387,21 +388,25 @@ pub fn run_follower(args: FollowerArgs) -> Result<(), RunError> {
     run_with(&config, &stop)
 }
 
-/// Runs a brain with a given configuration until `stop` is set.
+/// Runs a brain with a given configuration until `stop` is set. Refused (exit 3) while
+/// another brain of the vehicle runs in the swarm.
 pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError> {
     let name = &config.brain.name;
+    let mut claim = crate::owners::claim(&config.swarm, Owner::Brain(name.clone()))?;
     let bus = Bus::open(&config.swarm, &format!("{name}-brain"))
         .map_err(|e| RunError::failed("opening the bus", e))?;
+    // Before the command publisher exists: its plant accepts commands from this node alone.
+    crate::owners::record_node(&mut claim, &bus)?;
     bus.cleanup_dead_nodes();
     let f =
         |what: &'static str| move |e: echelon_bus::SubscriberOpenError| RunError::failed(what, e);
     let g =
         |what: &'static str| move |e: echelon_bus::PublisherOpenError| RunError::failed(what, e);
     let mut tick_sub = bus
-        .subscriber::<Tick>(CLOCK_SOURCE, TopicKind::Frame)
+        .subscriber_owned_by::<Tick>(CLOCK_SOURCE, TopicKind::Frame, &Owner::Mocap)
         .map_err(f("clock subscriber"))?;
     let mut own_pose = bus
-        .subscriber::<Pose>(name, TopicKind::Pose)
+        .subscriber_owned_by::<Pose>(name, TopicKind::Pose, &Owner::Mocap)
         .map_err(f("pose subscriber"))?;
     let mut own_truth = bus
         .subscriber::<Truth>(name, TopicKind::Truth)
@@ -415,7 +420,7 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
     let (mut leader_pose, mut leader_status) = match &config.brain.role {
         Role::Follower { leader, .. } => (
             Some(
-                bus.subscriber::<Pose>(leader, TopicKind::Pose)
+                bus.subscriber_owned_by::<Pose>(leader, TopicKind::Pose, &Owner::Mocap)
                     .map_err(f("leader pose subscriber"))?,
             ),
             Some(PeerTracker::new(
@@ -432,7 +437,7 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
             ..
         } => (
             Some(
-                bus.subscriber::<Pose>(successor, TopicKind::Pose)
+                bus.subscriber_owned_by::<Pose>(successor, TopicKind::Pose, &Owner::Mocap)
                     .map_err(f("successor pose subscriber"))?,
             ),
             Some(PeerTracker::new(
@@ -469,6 +474,7 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
     let (mut received, mut missed, mut late, mut from_future) = (0u64, 0u64, 0u64, 0u64);
     let mut last_tick_wall = Instant::now();
     let mut mocap_silent = false;
+    let who = format!("{name}'s brain");
     while !stop.is_set() {
         match waiter
             .wait(Duration::from_millis(200))
@@ -573,8 +579,53 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
             .map_err(|e| RunError::failed("publishing command", e))?;
         last_frame = Some(k);
         last_time_s = Some(tick.time_s);
+        say_foreign(
+            &who,
+            &mut tick_sub,
+            &mut own_pose,
+            &mut leader_pose,
+            &mut successor_pose,
+        );
+    }
+    crate::owners::say_foreign_total(&who, "clock frames", &tick_sub);
+    for p in [
+        Some(&own_pose),
+        leader_pose.as_ref(),
+        successor_pose.as_ref(),
+    ]
+    .into_iter()
+    .flatten()
+    {
+        crate::owners::say_foreign_total(&who, "poses", p);
     }
     Ok(())
+}
+
+/// Says once per foreign publisher of the clock or a pose that it is ignored (a field check
+/// per subscriber when there is none).
+fn say_foreign(
+    who: &str,
+    tick: &mut Subscriber<Tick>,
+    own: &mut Subscriber<Pose>,
+    leader: &mut Option<Subscriber<Pose>>,
+    successor: &mut Option<Subscriber<Pose>>,
+) {
+    let foreign = tick.counters().rejected_foreign
+        + own.counters().rejected_foreign
+        + leader.as_ref().map_or(0, |s| s.counters().rejected_foreign)
+        + successor
+            .as_ref()
+            .map_or(0, |s| s.counters().rejected_foreign);
+    if foreign == 0 {
+        return;
+    }
+    crate::owners::say_foreign(who, "clock frames", tick);
+    for p in [Some(own), leader.as_mut(), successor.as_mut()]
+        .into_iter()
+        .flatten()
+    {
+        crate::owners::say_foreign(who, "poses", p);
+    }
 }
 
 #[cfg(test)]

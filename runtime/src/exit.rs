@@ -21,6 +21,10 @@ pub enum RunError {
         /// The error that stopped it.
         source: Box<dyn std::error::Error + Send + Sync + 'static>,
     },
+    /// A name this process must own is held by another live process (exit 3): a second
+    /// launcher on a swarm name, a second brain, plant, mocap emulator or recorder
+    /// ([`echelon_bus::Claim`]).
+    NameHeld(echelon_bus::ClaimError),
     /// Standard output's reader closed it (`| head`): the command ends quietly, exit 0
     /// ([`crate::output`]).
     OutputClosed,
@@ -31,6 +35,7 @@ impl std::fmt::Display for RunError {
         match self {
             Self::Usage(m) | Self::Failed(m) => f.write_str(m),
             Self::Scenario(e) => e.fmt(f),
+            Self::NameHeld(e) => e.fmt(f),
             Self::FailedBecause { context, source } => write!(f, "{context}: {source}"),
             Self::OutputClosed => f.write_str("standard output was closed by its reader"),
         }
@@ -41,6 +46,7 @@ impl std::error::Error for RunError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Self::Scenario(e) => Some(e),
+            Self::NameHeld(e) => Some(e),
             Self::FailedBecause { source, .. } => Some(source.as_ref()),
             Self::Usage(_) | Self::Failed(_) | Self::OutputClosed => None,
         }
@@ -70,6 +76,10 @@ pub fn report(program: &str, result: Result<(), RunError>) -> ExitCode {
         Err(e @ (RunError::Usage(_) | RunError::Scenario(_))) => {
             eprintln!("{program}: error: {e}");
             ExitCode::from(2)
+        }
+        Err(RunError::NameHeld(e)) => {
+            eprintln!("{program}: {e}");
+            ExitCode::from(3)
         }
         Err(e @ (RunError::Failed(_) | RunError::FailedBecause { .. })) => {
             eprintln!("{program}: error: {e}");

@@ -445,6 +445,18 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         .clone()
         .unwrap_or_else(|| format!("echelon-{}", std::process::id()));
     check_name(&swarm).map_err(|m| RunError::Usage(format!("--swarm: {m}")))?;
+    // One launcher per swarm name, and none over a swarm some of whose names are taken (a
+    // hand-started vehicle on the same name): refused (exit 3) before anything is made.
+    let claim = crate::owners::claim(&swarm, echelon_bus::Role::Launcher)?;
+    let mut roles = vec![echelon_bus::Role::Mocap];
+    if !args.no_record {
+        roles.push(echelon_bus::Role::Recorder("recorder".into()));
+    }
+    for v in &scenario.vehicles {
+        roles.push(echelon_bus::Role::Brain(v.name.clone()));
+        roles.push(echelon_bus::Role::Plant(v.name.clone()));
+    }
+    crate::owners::refuse_if_held(&swarm, &roles)?;
     let run_dir = args.run_dir.clone().unwrap_or_else(|| {
         PathBuf::from("runs").join(format!("{}-{}", scenario.name, timestamp()))
     });
@@ -746,6 +758,8 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     drop(ack);
     drop(waiter);
     drop(bus);
+    // Released first: the removal refuses while any name of the swarm is held.
+    drop(claim);
     if let Err(e) = remove_swarm_namespace(&swarm) {
         eprintln!("echelon: could not remove the swarm's iceoryx2 namespace: {e}");
     }

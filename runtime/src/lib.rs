@@ -25,6 +25,7 @@ pub mod handover;
 pub mod launcher;
 pub mod mocap;
 pub mod output;
+pub mod owners;
 pub mod placement;
 pub mod plant;
 pub mod signals;

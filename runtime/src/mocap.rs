@@ -16,8 +16,8 @@ use crate::barrier::{LockstepBarrier, ObserverSeat, PlantSeat};
 use crate::exit::RunError;
 use crate::signals::StopFlag;
 use echelon_bus::{
-    Bus, CLOCK_SOURCE, Housekeeping, HousekeepingConfig, HousekeepingUpdate, Publisher, Subscriber,
-    TopicKind, WaitOutcome, Waiter,
+    Bus, CLOCK_SOURCE, Claim, Housekeeping, HousekeepingConfig, HousekeepingUpdate, Publisher,
+    Role, Subscriber, TopicKind, WaitOutcome, Waiter,
 };
 use echelon_core::mocap::{BodyTracker, MocapConfig};
 use echelon_core::scenario::{ClockMode, Scenario};
@@ -220,9 +220,12 @@ const ADOPT_PER_FRAME: usize = 8;
 const CLEANUP_EVERY: Duration = Duration::from_secs(5);
 
 impl<'a> Mocap<'a> {
-    fn open(config: &'a MocapRunConfig) -> Result<Self, RunError> {
+    fn open(config: &'a MocapRunConfig, claim: &mut Claim) -> Result<Self, RunError> {
         let bus = Bus::open(&config.swarm, "mocap")
             .map_err(|e| RunError::failed("opening the bus", e))?;
+        // Before the clock and pose publishers exist: brains and plants accept them from this
+        // node alone.
+        crate::owners::record_node(claim, &bus)?;
         bus.cleanup_dead_nodes();
         let clock = bus
             .publisher::<Tick>(CLOCK_SOURCE, TopicKind::Frame)
@@ -425,9 +428,11 @@ pub fn run(args: MocapArgs) -> Result<(), RunError> {
     run_with(&config, &stop)
 }
 
-/// Runs with a given configuration until `stop` is set.
+/// Runs with a given configuration until `stop` is set. Refused (exit 3) while another mocap
+/// emulator runs in the swarm.
 pub fn run_with(config: &MocapRunConfig, stop: &StopFlag) -> Result<(), RunError> {
-    let mut m = Mocap::open(config)?;
+    let mut claim = crate::owners::claim(&config.swarm, Role::Mocap)?;
+    let mut m = Mocap::open(config, &mut claim)?;
     match config.clock {
         ClockMode::Lockstep => lockstep(&mut m, stop),
         ClockMode::RealTime => real_time(&mut m, stop),

@@ -12,7 +12,9 @@
 use crate::args::{FlagScenario, SwarmArgs, flag_vehicle, one_vehicle, parse_vec3};
 use crate::exit::RunError;
 use crate::signals::StopFlag;
-use echelon_bus::{Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter};
+use echelon_bus::{
+    Bus, CLOCK_SOURCE, Claim, Publisher, Role, Subscriber, TopicKind, WaitOutcome, Waiter,
+};
 use echelon_core::paths::PathConfig;
 use echelon_core::plant::{Plant, PlantConfig};
 use echelon_core::scenario::{ClockMode, VehicleConfig};
@@ -143,6 +145,8 @@ impl PlantArgs {
 }
 
 struct Ports {
+    /// Who it is in the log ("plant f1").
+    who: String,
     /// The node the ports belong to, kept for as long as they live.
     _bus: Bus,
     truth: Publisher<Truth>,
@@ -150,20 +154,28 @@ struct Ports {
     tick: Subscriber<Tick>,
 }
 
-fn open(config: &PlantRunConfig) -> Result<Ports, RunError> {
+fn open(config: &PlantRunConfig, claim: &mut Claim) -> Result<Ports, RunError> {
     let bus = Bus::open(&config.swarm, &format!("{}-plant", config.vehicle))
         .map_err(|e| RunError::failed("opening the bus", e))?;
+    crate::owners::record_node(claim, &bus)?;
     bus.cleanup_dead_nodes();
     let truth = bus
         .publisher::<Truth>(&config.vehicle, TopicKind::Truth)
         .map_err(|e| RunError::failed("truth publisher", e))?;
+    // Commands only from the vehicle's brain, the clock only from the mocap emulator: anyone
+    // else publishing there is ignored and counted (echelon_bus::Bus::subscriber_owned_by).
     let cmd = bus
-        .subscriber::<Command>(&config.vehicle, TopicKind::Cmd)
+        .subscriber_owned_by::<Command>(
+            &config.vehicle,
+            TopicKind::Cmd,
+            &Role::Brain(config.vehicle.clone()),
+        )
         .map_err(|e| RunError::failed("command subscriber", e))?;
     let tick = bus
-        .subscriber::<Tick>(CLOCK_SOURCE, TopicKind::Frame)
+        .subscriber_owned_by::<Tick>(CLOCK_SOURCE, TopicKind::Frame, &Role::Mocap)
         .map_err(|e| RunError::failed("clock subscriber", e))?;
     Ok(Ports {
+        who: format!("plant {}", config.vehicle),
         _bus: bus,
         truth,
         cmd,
@@ -178,16 +190,32 @@ pub fn run(args: PlantArgs) -> Result<(), RunError> {
     run_with(&config, &stop)
 }
 
-/// Runs the plant with a given configuration until `stop` is set.
+/// Runs the plant with a given configuration until `stop` is set. Refused (exit 3) while
+/// another plant of the vehicle runs in the swarm.
 pub fn run_with(config: &PlantRunConfig, stop: &StopFlag) -> Result<(), RunError> {
-    let mut ports = open(config)?;
+    let mut claim = crate::owners::claim(&config.swarm, Role::Plant(config.vehicle.clone()))?;
+    let mut ports = open(config, &mut claim)?;
     let mut plant = config
         .plant
         .build()
         .map_err(|e| RunError::Usage(e.to_string()))?;
-    match config.clock {
+    let result = match config.clock {
         ClockMode::Lockstep => lockstep(config, &mut ports, &mut plant, stop),
         ClockMode::RealTime => real_time(config, &mut ports, &mut plant, stop),
+    };
+    crate::owners::say_foreign_total(&ports.who, "commands", &ports.cmd);
+    crate::owners::say_foreign_total(&ports.who, "clock frames", &ports.tick);
+    result
+}
+
+/// Says once per foreign publisher of commands or of the clock that it is ignored (two field
+/// checks when there is none).
+fn say_foreign(ports: &mut Ports) {
+    if ports.cmd.counters().rejected_foreign > 0 {
+        crate::owners::say_foreign(&ports.who, "commands", &mut ports.cmd);
+    }
+    if ports.tick.counters().rejected_foreign > 0 {
+        crate::owners::say_foreign(&ports.who, "clock frames", &mut ports.tick);
     }
 }
 
@@ -206,6 +234,7 @@ fn take_commands(ports: &mut Ports, plant: &mut Plant, up_to_frame: Option<u64>)
     {
         plant.command(fc);
     }
+    say_foreign(ports);
     newest
 }
 
@@ -409,6 +438,7 @@ fn real_time(
             commanded = Some(c.frame);
         });
         advance_to(plant, now_s, config.plant.plant_rate_hz);
+        say_foreign(ports);
         if let Some(f) = commanded {
             last_cmd_frame = f;
         }

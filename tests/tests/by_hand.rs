@@ -306,7 +306,8 @@ fn bad_hand_over_fields_are_refused_naming_file_field_and_value() {
 
 /// The bus's files are private to their user: while a swarm flies, every file of its namespace
 /// has exactly the mode the README lists: folders 0750, static files 0400 (iceoryx2's node
-/// monitor and its owner lock 0600), sockets 0600, shared-memory segments in /dev/shm 0600. After
+/// monitor and its owner lock 0600), sockets 0600, shared-memory segments in /dev/shm 0600, the
+/// processes' claims (`claims/`, echelon_bus::Claim) 0600. After
 /// a clean stop (SIGTERM) no node or service file is left: only the namespace's empty folders and
 /// iceoryx2's one management segment, which `echelon clean` removes, leaving nothing.
 #[test]
@@ -401,6 +402,8 @@ fn the_bus_files_are_private_and_a_clean_stop_leaves_only_what_clean_removes() {
             ("shared memory", 0o600)
         } else if name.ends_with(".node_monitor") || name.ends_with(".node_monitor_owner_lock") {
             ("node monitor", 0o600)
+        } else if p.parent().and_then(|d| d.file_name()) == Some(echelon_bus::CLAIMS_DIR.as_ref()) {
+            ("claim", 0o600)
         } else {
             ("static file", 0o400)
         };
@@ -414,6 +417,7 @@ fn the_bus_files_are_private_and_a_clean_stop_leaves_only_what_clean_removes() {
         "shared memory",
         "node monitor",
         "static file",
+        "claim",
     ] {
         assert!(kinds.contains_key(kind), "no {kind} seen: {kinds:?}");
     }

@@ -514,9 +514,10 @@ fn the_launchers_children_stop_when_it_dies() {
     let _ = echelon_bus::remove_swarm_namespace(&swarm);
 }
 
-/// Feed it anything: a rogue process publishes on the leader's topics. Poses with a non-finite
-/// number are rejected and counted by the followers, which fly on in formation (by their word
-/// and by the truth over those 5 s). Then the leader's
+/// Feed it anything: a rogue process publishes on the leader's topics. Its poses (with a
+/// non-finite number) are ignored and counted by the followers, which take poses from the mocap
+/// emulator alone, and fly on in formation (by their word and by the truth over those 5 s).
+/// Then the leader's
 /// brain dies and the rogue publishes only non-finite statuses in its name: the followers treat
 /// a leader that sends only bad data as lost and hold within 3 frames of its last good status.
 #[test]
