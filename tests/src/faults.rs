@@ -9,6 +9,7 @@ use echelon_core::scenario::Scenario;
 use echelon_messages::{BrainState, Status, Tick};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::process::ExitStatus;
 use std::time::{Duration, Instant};
 
 /// What the observer saw of one brain.
@@ -223,6 +224,36 @@ impl FaultSwarm {
             self.swarm.wait(i, Duration::from_secs(5)).is_some(),
             "{name} did not die"
         );
+    }
+
+    /// The pid of the newest process started as `name`.
+    pub fn pid(&self, name: &str) -> u32 {
+        self.swarm.pid(self.procs[name].0)
+    }
+
+    /// Starts a second process with the same arguments as `name` while the first runs (it is
+    /// not a replacement: `name` still means the first); returns its index in
+    /// [`FaultSwarm::swarm`].
+    pub fn start_second(&mut self, name: &str) -> usize {
+        let (_, bin, args) = self.procs[name].clone();
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        self.swarm
+            .start(&format!("{}-second", name.replace(':', "-")), bin, &refs)
+    }
+
+    /// Flies on (acknowledging the clock) until process `i` of [`FaultSwarm::swarm`] exits;
+    /// `None` after `timeout`.
+    pub fn fly_until_exit(&mut self, i: usize, timeout: Duration) -> Option<ExitStatus> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(st) = self.swarm.wait(i, Duration::ZERO) {
+                return Some(st);
+            }
+            if Instant::now() > deadline {
+                return None;
+            }
+            self.idle(Duration::from_millis(20));
+        }
     }
 
     /// Starts process `name` again with the same arguments.

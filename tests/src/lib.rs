@@ -243,20 +243,40 @@ pub struct Run {
 /// Held by [`echelon_run`] while its swarm flies: exclusively for a real-time swarm.
 static LAUNCHED: std::sync::RwLock<()> = std::sync::RwLock::new(());
 
-/// Runs `echelon run` to completion in its own swarm and returns its output and summary.
-/// Panics, with the command and its output, if it fails.
-pub fn echelon_run(tag: &str, args: &[&str]) -> Run {
+/// What a [`Launch`] holds of [`LAUNCHED`].
+enum Turn {
+    Alone(#[allow(dead_code)] std::sync::RwLockWriteGuard<'static, ()>),
+    Shared(#[allow(dead_code)] std::sync::RwLockReadGuard<'static, ()>),
+}
+
+/// An `echelon run` started by [`echelon_start`], flying in its own swarm. Dropped unfinished
+/// (a failing test), it kills the launcher (its children follow: `PR_SET_PDEATHSIG`) and
+/// removes the swarm's namespace.
+pub struct Launch {
+    /// The swarm it flies as (`--swarm`).
+    pub swarm: String,
+    /// The test's folder (the summary, the run folder unless the caller gave one).
+    pub dir: TempDir,
+    child: Option<Child>,
+    shown: String,
+    summary: PathBuf,
+    run_dir: PathBuf,
+    _turn: Turn,
+}
+
+/// Starts `echelon run` with `args` in its own swarm (with `--run-dir` in the test's folder
+/// unless `args` give one, `--barrier-timeout-ms 20000` unless they give one, `--summary`,
+/// `--quiet`); [`Launch::finish`] waits for it.
+pub fn echelon_start(tag: &str, args: &[&str]) -> Launch {
     // A real-time swarm flies alone: on 2 cores, several at once (75 processes with cascade-15's
     // 31) starve each other for seconds, which a real-time run counts as missed frames. Lockstep
     // swarms only slow each other down (see the barrier timeout below), so they share.
     let real_time = !args.contains(&"lockstep");
-    let _exclusive;
-    let _shared;
-    if real_time {
-        _exclusive = LAUNCHED.write().unwrap_or_else(|p| p.into_inner());
+    let turn = if real_time {
+        Turn::Alone(LAUNCHED.write().unwrap_or_else(|p| p.into_inner()))
     } else {
-        _shared = LAUNCHED.read().unwrap_or_else(|p| p.into_inner());
-    }
+        Turn::Shared(LAUNCHED.read().unwrap_or_else(|p| p.into_inner()))
+    };
     let dir = TempDir::new(tag);
     let swarm = unique_swarm(tag);
     let summary = dir.path().join("summary.json");
@@ -282,39 +302,92 @@ pub fn echelon_run(tag: &str, args: &[&str]) -> Run {
         .arg("--summary")
         .arg(&summary)
         .arg("--quiet")
-        .stdin(Stdio::null());
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
     let shown = format!("echelon run {} --swarm {swarm}", args.join(" "));
-    let output = cmd.output().unwrap_or_else(|e| panic!("{shown}: {e}"));
-    let logs = || {
-        let mut s = String::new();
-        if let Ok(rd) = std::fs::read_dir(run_dir.join("logs")) {
-            for e in rd.flatten() {
-                s += &format!(
-                    "--- {}\n{}\n",
-                    e.path().display(),
-                    std::fs::read_to_string(e.path()).unwrap_or_default()
-                );
+    let child = cmd.spawn().unwrap_or_else(|e| panic!("{shown}: {e}"));
+    Launch {
+        swarm,
+        dir,
+        child: Some(child),
+        shown,
+        summary,
+        run_dir,
+        _turn: turn,
+    }
+}
+
+impl Launch {
+    /// The launcher's pid.
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().map_or(0, Child::id)
+    }
+
+    /// Waits for the run to end and returns its output and summary. Panics, with the command,
+    /// its output and every process's log, if it failed.
+    pub fn finish(mut self) -> Run {
+        let Some(child) = self.child.take() else {
+            panic!("{}: already finished", self.shown);
+        };
+        let shown = self.shown.clone();
+        let output = child
+            .wait_with_output()
+            .unwrap_or_else(|e| panic!("{shown}: {e}"));
+        let logs = || {
+            let mut s = String::new();
+            if let Ok(rd) = std::fs::read_dir(self.run_dir.join("logs")) {
+                for e in rd.flatten() {
+                    s += &format!(
+                        "--- {}\n{}\n",
+                        e.path().display(),
+                        std::fs::read_to_string(e.path()).unwrap_or_default()
+                    );
+                }
+            }
+            s
+        };
+        assert!(
+            output.status.success(),
+            "{shown} failed: {}\nstdout:\n{}\nstderr:\n{}\n{}",
+            output.status,
+            String::from_utf8_lossy(&output.stdout),
+            String::from_utf8_lossy(&output.stderr),
+            logs()
+        );
+        let text = std::fs::read_to_string(&self.summary)
+            .unwrap_or_else(|e| panic!("{shown}: no summary: {e}"));
+        let summary: RunSummary = serde_json::from_str(&text).expect("summary JSON");
+        let _ = echelon_bus::remove_swarm_namespace(&self.swarm);
+        Run {
+            output,
+            summary,
+            summary_json: text,
+        }
+    }
+}
+
+impl Drop for Launch {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.child.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+            // Its children get SIGTERM from the kernel; give them time to go before cleaning.
+            let deadline = Instant::now() + Duration::from_secs(5);
+            while echelon_bus::remove_swarm_namespace(&self.swarm).is_err()
+                && Instant::now() < deadline
+            {
+                std::thread::sleep(Duration::from_millis(50));
             }
         }
-        s
-    };
-    assert!(
-        output.status.success(),
-        "{shown} failed: {}\nstdout:\n{}\nstderr:\n{}\n{}",
-        output.status,
-        String::from_utf8_lossy(&output.stdout),
-        String::from_utf8_lossy(&output.stderr),
-        logs()
-    );
-    let text =
-        std::fs::read_to_string(&summary).unwrap_or_else(|e| panic!("{shown}: no summary: {e}"));
-    let summary: RunSummary = serde_json::from_str(&text).expect("summary JSON");
-    let _ = echelon_bus::remove_swarm_namespace(&swarm);
-    Run {
-        output,
-        summary,
-        summary_json: text,
     }
+}
+
+/// Runs `echelon run` to completion in its own swarm and returns its output and summary
+/// ([`echelon_start`], then [`Launch::finish`]). Panics, with the command and its output, if it
+/// fails.
+pub fn echelon_run(tag: &str, args: &[&str]) -> Run {
+    echelon_start(tag, args).finish()
 }
 
 /// Asserts that a run's summary JSON is, byte for byte, the committed reference
