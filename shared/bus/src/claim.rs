@@ -704,6 +704,7 @@ mod tests {
         let again = Claim::take_in(&base, &swarm, role.clone()).expect("claimed again");
         drop((again, other));
         crate::remove_namespace_in(&base, &swarm).expect("removed");
+        let _ = std::fs::remove_dir(&base); // when no other test uses it
     }
 
     /// A holder that died without removing its file (SIGKILL): its file is left, unlocked, with
@@ -732,6 +733,7 @@ mod tests {
         );
         drop(claim);
         crate::remove_namespace_in(&base, &swarm).expect("removed");
+        let _ = std::fs::remove_dir(&base);
     }
 
     /// Claimants and a cleaner racing on one name from several threads (each `Claim::take_in`
@@ -792,5 +794,6 @@ mod tests {
             "no claim was ever taken"
         );
         crate::remove_namespace_in(&base, &swarm).expect("removed");
+        let _ = std::fs::remove_dir(&base);
     }
 }
