@@ -137,6 +137,11 @@ fn run() -> ExitCode {
                 ExitCode::SUCCESS
             }
         }
+        // Another recorder holds the observer name: refused, exit 3 (runtime/src/exit.rs).
+        Err(echelon_recorder::RecordingError::Claim(e)) if e.is_held() => {
+            say!("echelon-recorder: {e}");
+            ExitCode::from(3)
+        }
         Err(e) => {
             say!("echelon-recorder: {e}");
             ExitCode::FAILURE

@@ -25,6 +25,10 @@ pub enum RunError {
     /// The flight went to its end but its recording stopped early (a full disk, a write error)
     /// (exit 5): when and why.
     RecordingStopped(String),
+    /// A name this process must own is held by another live process (exit 3): a second
+    /// launcher on a swarm name, a second brain, plant, mocap emulator or recorder
+    /// ([`echelon_bus::Claim`]).
+    NameHeld(echelon_bus::ClaimError),
     /// Standard output's reader closed it (`| head`): the command ends quietly, exit 0
     /// ([`crate::output`]).
     OutputClosed,
@@ -35,6 +39,7 @@ impl std::fmt::Display for RunError {
         match self {
             Self::Usage(m) | Self::Failed(m) | Self::RecordingStopped(m) => f.write_str(m),
             Self::Scenario(e) => e.fmt(f),
+            Self::NameHeld(e) => e.fmt(f),
             Self::FailedBecause { context, source } => write!(f, "{context}: {source}"),
             Self::OutputClosed => f.write_str("standard output was closed by its reader"),
         }
@@ -45,6 +50,7 @@ impl std::error::Error for RunError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Self::Scenario(e) => Some(e),
+            Self::NameHeld(e) => Some(e),
             Self::FailedBecause { source, .. } => Some(source.as_ref()),
             Self::Usage(_) | Self::Failed(_) | Self::RecordingStopped(_) | Self::OutputClosed => {
                 None
@@ -77,6 +83,10 @@ pub fn report(program: &str, result: Result<(), RunError>) -> ExitCode {
         Err(e @ (RunError::Usage(_) | RunError::Scenario(_))) => {
             say!("{program}: error: {e}");
             ExitCode::from(2)
+        }
+        Err(RunError::NameHeld(e)) => {
+            say!("{program}: {e}");
+            ExitCode::from(3)
         }
         Err(e @ (RunError::Failed(_) | RunError::FailedBecause { .. })) => {
             say!("{program}: error: {e}");
