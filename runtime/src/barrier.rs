@@ -10,7 +10,10 @@
 //!   before a frame is out).
 //!
 //! A plant that stays silent past the barrier timeout is dropped from the barrier (the frame goes
-//! out without it); a plant that publishes the awaited frame joins (or rejoins) it. An observer
+//! out without it); a plant that publishes the awaited frame joins (or rejoins) it, and so does
+//! one whose new truth is of the frame just before (it answers the frame just published, so its
+//! truth of the awaited one follows: without this, a restarted plant that is a little slower than
+//! the others can stay one frame behind the clock for hundreds of frames). An observer
 //! silent past its timeout is no longer waited for, and is waited for again as soon as it keeps
 //! up. The timeouts are the caller's: it calls [`LockstepBarrier::drop_if_silent`] and
 //! [`LockstepBarrier::stop_waiting_if_silent`] when they expire, so no rule here reads a clock.
@@ -38,6 +41,9 @@ pub struct PlantSeat {
     pub last_frame: Option<u64>,
     /// Whether the barrier waits for this plant.
     pub in_barrier: bool,
+    /// The newest frame it had published when it was last dropped from the barrier (a truth
+    /// newer than this shows it is alive again).
+    pub dropped_at: Option<u64>,
 }
 
 impl PlantSeat {
@@ -46,6 +52,7 @@ impl PlantSeat {
         Self {
             last_frame: Some(frame),
             in_barrier: false,
+            dropped_at: None,
         }
     }
 
@@ -121,9 +128,14 @@ impl LockstepBarrier {
     }
 
     /// A plant outside the barrier that published the awaited frame joins it (a late start or a
-    /// restart). Returns whether it joined now.
+    /// restart), and so does one whose truth is of the frame before and newer than its drop
+    /// (it answers the frame just published; its truth of the awaited frame follows). Returns
+    /// whether it joined now.
     pub fn admit(&self, plant: &mut PlantSeat) -> bool {
-        let joins = !plant.in_barrier && plant.last_frame == Some(self.frame);
+        let joins = !plant.in_barrier
+            && plant.last_frame.is_some_and(|f| {
+                f == self.frame || (f + 1 == self.frame && plant.dropped_at.is_none_or(|d| f > d))
+            });
         if joins {
             plant.in_barrier = true;
         }
@@ -169,6 +181,7 @@ impl LockstepBarrier {
         let silent = plant.in_barrier && plant.last_frame.is_none_or(|f| f < self.frame);
         if silent {
             plant.in_barrier = false;
+            plant.dropped_at = plant.last_frame;
         }
         silent
     }
@@ -232,6 +245,7 @@ mod tests {
             what: &'static str,
             last: Option<u64>,
             in_barrier: bool,
+            dropped_at: Option<u64>,
             ready: bool,
             admitted: bool,
             dropped: bool,
@@ -242,6 +256,7 @@ mod tests {
                 what: "in the barrier, truth of the frame in",
                 last: Some(10),
                 in_barrier: true,
+                dropped_at: None,
                 ready: true,
                 admitted: false,
                 dropped: false,
@@ -250,6 +265,7 @@ mod tests {
                 what: "in the barrier, truth of a later frame (counts)",
                 last: Some(11),
                 in_barrier: true,
+                dropped_at: None,
                 ready: true,
                 admitted: false,
                 dropped: false,
@@ -258,6 +274,7 @@ mod tests {
                 what: "in the barrier, one frame behind: waited for, dropped on timeout",
                 last: Some(9),
                 in_barrier: true,
+                dropped_at: None,
                 ready: false,
                 admitted: false,
                 dropped: true,
@@ -266,6 +283,7 @@ mod tests {
                 what: "in the barrier, never published: waited for, dropped on timeout",
                 last: None,
                 in_barrier: true,
+                dropped_at: None,
                 ready: false,
                 admitted: false,
                 dropped: true,
@@ -274,14 +292,45 @@ mod tests {
                 what: "outside, publishes the awaited frame: joins",
                 last: Some(10),
                 in_barrier: false,
+                dropped_at: None,
                 ready: true,
                 admitted: true,
+                dropped: false,
+            },
+            Row {
+                what: "outside, one frame behind, never dropped (a late start): joins",
+                last: Some(9),
+                in_barrier: false,
+                dropped_at: None,
+                ready: true,
+                admitted: true,
+                dropped: false,
+            },
+            Row {
+                what: "outside, one frame behind with a truth newer than its drop (restarted, \
+                       or frozen and continued): joins",
+                last: Some(9),
+                in_barrier: false,
+                dropped_at: Some(4),
+                ready: true,
+                admitted: true,
+                dropped: false,
+            },
+            Row {
+                what: "outside, one frame behind, nothing new since its drop: does not join \
+                       (a silent plant is not waited for again)",
+                last: Some(9),
+                in_barrier: false,
+                dropped_at: Some(9),
+                ready: true,
+                admitted: false,
                 dropped: false,
             },
             Row {
                 what: "outside, behind: not waited for, does not join",
                 last: Some(3),
                 in_barrier: false,
+                dropped_at: None,
                 ready: true,
                 admitted: false,
                 dropped: false,
@@ -290,6 +339,7 @@ mod tests {
                 what: "outside, ahead of the frame: does not join (only the awaited frame admits)",
                 last: Some(12),
                 in_barrier: false,
+                dropped_at: None,
                 ready: true,
                 admitted: false,
                 dropped: false,
@@ -302,6 +352,7 @@ mod tests {
             let seat = PlantSeat {
                 last_frame: r.last,
                 in_barrier: r.in_barrier,
+                dropped_at: r.dropped_at,
             };
             assert_eq!(b.plant_ready(&seat), r.ready, "ready: {}", r.what);
             let mut s = seat;
@@ -321,6 +372,7 @@ mod tests {
         plants[0].truth(1);
         assert!(!b.plants_ready(&plants));
         assert!(b.drop_if_silent(&mut plants[1]), "silent plant 1 dropped");
+        assert!(!b.admit(&mut plants[1]), "silent: not waited for again");
         assert!(b.plants_ready(&plants), "frame 1 goes out without it");
         b.advance(); // awaiting 2
         plants[0].truth(2);
@@ -329,6 +381,31 @@ mod tests {
         b.advance(); // awaiting 3
         plants[0].truth(3);
         assert!(!b.plants_ready(&plants), "back in: waited for again");
+    }
+
+    /// A restarted plant a little slower than the clock: its truth is always of the frame just
+    /// published when the barrier looks. It is admitted on its first new truth, and the barrier
+    /// then waits for its truth of the awaited frame.
+    #[test]
+    fn a_plant_one_frame_behind_the_clock_is_waited_for_again() {
+        let mut plants = [PlantSeat::seen(0), PlantSeat::seen(0)];
+        let mut b = barrier(&mut plants);
+        b.advance(); // awaiting 1
+        plants[0].truth(1);
+        assert!(b.drop_if_silent(&mut plants[1]), "killed plant 1 dropped");
+        for k in 2..=5 {
+            b.advance();
+            plants[0].truth(k);
+        }
+        // Frame 5 awaited; the restarted plant answers frame 4, already out.
+        plants[1].truth(4);
+        assert!(
+            b.admit(&mut plants[1]),
+            "one behind with a new truth: joins"
+        );
+        assert!(!b.plants_ready(&plants), "its truth of frame 5 is awaited");
+        plants[1].truth(5);
+        assert!(b.plants_ready(&plants));
     }
 
     /// Observer rules with lag 2, first frame 0: (acked, live, awaited frame, ready?, let go on

@@ -468,8 +468,13 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
         let observer_deadline = started + m.config.observer_timeout;
         loop {
             m.drain();
-            for b in m.bodies.values_mut() {
-                barrier.admit(&mut b.seat); // joined (late start or restart)
+            for (name, b) in m.bodies.iter_mut() {
+                // Joined: a late start, a restart, or a frozen plant continued.
+                if barrier.admit(&mut b.seat) && b.seat.dropped_at.is_some() {
+                    crate::say!(
+                        "mocap-emulator: plant {name:?} back in the barrier at frame {frame}"
+                    );
+                }
             }
             let plants_ready = barrier.plants_ready(m.bodies.values().map(|b| &b.seat));
             let observers_ready = barrier.observers_ready(m.observers.iter().map(|o| &o.seat));
