@@ -242,6 +242,53 @@ fn a_plant_killed_and_restarted() {
     assert_truly_in_formation(&rec, &s, to, &SECTION_4, "f2's plant restarted");
 }
 
+/// The leader's plant dies: its brain fails (no own pose) and both followers hold. Started
+/// again, the airframe is on the floor at its initial position, metres from where its path's
+/// reference is now: the leader starts its path over (`formation.path_resume_max_m`): it flies
+/// to the path's start, the trigger fires with the followers holding, they rejoin, and all are
+/// in formation (by their word and by the truth) within 80 s. (It used to chase the path's
+/// current reference from the floor with its followers chasing it, and took longer than that.)
+#[test]
+fn the_leader_plant_killed_and_restarted() {
+    let mut s = FaultSwarm::start("klp", "section-4");
+    s.run_to(KILL_AT, WALL);
+    assert!(s.all_in_formation(0.05), "{:?}", s.states());
+    let last = s.traces["leader"].last().unwrap().0;
+    s.kill("plant:leader");
+    assert!(
+        s.run_until(200, |s| s.states()["leader"] == BrainState::Failed),
+        "the leader did not notice: {:?}",
+        s.states()
+    );
+    let failed = s.traces["leader"]
+        .first_in(BrainState::Failed, last)
+        .unwrap();
+    for f in ["f1", "f2"] {
+        let hold = s.traces[f]
+            .first_in(BrainState::Hold, last)
+            .unwrap_or_else(|| panic!("{f} never held"));
+        assert!(
+            hold <= failed + 3,
+            "{f} held at frame {hold}, the leader failed at {failed}"
+        );
+    }
+    s.restart("plant:leader");
+    assert!(
+        s.run_until(4000, |s| s.all_in_formation(0.05)),
+        "not back in formation: {:?}",
+        s.states()
+    );
+    assert!(
+        s.traces["leader"]
+            .first_in(BrainState::Waiting, failed)
+            .is_some(),
+        "the leader did not start its path over"
+    );
+    let to = fly_window(&mut s);
+    let rec = finish(&mut s, "leader", last);
+    assert_truly_in_formation(&rec, &s, to, &SECTION_4, "the leader's plant restarted");
+}
+
 /// The mocap emulator dies: the clock stops and nothing moves in lockstep. Started again, it
 /// continues the plants' frame numbering, the swarm resumes, and all are in formation within
 /// 10 s.
@@ -636,8 +683,9 @@ fn twenty_random_kills_and_restarts() {
     }
     // Judged by the truth once, after the last round: a window flown after every round moved
     // the later kills to other points of the path, where a restarted leader plant left f1 and
-    // f2 in `rejoin` for 4000 frames in 2 of 8 runs (a product issue, noted for a later issue);
-    // the kills stay where they always were.
+    // f2 in `rejoin` for 4000 frames in 2 of 8 runs, chasing a leader that chased its path's
+    // reference from the floor (fixed since: the leader starts its path over, test
+    // `the_leader_plant_killed_and_restarted`); the kills stay where they always were.
     let to = fly_window(&mut s);
     assert!(s.crashed(&[]).is_empty(), "{:?}", s.crashed(&[]));
     assert_eq!(s.stale_nodes(), 0, "dead nodes left behind");

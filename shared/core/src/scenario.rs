@@ -149,6 +149,11 @@ pub struct FormationConfig {
     pub rejoin_frames: u32,
     /// Frames without its own pose after which a brain has failed. Default 10.
     pub own_lost_frames: u32,
+    /// A failed leader whose own pose is back goes on with its path when it is within this
+    /// distance of the path's current reference; farther (its airframe restarted on the floor,
+    /// or it drifted while blind) it starts over as a restarted leader brain does: it flies to
+    /// its path's start and the path starts again at the trigger (35), m. Default 1.0.
+    pub path_resume_max_m: f64,
     /// Initial positions closer than this are an error, m. Default 0.2.
     pub min_initial_separation_m: f64,
     /// Formation errors are summarised from this long after the trigger, s. Default 20.
@@ -166,6 +171,7 @@ impl Default for FormationConfig {
             status_stale_frames: 2,
             rejoin_frames: 10,
             own_lost_frames: 10,
+            path_resume_max_m: 1.0,
             min_initial_separation_m: 0.2,
             settle_s: 20.0,
             hold: HoldLimits::default(),

@@ -63,6 +63,9 @@ pub struct BrainConfig {
     pub rejoin_frames: u32,
     /// Frames without a tracked own pose after which the brain has failed.
     pub own_lost_frames: u32,
+    /// A failed leader back within this distance of its path's current reference goes on with
+    /// the path, farther it starts the path over, m.
+    pub path_resume_max_m: f64,
     /// Bounds of the braking reference of the hold ([`crate::hold`]).
     pub hold: HoldLimits,
 }

@@ -64,6 +64,22 @@ impl LeaderBrain {
         self.path_t0_s.is_some()
     }
 
+    /// `‖p - p_d(t)‖` from `position_m` to where the path's reference is at frame time
+    /// `time_s`, m (to the path's start before it starts).
+    pub(super) fn path_error_m(&self, position_m: &Vector3<f64>, time_s: f64) -> f64 {
+        let reference = match self.path_t0_s {
+            Some(t0) => self.path.sample(time_s - t0).position,
+            None => self.start.position,
+        };
+        (position_m - reference).norm()
+    }
+
+    /// Starts the path over: it flies to the path's start and waits for the trigger (35), as a
+    /// restarted leader brain does ([`super::transition::recovered_state`]).
+    pub(super) fn restart_path(&mut self) {
+        self.path_t0_s = None;
+    }
+
     /// One frame at `time_s`: the transition (the trigger (35)), the status and the reference
     /// (`None` before the path starts without its own pose).
     pub(super) fn step(

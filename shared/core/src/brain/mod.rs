@@ -104,6 +104,7 @@ fn limits_of(config: &BrainConfig) -> Limits {
         trigger_e_max_m: config.trigger_e_max_m,
         rejoin_frames: config.rejoin_frames,
         own_lost_frames: config.own_lost_frames,
+        path_resume_max_m: config.path_resume_max_m,
     }
 }
 
@@ -216,7 +217,7 @@ impl Brain {
             start_error_m: UNKNOWN_START_ERROR_M,
             ..Default::default()
         };
-        let (reference, generator) = match &mut self.role {
+        let (mut reference, generator) = match &mut self.role {
             RoleState::Leader(leader) => {
                 let reference = leader.step(
                     &mut self.state,
@@ -243,7 +244,19 @@ impl Brain {
                 (reference, Some(report))
             }
         };
-        self.own_pose_transition(own_state.as_ref(), input.time_s, &limits);
+        if self.own_pose_transition(own_state.as_ref(), input.time_s, &limits)
+            && let RoleState::Leader(leader) = &mut self.role
+        {
+            // The path started over: this frame is already one of waiting for it.
+            reference = leader.step(
+                &mut self.state,
+                input.time_s,
+                own_state.as_ref(),
+                input.swarm_ready,
+                &limits,
+                &mut status,
+            );
+        }
         let (command, tracking, reference) = self.track(own_state.as_ref(), reference, &mut status);
         self.state = transition::rejoin_complete(self.state, status.tracking_error_m, &limits);
         self.last_command = command;
@@ -260,13 +273,14 @@ impl Brain {
     }
 
     /// [`transition::own_pose`]: its own pose lost fails the brain; back, a follower holds where
-    /// it is (and rejoins), a leader goes on with its path or waits for it.
+    /// it is (and rejoins), a leader goes on with its path, starts it over or waits for it
+    /// ([`transition::recovered_state`]). Returns whether a leader started its path over.
     fn own_pose_transition(
         &mut self,
         own_state: Option<&QuadrotorState>,
         time_s: f64,
         limits: &Limits,
-    ) {
+    ) -> bool {
         let frame = self.own.frame(own_state.is_some());
         match transition::own_pose(self.state, &frame, limits) {
             Some(OwnPoseChange::Lost) => self.state = BrainState::Failed,
@@ -274,16 +288,26 @@ impl Brain {
                 let kind = match &self.role {
                     RoleState::Leader(l) => RoleKind::Leader {
                         path_started: l.path_started(),
+                        path_error_m: own_state
+                            .map_or(f64::INFINITY, |s| l.path_error_m(&s.position_m, time_s)),
                     },
                     RoleState::Follower(_) => RoleKind::Follower,
                 };
-                self.state = transition::recovered_state(kind);
+                let recovery = transition::recovered_state(kind, limits);
+                self.state = recovery.state;
+                if let RoleState::Leader(l) = &mut self.role
+                    && recovery.restart_path
+                {
+                    l.restart_path();
+                    return true;
+                }
                 if let RoleState::Follower(f) = &mut self.role {
                     f.hold_from(own_state, Vector3::zeros(), &self.config.hold, time_s);
                 }
             }
             None => {}
         }
+        false
     }
 
     /// Tracking (Section 3.2): the command for `reference` from the vehicle's own state, or

@@ -28,6 +28,7 @@ fn config(name: &str, role: Role) -> BrainConfig {
         status_stale_frames: 2,
         rejoin_frames: 10,
         own_lost_frames: 10,
+        path_resume_max_m: 1.0,
         hold: HoldLimits::default(),
     }
 }
@@ -842,8 +843,54 @@ fn a_leader_goes_through_every_transition_as_the_table_says() {
             Some(0),
         )
         .through(&[S::Waiting, S::Failed, S::Waiting]),
+        leader_row(
+            "a failed leader back more than path_resume_max_m = 1 m from its path (an airframe \
+             restarted on the floor) starts the path over: it waits, flies to the start, and \
+             the trigger starts the path again",
+            at_start,
+            vec![
+                (3, alone.swarm_ready()),
+                (10, alone.own(Own::Unseen)),
+                (1, alone.own(Own::At([0.0, 0.0, 0.0]))),
+                (3, alone.own(Own::At([0.0, 0.0, -1.5]))),
+                (1, alone.swarm_ready()),
+            ],
+            S::Formation,
+            Some(0),
+        )
+        .through(&[S::Formation, S::Failed, S::Waiting, S::Ready, S::Formation]),
     ];
     check(&rows);
+}
+
+/// The path of a leader that started over begins again at `t = 0` at the new trigger: its
+/// reference is the path's start, not where the old path would be now.
+#[test]
+fn a_leader_that_started_its_path_over_flies_it_from_the_start() {
+    let mut driver = Driver::new(
+        config("leader", waypoints_south()),
+        Vector3::new(0.0, 0.0, -1.5),
+    );
+    for _ in 0..100 {
+        driver.step(&Given::silent_leader().swarm_ready());
+    }
+    for _ in 0..10 {
+        driver.step(&Given::silent_leader().own(Own::Unseen));
+    }
+    let back = driver.step(&Given::silent_leader().own(Own::At([0.0, 0.0, 0.0])));
+    assert_eq!(back.status.state, BrainState::Waiting);
+    assert!(!back.status.formation_started);
+    let at_start = driver.step(&Given::silent_leader().own(Own::At([0.0, 0.0, -1.5])));
+    assert_eq!(at_start.status.state, BrainState::Ready);
+    let trigger = driver.step(&Given::silent_leader().swarm_ready());
+    assert_eq!(trigger.status.state, BrainState::Formation);
+    assert!(trigger.status.formation_started);
+    let r = trigger.reference;
+    assert!(
+        (r.position - Vector3::new(0.0, 0.0, -1.5)).norm() < 1e-9,
+        "the restarted path's first reference is its start, got {:?}",
+        r.position
+    );
 }
 
 #[test]

@@ -22,6 +22,9 @@ pub struct Limits {
     pub rejoin_frames: u32,
     /// Frames without a tracked own pose after which the brain has failed.
     pub own_lost_frames: u32,
+    /// A failed leader back within this distance of its path's current reference goes on with
+    /// the path ([`recovered_state`]), m.
+    pub path_resume_max_m: f64,
 }
 
 /// What a leader observed this frame.
@@ -280,26 +283,54 @@ pub fn own_pose(state: BrainState, frame: &OwnPoseFrame, limits: &Limits) -> Opt
 }
 
 /// What a brain is, as far as its recovery goes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum RoleKind {
-    /// A leader, with whether its path has started.
+    /// A leader, with whether its path has started and how far it is from it.
     Leader {
         /// Its path has started.
         path_started: bool,
+        /// `‖p - p_d(t)‖` from its own position to where its path's reference is now, m
+        /// (unused before the path starts).
+        path_error_m: f64,
     },
     /// A follower.
     Follower,
 }
 
-/// The state a failed brain recovers to when its pose is back: a leader goes on with its path
-/// (`Formation`) or waits for it (`Waiting`); a follower holds where it is (`Hold`) and rejoins.
-pub fn recovered_state(role: RoleKind) -> BrainState {
-    match role {
-        RoleKind::Leader { path_started: true } => BrainState::Formation,
+/// How a failed brain recovers when its pose is back ([`recovered_state`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Recovery {
+    /// The state it recovers to.
+    pub state: BrainState,
+    /// A leader starts its path over: it flies to the path's start and waits for the trigger.
+    pub restart_path: bool,
+}
+
+/// How a failed brain recovers when its pose is back: a leader within `path_resume_max_m` of
+/// its path's current reference goes on with the path (`Formation`); farther (its airframe
+/// restarted on the floor, or it drifted while blind) it starts over as a restarted leader
+/// brain does (`Waiting`, the path restarted: it flies to the path's start, its followers hold,
+/// and the trigger (35) starts the path again), rather than chase a reference metres away at
+/// full thrust with its formation behind it; a leader whose path has not started waits for it
+/// (`Waiting`); a follower holds where it is (`Hold`) and rejoins.
+pub fn recovered_state(role: RoleKind, limits: &Limits) -> Recovery {
+    let (state, restart_path) = match role {
+        RoleKind::Leader {
+            path_started: true,
+            path_error_m,
+        } if path_error_m <= limits.path_resume_max_m => (BrainState::Formation, false),
+        RoleKind::Leader {
+            path_started: true, ..
+        } => (BrainState::Waiting, true),
         RoleKind::Leader {
             path_started: false,
-        } => BrainState::Waiting,
-        RoleKind::Follower => BrainState::Hold,
+            ..
+        } => (BrainState::Waiting, false),
+        RoleKind::Follower => (BrainState::Hold, false),
+    };
+    Recovery {
+        state,
+        restart_path,
     }
 }
 

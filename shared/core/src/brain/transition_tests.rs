@@ -8,6 +8,7 @@ const LIMITS: Limits = Limits {
     trigger_e_max_m: 0.1,
     rejoin_frames: 10,
     own_lost_frames: 10,
+    path_resume_max_m: 1.0,
 };
 
 /// A follower in flight with a healthy, flying, estimated leader and its generator on.
@@ -462,17 +463,39 @@ fn its_own_pose_fails_and_recovers_a_brain_as_the_table_says() {
     for (says, state, f, expected) in rows {
         assert_eq!(own_pose(state, &f, &LIMITS), expected, "{says}");
     }
-    assert_eq!(
-        recovered_state(RoleKind::Leader { path_started: true }),
-        S::Formation
-    );
-    assert_eq!(
-        recovered_state(RoleKind::Leader {
-            path_started: false
-        }),
-        S::Waiting
-    );
-    assert_eq!(recovered_state(RoleKind::Follower), S::Hold);
+    let leader = |path_started, path_error_m| RoleKind::Leader {
+        path_started,
+        path_error_m,
+    };
+    let recovery = |state, restart_path| Recovery {
+        state,
+        restart_path,
+    };
+    let rows = [
+        (
+            "a leader back within path_resume_max_m = 1 m of its path goes on with it",
+            leader(true, 0.99),
+            recovery(S::Formation, false),
+        ),
+        (
+            "a leader back farther from its path starts the path over",
+            leader(true, 1.01),
+            recovery(S::Waiting, true),
+        ),
+        (
+            "a leader whose path has not started waits for it, wherever it is",
+            leader(false, 5.0),
+            recovery(S::Waiting, false),
+        ),
+        (
+            "a follower holds where it is",
+            RoleKind::Follower,
+            recovery(S::Hold, false),
+        ),
+    ];
+    for (says, role, expected) in rows {
+        assert_eq!(recovered_state(role, &LIMITS), expected, "{says}");
+    }
 }
 
 #[test]

@@ -78,6 +78,7 @@ impl ValidScenario {
             status_stale_frames: f.status_stale_frames,
             rejoin_frames: f.rejoin_frames,
             own_lost_frames: f.own_lost_frames,
+            path_resume_max_m: f.path_resume_max_m,
             hold: f.hold,
         })
     }

@@ -64,6 +64,7 @@ impl Scenario {
         self.validate_mocap()?;
         let f = &self.formation;
         positive("formation.trigger_e_max_m", f.trigger_e_max_m)?;
+        positive("formation.path_resume_max_m", f.path_resume_max_m)?;
         positive(
             "formation.min_initial_separation_m",
             f.min_initial_separation_m,
