@@ -28,5 +28,6 @@ pub mod saturation;
 pub mod scenario;
 pub mod sim;
 pub mod summary;
+pub mod supervision;
 pub mod tracking;
 pub mod virtual_vehicle;

@@ -35,6 +35,11 @@
 //! handover = { d_x = 0.35, d_y = -0.7 }   # optional: d to f1 after a hand-over
 //! ```
 //!
+//! `[supervision]` ([`crate::supervision`]) says when `echelon run` restarts a process that
+//! failed (default: on failure, 3 times, after 0.5 s doubling to 8 s) and when it gives up on a
+//! run; `[supervision.brain]`, `.plant`, `.mocap`, `.recorder` and a vehicle's `supervision`
+//! override it.
+//!
 //! A vehicle that leads others may name a `successor`, one of its direct followers; when it is
 //! lost, the successor leads its other direct followers at the offsets of
 //! [`crate::handover::handover_offset`], or at a follower's explicit `handover` offset
@@ -65,7 +70,8 @@
 //! direct follower of its vehicle, a `handover` offset on a vehicle whose leader has no other
 //! successor, and a hand-over offset with `d_x = 0` or, for followers of a path leader,
 //! `|d_x κ_L| ≥ 1` (the successor flies on along the lost leader's motion, so its curvature is
-//! taken as the lost leader's path's).
+//! taken as the lost leader's path's); in `[supervision]`, a back-off or its cap that is
+//! negative or not finite, and a stall timeout under 1 s.
 
 use crate::estimator::EstimatorConfig;
 use crate::firmware::{ActuationMode, FailsafeConfig};
@@ -77,6 +83,7 @@ use crate::names::validate_name;
 use crate::own_state::OwnStateConfig;
 use crate::paths::PathConfig;
 use crate::quadrotor::QuadrotorParams;
+use crate::supervision::{PolicyOverride, Supervision};
 use crate::tracking::TrackingGains;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -250,6 +257,10 @@ pub struct VehicleConfig {
     /// [`crate::handover::handover_offset`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub handover: Option<HandoverOffsetConfig>,
+    /// Overrides of [`Scenario::supervision`] for this vehicle's brain and plant (they take
+    /// precedence over `[supervision.brain]` and `[supervision.plant]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub supervision: Option<PolicyOverride>,
 }
 
 impl VehicleConfig {
@@ -270,6 +281,7 @@ impl VehicleConfig {
             estimator: None,
             successor: None,
             handover: None,
+            supervision: None,
         }
     }
 }
@@ -318,6 +330,10 @@ pub struct Scenario {
     /// Defaults of every vehicle.
     #[serde(default)]
     pub defaults: VehicleDefaults,
+    /// When `echelon run` restarts a process that failed, and when it gives up
+    /// ([`crate::supervision`]).
+    #[serde(default)]
+    pub supervision: Supervision,
     /// The vehicles.
     pub vehicles: Vec<VehicleConfig>,
     /// Vehicles of the swarm that this scenario does not fly, known by name only: the leader of
@@ -374,6 +390,7 @@ impl Scenario {
             mocap: MocapConfig::default(),
             formation: FormationConfig::default(),
             defaults: VehicleDefaults::default(),
+            supervision: Supervision::default(),
             vehicles,
             external: Vec::new(),
         }

@@ -7,6 +7,7 @@ use crate::generator::FormationOffset;
 use crate::mocap::MocapConfig;
 use crate::plant::PlantConfig;
 use crate::quadrotor::QuadrotorState;
+use crate::supervision::{ProcessKind, RestartPolicy};
 use nalgebra::Vector3;
 
 /// A validated scenario. Made only by [`Scenario::validated`] (or
@@ -102,6 +103,17 @@ impl ValidScenario {
             plant_rate_hz: s.plant_rate_hz,
             mocap_rate_hz: s.mocap.rate_hz,
         })
+    }
+
+    /// The restart policy of a process of kind `kind`, of vehicle `vehicle` for a brain or a
+    /// plant ([`crate::supervision::Supervision::policy`]; a vehicle the scenario does not have
+    /// takes its kind's policy).
+    pub fn restart_policy(&self, kind: ProcessKind, vehicle: Option<&str>) -> RestartPolicy {
+        let s = &self.scenario;
+        let over = vehicle
+            .and_then(|v| s.vehicle(v))
+            .and_then(|v| v.supervision.as_ref());
+        s.supervision.policy(kind, over)
     }
 
     /// The motion capture (its noise streams are seeded with [`Scenario::seed`]).

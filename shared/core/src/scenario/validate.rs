@@ -4,6 +4,7 @@
 
 use super::error::err;
 use super::*;
+use crate::supervision::ProcessKind;
 use ScenarioErrorKind as K;
 
 fn check_name(field: &str, name: &str) -> Result<(), ScenarioError> {
@@ -86,6 +87,7 @@ impl Scenario {
             ));
         }
         self.validate_settings("defaults", &self.defaults)?;
+        self.validate_supervision()?;
         if need_vehicles && self.vehicles.is_empty() {
             return Err(err(
                 K::NoVehicles,
@@ -453,6 +455,54 @@ impl Scenario {
                         ),
                     ));
                 }
+            }
+        }
+        Ok(())
+    }
+
+    /// `[supervision]`, its kinds' tables and every vehicle's `supervision`.
+    fn validate_supervision(&self) -> Result<(), ScenarioError> {
+        let s = &self.supervision;
+        let at_least = |field: &str, v: f64, min: f64, why: &str| {
+            finite(field, v)?;
+            if v >= min {
+                Ok(())
+            } else {
+                Err(err(
+                    K::OutOfRange,
+                    field,
+                    format!("must be >= {min}{why}, got {v}"),
+                ))
+            }
+        };
+        at_least("supervision.backoff_s", s.backoff_s, 0.0, "")?;
+        at_least("supervision.max_backoff_s", s.max_backoff_s, 0.0, "")?;
+        at_least(
+            "supervision.stall_timeout_s",
+            s.stall_timeout_s,
+            1.0,
+            " s (a loaded machine can pause a lockstep swarm for a second)",
+        )?;
+        let kinds = [
+            ProcessKind::Brain,
+            ProcessKind::Plant,
+            ProcessKind::Mocap,
+            ProcessKind::Recorder,
+        ];
+        let overrides = kinds
+            .iter()
+            .filter_map(|k| {
+                s.of_kind(*k)
+                    .map(|o| (format!("supervision.{}", k.as_str()), o))
+            })
+            .chain(self.vehicles.iter().enumerate().filter_map(|(i, v)| {
+                v.supervision
+                    .as_ref()
+                    .map(|o| (format!("vehicles[{i}].supervision"), o))
+            }));
+        for (at, o) in overrides {
+            if let Some(b) = o.backoff_s {
+                at_least(&format!("{at}.backoff_s"), b, 0.0, "")?;
             }
         }
         Ok(())
