@@ -21,6 +21,10 @@ pub enum RunError {
         /// The error that stopped it.
         source: Box<dyn std::error::Error + Send + Sync + 'static>,
     },
+    /// A supervised process failed for good (no restart left under the scenario's
+    /// `[supervision]` policy), or the run could no longer progress (exit 4): the processes,
+    /// with their last exit status and log file, or why the run stopped.
+    FailedForGood(String),
     /// Standard output's reader closed it (`| head`): the command ends quietly, exit 0
     /// ([`crate::output`]).
     OutputClosed,
@@ -29,7 +33,7 @@ pub enum RunError {
 impl std::fmt::Display for RunError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Self::Usage(m) | Self::Failed(m) => f.write_str(m),
+            Self::Usage(m) | Self::Failed(m) | Self::FailedForGood(m) => f.write_str(m),
             Self::Scenario(e) => e.fmt(f),
             Self::FailedBecause { context, source } => write!(f, "{context}: {source}"),
             Self::OutputClosed => f.write_str("standard output was closed by its reader"),
@@ -42,7 +46,7 @@ impl std::error::Error for RunError {
         match self {
             Self::Scenario(e) => Some(e),
             Self::FailedBecause { source, .. } => Some(source.as_ref()),
-            Self::Usage(_) | Self::Failed(_) | Self::OutputClosed => None,
+            Self::Usage(_) | Self::Failed(_) | Self::FailedForGood(_) | Self::OutputClosed => None,
         }
     }
 }
@@ -74,6 +78,10 @@ pub fn report(program: &str, result: Result<(), RunError>) -> ExitCode {
         Err(e @ (RunError::Failed(_) | RunError::FailedBecause { .. })) => {
             eprintln!("{program}: error: {e}");
             ExitCode::from(1)
+        }
+        Err(e @ RunError::FailedForGood(_)) => {
+            eprintln!("{program}: error: {e}");
+            ExitCode::from(4)
         }
     }
 }

@@ -13,6 +13,7 @@ use crate::args::parse_clock;
 use crate::exit::RunError;
 use crate::placement::CpuPlacement;
 use crate::signals::StopFlag;
+use crate::supervisor::{ProcessSpec, Supervisor};
 use echelon_bus::{
     Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter,
     remove_swarm_namespace,
@@ -21,12 +22,11 @@ use echelon_core::handover::Handover;
 use echelon_core::names::validate_name as check_name;
 use echelon_core::scenario::{ClockMode, DEFAULT_SCENARIO, Scenario};
 use echelon_core::summary::{RunSummary, SummaryBuilder, VehicleSample};
+use echelon_core::supervision::ProcessKind;
 use echelon_messages::{BrainState, Reference, Status, Tick, Truth};
 use std::collections::VecDeque;
 use std::io::{IsTerminal, Write};
-use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// `echelon`: the launcher.
@@ -209,158 +209,6 @@ pub fn run(args: EchelonArgs) -> Result<(), RunError> {
     }
 }
 
-/// One spawned process.
-struct Proc {
-    name: String,
-    child: Child,
-    exited: Option<std::process::ExitStatus>,
-}
-
-/// Every process of a run; on drop, every one still running is stopped (SIGTERM, then SIGKILL)
-/// and reaped.
-struct Supervisor {
-    procs: Vec<Proc>,
-}
-
-fn send(pid: u32, sig: i32) {
-    // SAFETY: kill(2) with a pid we spawned and have not reaped, so it cannot name another process.
-    unsafe {
-        libc::kill(pid as i32, sig);
-    }
-}
-
-/// A command for a supervised child: no stdin, and SIGTERM from the kernel when the launcher
-/// dies (`PR_SET_PDEATHSIG`), so that children never fly on without it.
-fn supervised(bin: &Path, args: &[String]) -> Command {
-    let mut cmd = Command::new(bin);
-    cmd.args(args).stdin(Stdio::null());
-    // SAFETY: prctl is async-signal-safe; it only sets this child's parent-death signal.
-    unsafe {
-        cmd.pre_exec(|| {
-            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
-            Ok(())
-        });
-    }
-    cmd
-}
-
-impl Supervisor {
-    fn spawn(
-        &mut self,
-        name: &str,
-        bin: &Path,
-        args: &[String],
-        log: &Path,
-    ) -> Result<(), RunError> {
-        let file = std::fs::File::create(log)
-            .map_err(|e| RunError::failed(&format!("creating {}", log.display()), e))?;
-        let err = file
-            .try_clone()
-            .map_err(|e| RunError::failed("log file", e))?;
-        let mut cmd = supervised(bin, args);
-        cmd.stdout(file).stderr(err);
-        let child = cmd
-            .spawn()
-            .map_err(|e| RunError::failed(&format!("starting {} ({})", name, bin.display()), e))?;
-        self.procs.push(Proc {
-            name: name.to_string(),
-            child,
-            exited: None,
-        });
-        Ok(())
-    }
-
-    /// Spawns a process that prints one line on stdout once it is ready, and waits for it
-    /// (10 s at most).
-    fn spawn_and_wait_ready(
-        &mut self,
-        name: &str,
-        bin: &Path,
-        args: &[String],
-        log: &Path,
-    ) -> Result<(), RunError> {
-        let file = std::fs::File::create(log)
-            .map_err(|e| RunError::failed(&format!("creating {}", log.display()), e))?;
-        let mut cmd = supervised(bin, args);
-        cmd.stdout(Stdio::piped()).stderr(file);
-        let mut child = cmd
-            .spawn()
-            .map_err(|e| RunError::failed(&format!("starting {} ({})", name, bin.display()), e))?;
-        let stdout = child.stdout.take();
-        self.procs.push(Proc {
-            name: name.to_string(),
-            child,
-            exited: None,
-        });
-        let (tx, rx) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            use std::io::BufRead;
-            if let Some(out) = stdout {
-                let mut lines = std::io::BufReader::new(out).lines();
-                let first = lines.next();
-                let _ = tx.send(first);
-                for _ in lines {} // keep the pipe drained
-            }
-        });
-        match rx.recv_timeout(Duration::from_secs(10)) {
-            Ok(Some(Ok(_))) => Ok(()),
-            _ => Err(RunError::Failed(format!(
-                "{name} did not become ready in 10 s; see {}",
-                log.display()
-            ))),
-        }
-    }
-
-    /// Processes that exited since the last call.
-    fn poll(&mut self) -> Vec<(String, std::process::ExitStatus)> {
-        let mut out = Vec::new();
-        for p in &mut self.procs {
-            if p.exited.is_none()
-                && let Ok(Some(st)) = p.child.try_wait()
-            {
-                p.exited = Some(st);
-                out.push((p.name.clone(), st));
-            }
-        }
-        out
-    }
-
-    /// SIGTERM to every live process (in reverse start order), SIGKILL after `grace`, reap all.
-    fn stop_all(&mut self, grace: Duration) -> Vec<String> {
-        for p in self.procs.iter().rev() {
-            if p.exited.is_none() {
-                send(p.child.id(), libc::SIGTERM);
-            }
-        }
-        let deadline = Instant::now() + grace;
-        let mut killed = Vec::new();
-        loop {
-            self.poll();
-            if self.procs.iter().all(|p| p.exited.is_some()) {
-                break;
-            }
-            if Instant::now() >= deadline {
-                for p in &mut self.procs {
-                    if p.exited.is_none() {
-                        let _ = p.child.kill();
-                        p.exited = p.child.wait().ok();
-                        killed.push(p.name.clone());
-                    }
-                }
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        killed
-    }
-}
-
-impl Drop for Supervisor {
-    fn drop(&mut self) {
-        self.stop_all(Duration::from_secs(3));
-    }
-}
-
 /// What the launcher watches of one vehicle.
 struct Watched {
     truth: Subscriber<Truth>,
@@ -435,6 +283,14 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         eprintln!("warning: {w}");
     }
     let clock = args.clock.unwrap_or(scenario.clock);
+    let stall_s = scenario.supervision.stall_timeout_s;
+    if let Some(ms) = args.barrier_timeout_ms
+        && ms as f64 / 1000.0 >= stall_s
+    {
+        eprintln!(
+            "warning: --barrier-timeout-ms {ms} is not shorter than supervision.stall_timeout_s = {stall_s} s: a plant dropped from the barrier can stall the run past it"
+        );
+    }
     let duration = scenario.duration_s;
     if let Some(cpus) = args.cpus.resolve(clock, scenario.vehicles.len()) {
         crate::placement::pin(&cpus)
@@ -514,8 +370,18 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         a.extend(extra.iter().map(|s| s.to_string()));
         a
     };
-    let mut sup = Supervisor { procs: Vec::new() };
+    let mut sup = Supervisor::new();
     let exe = |n: &str| bins.join(n);
+    // What to start, with its restart policy from the scenario.
+    let spec =
+        |name: String, kind, vehicle: Option<&str>, bin: &str, args, log: String| ProcessSpec {
+            name,
+            kind,
+            bin: exe(bin),
+            args,
+            log: logs.join(log),
+            policy: scenario.restart_policy(kind, vehicle),
+        };
     let mut observers = vec![observer.to_string()];
     let recording = run_dir.join("recording.mcap");
     if !args.no_record {
@@ -529,12 +395,14 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
             "--observer-name".into(),
             "recorder".into(),
         ];
-        sup.spawn_and_wait_ready(
+        sup.spawn_and_wait_ready(spec(
+            "echelon-recorder".into(),
+            ProcessKind::Recorder,
+            None,
             "echelon-recorder",
-            &exe("echelon-recorder"),
-            &rec_args,
-            &logs.join("recorder.log"),
-        )?;
+            rec_args,
+            "recorder.log".into(),
+        ))?;
         observers.push("recorder".into());
         eprintln!("echelon: recording into {}", recording.display());
     }
@@ -545,12 +413,14 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
             mocap_args.extend(["--barrier-timeout-ms".to_string(), ms.to_string()]);
         }
     }
-    sup.spawn(
+    sup.spawn(spec(
+        "mocap-emulator".into(),
+        ProcessKind::Mocap,
+        None,
         "mocap-emulator",
-        &exe("mocap-emulator"),
-        &mocap_args,
-        &logs.join("mocap-emulator.log"),
-    )?;
+        mocap_args,
+        "mocap-emulator.log".into(),
+    ))?;
     for v in &scenario.vehicles {
         let bin = if v.path.is_some() {
             "leader-proc"
@@ -573,21 +443,25 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         };
         let mut args = common(&["--vehicle", &v.name]);
         args.extend(handover);
-        sup.spawn(
-            &format!("{bin}:{}", v.name),
-            &exe(bin),
-            &args,
-            &logs.join(format!("{bin}-{}.log", v.name)),
-        )?;
+        sup.spawn(spec(
+            format!("{bin}:{}", v.name),
+            ProcessKind::Brain,
+            Some(&v.name),
+            bin,
+            args,
+            format!("{bin}-{}.log", v.name),
+        ))?;
     }
     // Plants last: in lockstep their first truths start the clock, so every brain is up by then.
     for v in &scenario.vehicles {
-        sup.spawn(
-            &format!("plant-proc:{}", v.name),
-            &exe("plant-proc"),
-            &common(&["--vehicle", &v.name]),
-            &logs.join(format!("plant-{}.log", v.name)),
-        )?;
+        sup.spawn(spec(
+            format!("plant-proc:{}", v.name),
+            ProcessKind::Plant,
+            Some(&v.name),
+            "plant-proc",
+            common(&["--vehicle", &v.name]),
+            format!("plant-{}.log", v.name),
+        ))?;
     }
 
     let mut summary = SummaryBuilder::for_scenario(&scenario);
@@ -595,17 +469,38 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     let mut last_line = Instant::now();
     let mut last_tick: Option<Tick> = None;
     let mut processed: Option<u64> = None;
-    let mut failures = Vec::new();
     let started = Instant::now();
+    // The wall time of the newest new frame, for the stall timeout.
+    let mut last_progress = Instant::now();
+    let stall_timeout = Duration::from_secs_f64(scenario.supervision.stall_timeout_s);
+    // Why the run stopped before its end, when it could no longer progress.
+    let mut no_progress: Option<String> = None;
     let mut done = false;
     while !done && !stop.is_set() {
-        for (name, st) in sup.poll() {
-            eprintln!(
-                "{}echelon: {name} exited ({st}); see {}",
-                if tty { "\n" } else { "" },
-                logs.display()
-            );
-            failures.push(format!("{name} exited ({st})"));
+        for line in sup.poll() {
+            if !stop.is_set() {
+                eprintln!("{}echelon: {line}", if tty { "\n" } else { "" });
+            }
+        }
+        no_progress = cannot_progress(&sup, clock).filter(|_| !stop.is_set());
+        if let Some(t) = last_tick
+            && no_progress.is_none()
+            && last_progress.elapsed() > stall_timeout
+        {
+            let frozen = sup.frozen();
+            no_progress = Some(format!(
+                "no new frame for {} s (supervision.stall_timeout_s) after frame {}{}",
+                scenario.supervision.stall_timeout_s,
+                t.frame,
+                if frozen.is_empty() {
+                    String::new()
+                } else {
+                    format!("; frozen (SIGSTOP): {}", frozen.join(", "))
+                }
+            ));
+        }
+        if no_progress.is_some() {
+            break;
         }
         if last_tick.is_none() && started.elapsed() > Duration::from_secs(30) {
             return Err(RunError::Failed(format!(
@@ -666,6 +561,9 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                     .collect();
                 summary.add_frame(prev.time_s, &samples);
                 processed = Some(k);
+            }
+            if last_tick.is_none_or(|l| l.frame != tick.frame) {
+                last_progress = Instant::now();
             }
             last_tick = Some(tick);
             if tick.time_s >= duration {
@@ -740,6 +638,9 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     for k in &killed {
         eprintln!("echelon: {k} ignored SIGTERM for 5 s and was killed");
     }
+    let history = sup.history();
+    // Asked to stop (Ctrl-C reaches the children too), a child's clean exit is no failure.
+    let gone = sup.gone(stop.is_set());
     drop(sup);
     drop(watched);
     drop(tick_sub);
@@ -763,12 +664,12 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
             )
         })
         .and_then(|()| {
-            if failures.is_empty() {
+            if history.is_empty() {
                 return Ok(());
             }
             crate::outln!(
                 "processes that stopped during the run: {}",
-                failures.join("; ")
+                history.join("; ")
             )
         });
     if let Some(path) = &args.summary {
@@ -780,8 +681,46 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     if stop.is_set() {
         eprintln!("echelon: stopped by signal");
     }
+    // The run's verdict comes last, naming what failed for good (exit 4).
+    let failed = |head: String| RunError::FailedForGood(format!("{head}\n  {}", gone.join("\n  ")));
+    if let Some(why) = no_progress {
+        printed?;
+        return Err(match gone.is_empty() {
+            true => RunError::FailedForGood(format!("the run could no longer progress: {why}")),
+            false => failed(format!(
+                "the run could no longer progress: {why}; gone for good:"
+            )),
+        });
+    }
+    if !gone.is_empty() {
+        printed?;
+        return Err(failed(format!(
+            "{} process{} did not live to the end of the run:",
+            gone.len(),
+            if gone.len() == 1 { "" } else { "es" }
+        )));
+    }
     printed?;
     Ok(result)
+}
+
+/// Why a run can no longer progress, if it cannot: its mocap emulator is gone for good (no frame
+/// can come: in lockstep nothing moves, in real time the clock the run's duration counts is
+/// gone), or every brain is.
+fn cannot_progress(sup: &Supervisor, clock: ClockMode) -> Option<String> {
+    if sup.all_gone(ProcessKind::Mocap) {
+        return Some(format!(
+            "the mocap emulator is gone for good ({})",
+            match clock {
+                ClockMode::Lockstep => "in lockstep no frame can come without it",
+                ClockMode::RealTime => "no frame can come, and the plants' failsafe lands them",
+            }
+        ));
+    }
+    if sup.all_gone(ProcessKind::Brain) {
+        return Some("every brain is gone for good: nothing flies".into());
+    }
+    None
 }
 
 /// `echelon watch`: every brain's newest status, refreshed every second.

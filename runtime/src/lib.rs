@@ -2,7 +2,8 @@
 //!
 //! The process loops of an Echelon swarm, one per binary, over the library in `echelon-core`:
 //! [`plant`] (an airframe), [`mocap`] (the emulated VICON and, in lockstep, the clock master),
-//! [`brain`] (a leader or a follower), and [`launcher`] (`echelon run`). Each binary's `main`
+//! [`brain`] (a leader or a follower), and [`launcher`] (`echelon run`, whose processes
+//! [`supervisor`] starts, restarts and stops). Each binary's `main`
 //! parses its arguments with clap and calls `run` here; [`exit`] maps errors to exit codes in
 //! one place.
 //!
@@ -28,3 +29,4 @@ pub mod output;
 pub mod placement;
 pub mod plant;
 pub mod signals;
+pub mod supervisor;
