@@ -165,12 +165,17 @@ impl Launched {
     /// Waits for the launcher to exit (`within`, else panics) and returns its exit code and
     /// output, and f1's last status.
     fn finish(&mut self, within: Duration) -> (Option<i32>, String) {
+        let asked = Instant::now();
         let st = self.swarm.wait(0, within).unwrap_or_else(|| {
             panic!(
                 "the launcher still runs {within:?} later:\n{}",
                 self.swarm.log(0)
             )
         });
+        eprintln!(
+            "the launcher exited ({st}) {:?} after the test's last step",
+            asked.elapsed()
+        );
         self.f1.drain(|s| self.last_f1 = Some(s));
         let log = self.log();
         // Nothing of the swarm outlives its launcher.
@@ -315,6 +320,68 @@ fn a_killed_follower_brain_is_restarted_and_the_formation_is_back() {
             "{f} not in formation by the truth at the end: {e:?}"
         );
     }
+}
+
+/// Every other kind restarted under the default policy, one after the other in one recorded
+/// run: the recorder (the restart records into `recording-1.mcap`, complete at the end), the
+/// mocap emulator (it continues the plants' frame numbering), f2's plant (it restarts on the
+/// floor; its brain holds and rejoins). The run exits 0, each restart printed, and all three
+/// vehicles end in formation.
+#[test]
+fn the_recorder_the_mocap_and_a_plant_are_restarted_and_rejoin() {
+    let mut run = Launched::start("supall", "240", true, |_| {});
+    let mut at = run
+        .fly_until("f1 in formation past frame 1500", |s| {
+            s.frame >= 1500 && in_formation(s)
+        })
+        .frame;
+    for (bin, vehicle, name) in [
+        ("echelon-recorder", None, "echelon-recorder"),
+        ("mocap-emulator", None, "mocap-emulator"),
+        ("plant-proc", Some("f2"), "plant-proc:f2"),
+    ] {
+        let old = run.child(bin, vehicle, &[]);
+        signal(old, libc::SIGKILL);
+        let new = run.child(bin, vehicle, &[old]);
+        at = run
+            .fly_until(
+                &format!("the swarm flying on after {name}'s restart"),
+                |s| s.frame > at + 100,
+            )
+            .frame;
+        eprintln!("{name}: pid {old} killed, pid {new} restarted, flying at frame {at}");
+    }
+    let (code, log) = run.finish(WALL);
+    assert_eq!(code, Some(0), "{log}");
+    for name in ["echelon-recorder", "mocap-emulator", "plant-proc:f2"] {
+        assert!(
+            log.contains(&format!(
+                "echelon: {name} exited (signal: 9 (SIGKILL)); restarting it in 0.5 s (restart 1 of 3)"
+            )) && log.contains(&format!("echelon: {name} restarted (pid ")),
+            "{name}: {log}"
+        );
+    }
+    let summary = run.summary();
+    assert!(summary.frames >= 11999, "{} frames", summary.frames);
+    for v in &summary.vehicles {
+        assert_eq!(v.final_state, "formation", "{}: {summary:?}", v.name);
+    }
+    let first = Recording::open(&run.run_dir.join("recording.mcap")).expect("recording.mcap");
+    assert!(!first.complete, "the killed recorder's file has a summary");
+    let second = Recording::open(&run.run_dir.join("recording-1.mcap")).expect("recording-1.mcap");
+    assert!(
+        second.complete,
+        "the restarted recorder's file is not complete"
+    );
+    let truths = &second.vehicles["f2"].truth;
+    let (first_frame, last_frame) = (
+        truths.first().expect("f2's truths").frame,
+        truths.last().expect("f2's truths").frame,
+    );
+    assert!(
+        first_frame < 3000 && last_frame >= 11990,
+        "recording-1.mcap holds f2's truth from frame {first_frame} to {last_frame}"
+    );
 }
 
 /// With `supervision = { restart = "never" }` for vehicle f1, its killed brain is not
