@@ -4,6 +4,11 @@
 //! everything cleanly after `--duration-s` of sim time or on Ctrl-C, and prints the summary table
 //! (and writes it as JSON with `--summary FILE`).
 //!
+//! Its [`crate::supervisor`] restarts a process that fails, as the scenario's `[supervision]`
+//! allows; the run exits 4 ([`RunError::FailedForGood`]) when one failed for good, or when the
+//! run could no longer progress and was stopped: its mocap emulator or every brain gone for
+//! good, or no new frame for `supervision.stall_timeout_s`.
+//!
 //! Nothing it does is needed to fly: `scripts/` starts the same processes by hand. Its children
 //! get `PR_SET_PDEATHSIG` = SIGTERM, so a launcher that dies does not leave them flying. In
 //! lockstep the launcher is an observer of the clock: the mocap does not run more than a few
