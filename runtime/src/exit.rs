@@ -29,6 +29,10 @@ pub enum RunError {
     /// launcher on a swarm name, a second brain, plant, mocap emulator or recorder
     /// ([`echelon_bus::Claim`]).
     NameHeld(echelon_bus::ClaimError),
+    /// A supervised process failed for good (no restart left under the scenario's
+    /// `[supervision]` policy), or the run could no longer progress (exit 4): the processes,
+    /// with their last exit status and log file, or why the run stopped.
+    FailedForGood(String),
     /// Standard output's reader closed it (`| head`): the command ends quietly, exit 0
     /// ([`crate::output`]).
     OutputClosed,
@@ -37,7 +41,10 @@ pub enum RunError {
 impl std::fmt::Display for RunError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Self::Usage(m) | Self::Failed(m) | Self::RecordingStopped(m) => f.write_str(m),
+            Self::Usage(m)
+            | Self::Failed(m)
+            | Self::RecordingStopped(m)
+            | Self::FailedForGood(m) => f.write_str(m),
             Self::Scenario(e) => e.fmt(f),
             Self::NameHeld(e) => e.fmt(f),
             Self::FailedBecause { context, source } => write!(f, "{context}: {source}"),
@@ -52,9 +59,11 @@ impl std::error::Error for RunError {
             Self::Scenario(e) => Some(e),
             Self::NameHeld(e) => Some(e),
             Self::FailedBecause { source, .. } => Some(source.as_ref()),
-            Self::Usage(_) | Self::Failed(_) | Self::RecordingStopped(_) | Self::OutputClosed => {
-                None
-            }
+            Self::Usage(_)
+            | Self::Failed(_)
+            | Self::RecordingStopped(_)
+            | Self::FailedForGood(_)
+            | Self::OutputClosed => None,
         }
     }
 }
@@ -91,6 +100,10 @@ pub fn report(program: &str, result: Result<(), RunError>) -> ExitCode {
         Err(e @ (RunError::Failed(_) | RunError::FailedBecause { .. })) => {
             say!("{program}: error: {e}");
             ExitCode::from(1)
+        }
+        Err(e @ RunError::FailedForGood(_)) => {
+            say!("{program}: error: {e}");
+            ExitCode::from(4)
         }
         Err(e @ RunError::RecordingStopped(_)) => {
             say!("{program}: error: {e}");
