@@ -489,10 +489,12 @@ fn a_full_disk_stops_the_recording_not_the_flight() {
         "last {last}, stopped {stopped_frame}"
     );
     assert_eq!(frames, (0..=last).collect::<Vec<_>>(), "every frame once");
+    // Every truth up to the frame before the last tick: the chunk that closed last may end
+    // between a frame's tick and the truths the recorder drained after it.
     for v in ["leader", "f1", "f2"] {
         let truths: std::collections::BTreeSet<u64> =
             rec.vehicles[v].truth.iter().map(|t| t.frame).collect();
-        let missing: Vec<u64> = (0..=last).filter(|k| !truths.contains(k)).collect();
+        let missing: Vec<u64> = (0..last).filter(|k| !truths.contains(k)).collect();
         assert!(missing.is_empty(), "{v}: no truth for frames {missing:?}");
     }
     drop(swarm);
