@@ -321,8 +321,8 @@ fn the_mocap_emulator_killed_and_restarted() {
 /// the killed recorder's file reads back, frames contiguous from 0, up to its last complete
 /// chunk (chunks close every second of wall time). Started again with the same arguments, the
 /// recorder keeps that file and records into `recording-1.mcap`, which is complete at the end
-/// and holds every vehicle's truth for every frame from its first (after the kill) to its last,
-/// in which the formation is back by the truth over the last 5 s.
+/// and holds every vehicle's truth for every frame from the one it said it was ready at to its
+/// last, in which the formation is back by the truth over the last 5 s.
 #[test]
 fn the_recorder_killed() {
     let mut s = FaultSwarm::start("kre", "section-4");
@@ -377,10 +377,10 @@ fn the_recorder_killed() {
     );
     assert_recorded(&rec, &s, "leader", last);
 
-    // The restarted recorder's file: every vehicle's truth for every frame from its first
-    // recorded frame (after the kill, before the recorder said it was ready: it subscribes
-    // topic by topic, measured 3 frames apart) to its last, once; the vehicles' last frames at
-    // most 2 apart (the processes stop one after the other).
+    // The restarted recorder's file: every vehicle's truth from a frame after the kill and
+    // before the recorder said it was ready (it subscribes topic by topic, measured 3 frames
+    // apart), and for every frame from the one it said it was ready at to its last, once; the
+    // vehicles' last frames at most 2 apart (the processes stop one after the other).
     let path = s.recording.with_file_name("recording-1.mcap");
     let rec1 = Recording::open(&path).expect("the restarted recorder's recording-1.mcap");
     assert!(rec1.complete, "{}: not complete", path.display());
@@ -405,9 +405,20 @@ fn the_recorder_killed() {
             at + 200,
             s.frame
         );
+        // Every frame once from the frame the recorder said it was ready (subscribed to
+        // everything) on; before it, a topic's first sample can come ahead of the publisher's
+        // connection to the new subscriber (seen once in ten stress runs: f1's truth of frame
+        // 2447, then nothing until 2468, the recorder ready at 2585).
         assert!(
-            got.iter().copied().eq(first..=end),
-            "{}: {}'s truths are not every frame of {first}..={end} once (missing {missing:?})",
+            first <= ready,
+            "{}: {}'s truths start at {first}, after the recorder was ready at {ready}",
+            path.display(),
+            v.name
+        );
+        let from_ready: Vec<u64> = got.iter().copied().filter(|k| *k >= ready).collect();
+        assert!(
+            from_ready.iter().copied().eq(ready..=end),
+            "{}: {}'s truths are not every frame of {ready}..={end} once (missing {missing:?})",
             path.display(),
             v.name
         );
