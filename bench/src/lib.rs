@@ -7,6 +7,8 @@
 //! - [`swarm`]: whole swarms of the real binaries: mocap frame to command in real time, the
 //!   largest swarm that holds 50 Hz, CPU per vehicle and memory per process, lockstep speed.
 //! - [`report`]: the table, the JSON and the PNG of cost against swarm size.
+//! - [`soak`]: a real-time swarm flown for half an hour, sampled every minute for what grows
+//!   (memory, fds, threads, files in /dev/shm and the root folder) and for missed frames.
 //!
 //! Every process a benchmark starts is reaped when its guard ([`procs::Procs`]) drops, also on
 //! panic, and every swarm's iceoryx2 namespace is removed afterwards.
@@ -14,6 +16,7 @@
 pub mod hop;
 pub mod procs;
 pub mod report;
+pub mod soak;
 pub mod stats;
 pub mod swarm;
 

@@ -96,6 +96,25 @@ enum Cmd {
         #[arg(long, default_value = "auto")]
         cpus: CpuPlacement,
     },
+    /// Flies N vehicles in real time for `--minutes` and samples every process's memory, fds
+    /// and threads, the swarm's files in /dev/shm and its root folder, the brains' missed
+    /// frames and the machine's load every `--every-s`: writes processes.csv, swarm.csv,
+    /// soak.png and verdict.txt into `--out` and prints the verdict (growth after minute 1).
+    Soak {
+        vehicles: usize,
+        /// How long to fly after start-up, minutes.
+        #[arg(long, default_value_t = 30.0)]
+        minutes: f64,
+        /// Seconds between two samples.
+        #[arg(long, default_value_t = 60.0)]
+        every_s: f64,
+        /// Growth is measured from the first sample at or after this many seconds.
+        #[arg(long, default_value_t = 60.0)]
+        baseline_s: f64,
+        /// Where the CSVs, the PNG and verdict.txt go.
+        #[arg(long, default_value = "target/soak")]
+        out: PathBuf,
+    },
     /// Draws the PNG from figures given on the command line ("vehicles:cpu_total_pct" and
     /// "vehicles:speed" lists), e.g. from separate runs.
     #[command(hide = true)]
@@ -190,6 +209,13 @@ fn run(cli: Cli) -> Result<(), String> {
             }
             report::plot(&out, &rt, &ls)
         }
+        Cmd::Soak {
+            vehicles,
+            minutes,
+            every_s,
+            baseline_s,
+            out,
+        } => soak(&env, vehicles, minutes, every_s, baseline_s, &out, &machine),
         Cmd::Hop {
             messages,
             placement,
@@ -313,6 +339,89 @@ fn run(cli: Cli) -> Result<(), String> {
             );
             Ok(())
         }
+    }
+}
+
+/// A duration from a command-line number of seconds, or what is wrong with it.
+fn seconds(flag: &str, s: f64) -> Result<Duration, String> {
+    Duration::try_from_secs_f64(s)
+        .map_err(|_| format!("{flag} {s}: expected a number of seconds ≥ 0"))
+}
+
+fn soak(
+    env: &Env,
+    vehicles: usize,
+    minutes: f64,
+    every_s: f64,
+    baseline_s: f64,
+    out: &std::path::Path,
+    machine: &report::Machine,
+) -> Result<(), String> {
+    use echelon_bench::soak::{self, SoakConfig};
+    let cfg = SoakConfig {
+        vehicles,
+        duration: seconds("--minutes", minutes * 60.0)?,
+        every: seconds("--every-s", every_s)?,
+        baseline: seconds("--baseline-s", baseline_s)?,
+    };
+    cfg.validate()?;
+    let stop = echelon_runtime::signals::StopFlag::install()
+        .map_err(|e| format!("installing the SIGINT/SIGTERM handlers: {e}"))?;
+    let header = format!(
+        "command: {}\nmachine: {}, {} vCPU, {:.1} GiB, Linux {}, {}\n{} vehicles ({} processes), real time, {} min, a sample every {} s\n",
+        std::env::args().collect::<Vec<_>>().join(" "),
+        machine.cpu_model,
+        machine.vcpus,
+        machine.mem_gib,
+        machine.kernel,
+        machine.date_utc,
+        vehicles,
+        2 * vehicles + 1,
+        minutes,
+        every_s
+    );
+    eprint!("{header}");
+    let r = soak::run(env, &cfg, &|| stop.is_set(), |row| {
+        eprintln!(
+            "echelon-bench: soak sample {} at {:.0} s: load {:.2}, {} alive, RSS {:.1} MiB, {} fds, {} /dev/shm files, {} root files, {} missed, {} late",
+            row.sample,
+            row.t_s,
+            row.load[0],
+            row.alive,
+            row.rss_kib as f64 / 1024.0,
+            row.fds,
+            row.shm_files,
+            row.root_files,
+            row.frames_missed,
+            row.frames_late
+        )
+    })?;
+    let o = soak::write(out, &r, &header)?;
+    let v = soak::verdict(&r.procs, &r.swarm_rows, r.base);
+    say!("{}", soak::verdict_table(&v));
+    say!("{}", soak::over_time_table(&r.swarm_rows));
+    sayln!(
+        "wrote {}, {}, {} and {}",
+        o.procs_csv.display(),
+        o.swarm_csv.display(),
+        o.png.display(),
+        o.verdict.display()
+    );
+    let mut bad = Vec::new();
+    if let Some(s) = &r.stopped {
+        bad.push(s.clone());
+    }
+    for l in &r.leftovers {
+        bad.push(format!("left behind after the swarm was reaped: {l}"));
+    }
+    if bad.is_empty() {
+        sayln!(
+            "every process reaped; nothing left in /dev/shm/{}* or under the root folder",
+            echelon_bus::namespace_prefix(&r.swarm).unwrap_or_default()
+        );
+        Ok(())
+    } else {
+        Err(bad.join("; "))
     }
 }
 

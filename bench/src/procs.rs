@@ -193,3 +193,79 @@ pub fn machine_jiffies() -> Option<(u64, u64)> {
     let idle = v.get(3).copied().unwrap_or(0) + v.get(4).copied().unwrap_or(0);
     Some((total - idle, total))
 }
+
+/// A process's memory and threads from `/proc/<pid>/status`, KiB (threads: a count).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct MemStatus {
+    /// `VmRSS`: resident memory.
+    pub rss_kib: u64,
+    /// `RssAnon`: resident anonymous memory (heap, stacks).
+    pub anon_kib: u64,
+    /// `RssFile`: resident file-backed memory (the binary and its libraries).
+    pub file_kib: u64,
+    /// `RssShmem`: resident shared memory (the bus's segments in /dev/shm).
+    pub shmem_kib: u64,
+    /// `Threads`.
+    pub threads: u64,
+}
+
+/// Parses the text of `/proc/<pid>/status` (missing fields are 0).
+pub fn parse_mem_status(s: &str) -> MemStatus {
+    let field = |name: &str| -> u64 {
+        s.lines()
+            .find(|l| l.starts_with(name))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0)
+    };
+    MemStatus {
+        rss_kib: field("VmRSS:"),
+        anon_kib: field("RssAnon:"),
+        file_kib: field("RssFile:"),
+        shmem_kib: field("RssShmem:"),
+        threads: field("Threads:"),
+    }
+}
+
+/// Memory and threads of a live process; `None` once it is gone.
+pub fn mem_status(pid: u32) -> Option<MemStatus> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    Some(parse_mem_status(&s))
+}
+
+/// Open file descriptors of a process (entries of `/proc/<pid>/fd`); `None` if it is gone or
+/// not ours to read.
+pub fn open_fds(pid: u32) -> Option<usize> {
+    Some(std::fs::read_dir(format!("/proc/{pid}/fd")).ok()?.count())
+}
+
+/// The machine's load averages over 1, 5 and 15 minutes (`/proc/loadavg`).
+pub fn loadavg() -> Option<[f64; 3]> {
+    let s = std::fs::read_to_string("/proc/loadavg").ok()?;
+    let mut it = s.split_whitespace().map(|v| v.parse::<f64>().ok());
+    Some([it.next()??, it.next()??, it.next()??])
+}
+
+/// Regular files (and sockets, and every other non-folder entry) under `dir`, recursively:
+/// (count, sum of their lengths in bytes). (0, 0) when `dir` does not exist.
+pub fn dir_footprint(dir: &Path) -> (usize, u64) {
+    let (mut files, mut bytes) = (0usize, 0u64);
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        let Ok(entries) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            match e.file_type() {
+                Ok(t) if t.is_dir() => todo.push(e.path()),
+                Ok(_) => {
+                    files += 1;
+                    // a file may vanish between the listing and the stat (a port closing)
+                    bytes += e.metadata().map_or(0, |m| m.len());
+                }
+                Err(_) => {}
+            }
+        }
+    }
+    (files, bytes)
+}

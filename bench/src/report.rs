@@ -267,7 +267,8 @@ pub fn table(r: &Results) -> String {
 
 static FONTS: Once = Once::new();
 
-fn register_fonts() {
+/// Registers the embedded DejaVu Sans with plotters (once per process).
+pub(crate) fn register_fonts() {
     FONTS.call_once(|| {
         let _ = plotters::style::register_font(
             "sans-serif",

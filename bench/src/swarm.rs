@@ -275,20 +275,31 @@ impl Drop for Namespace {
     }
 }
 
-/// A started swarm: its processes, and the bench's own node on its bus.
-struct Flight {
-    vehicles: Vec<Vehicle>,
-    dir: PathBuf,
+/// A started swarm: its processes, and the bench's own node on its bus. Dropping it (on an
+/// error or a panic) reaps every process and then removes the namespace; [`Flight::finish`]
+/// does the same and also removes the logs of a clean run.
+pub(crate) struct Flight {
+    /// The generated swarm.
+    pub(crate) vehicles: Vec<Vehicle>,
+    /// Scenario and logs of this run (`<work>/<swarm>/`).
+    pub(crate) dir: PathBuf,
     // Drop order matters: ports, then the bench's node, then the processes, then the namespace.
-    ticks: Subscriber<Tick>,
-    cmds: Vec<(usize, Subscriber<Command>)>,
-    statuses: Vec<Subscriber<Status>>,
-    bus: Bus,
-    procs: Procs,
+    /// The clock's frames.
+    pub(crate) ticks: Subscriber<Tick>,
+    /// The measured brains' commands, with the vehicle's index.
+    pub(crate) cmds: Vec<(usize, Subscriber<Command>)>,
+    /// Every brain's status, in the order of `vehicles`.
+    pub(crate) statuses: Vec<Subscriber<Status>>,
+    /// The bench's own node on the swarm's bus.
+    pub(crate) bus: Bus,
+    /// The swarm's processes: the mocap, then the plants, then the brains.
+    pub(crate) procs: Procs,
     _namespace: Namespace,
 }
 
-fn start(env: &Env, n: usize, clock: Clock) -> Result<Flight, String> {
+/// Writes the scenario of a generated swarm of `n` vehicles and starts its processes (mocap,
+/// plants, brains), with the bench's own node and subscribers on its bus.
+pub(crate) fn start(env: &Env, n: usize, clock: Clock) -> Result<Flight, String> {
     let swarm = unique_swarm("bs");
     let namespace = Namespace(swarm.clone());
     let dir = env.work.join(&swarm);
@@ -383,7 +394,7 @@ fn start(env: &Env, n: usize, clock: Clock) -> Result<Flight, String> {
 
 impl Flight {
     /// Waits until every measured brain has sent a command and every brain a status.
-    fn wait_ready(&mut self, timeout: Duration) -> Result<(), String> {
+    pub(crate) fn wait_ready(&mut self, timeout: Duration) -> Result<(), String> {
         let start = Instant::now();
         let mut cmd_seen = vec![false; self.cmds.len()];
         let mut status_seen = vec![false; self.statuses.len()];
@@ -506,7 +517,7 @@ impl Flight {
     }
 
     /// Stops and reaps every process, then removes the namespace (and the logs, if `clean`).
-    fn finish(self, clean: bool) {
+    pub(crate) fn finish(self, clean: bool) {
         let dir = self.dir.clone();
         let Flight {
             ticks,
@@ -527,7 +538,8 @@ impl Flight {
     }
 }
 
-fn kind_of(label: &str) -> &str {
+/// The kind of a process from its label: `mocap`, `plant`, `leader` or `follower`.
+pub(crate) fn kind_of(label: &str) -> &str {
     label.split('-').next().unwrap_or(label)
 }
 
@@ -545,7 +557,8 @@ pub fn shm_footprint(swarm: &str) -> (usize, u64, u64) {
     (names.len(), len, alloc)
 }
 
-fn ready_timeout(n: usize) -> Duration {
+/// How long a swarm of `n` vehicles may take to start.
+pub(crate) fn ready_timeout(n: usize) -> Duration {
     Duration::from_secs(30) + Duration::from_millis(300 * n as u64)
 }
 
