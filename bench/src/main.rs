@@ -115,6 +115,17 @@ enum Cmd {
         #[arg(long, default_value = "target/soak")]
         out: PathBuf,
     },
+    /// Redraws a soak's PNG from its processes.csv and swarm.csv and prints its verdict.
+    #[command(hide = true)]
+    SoakReport {
+        /// The soak's `--out` folder.
+        dir: PathBuf,
+        #[arg(long, default_value_t = 60.0)]
+        baseline_s: f64,
+        /// Where the PNG goes (default: soak.png in DIR).
+        #[arg(long)]
+        png: Option<PathBuf>,
+    },
     /// Draws the PNG from figures given on the command line ("vehicles:cpu_total_pct" and
     /// "vehicles:speed" lists), e.g. from separate runs.
     #[command(hide = true)]
@@ -216,6 +227,21 @@ fn run(cli: Cli) -> Result<(), String> {
             baseline_s,
             out,
         } => soak(&env, vehicles, minutes, every_s, baseline_s, &out, &machine),
+        Cmd::SoakReport {
+            dir,
+            baseline_s,
+            png,
+        } => {
+            use echelon_bench::soak;
+            let r = soak::load(&dir, seconds("--baseline-s", baseline_s)?)?;
+            let png = png.unwrap_or_else(|| dir.join("soak.png"));
+            soak::plot(&png, &r)?;
+            let v = soak::verdict(&r.procs, &r.swarm_rows, r.base);
+            say!("{}", soak::verdict_table(&v));
+            say!("{}", soak::over_time_table(&r.swarm_rows));
+            sayln!("wrote {}", png.display());
+            Ok(())
+        }
         Cmd::Hop {
             messages,
             placement,

@@ -265,6 +265,161 @@ pub fn swarm_csv(rows: &[SwarmRow]) -> String {
     s
 }
 
+/// The cells of one CSV line of `what` (`file`, line `n`), checked against `header`'s count.
+fn cells<'a>(line: &'a str, header: &str, file: &str, n: usize) -> Result<Vec<&'a str>, String> {
+    let c: Vec<&str> = line.split(',').collect();
+    let want = header.split(',').count();
+    if c.len() != want {
+        return Err(format!(
+            "{file} line {n}: {} cells, expected {want} ({header})",
+            c.len()
+        ));
+    }
+    Ok(c)
+}
+
+/// Parses cell `i` of a row (empty float cells are NaN).
+fn parse_cell<T: std::str::FromStr>(
+    c: &[&str],
+    i: usize,
+    header: &str,
+    file: &str,
+    n: usize,
+) -> Result<T, String> {
+    c[i].parse().map_err(|_| {
+        format!(
+            "{file} line {n}: column {} = {:?} is not a number",
+            header.split(',').nth(i).unwrap_or("?"),
+            c[i]
+        )
+    })
+}
+
+fn parse_float(c: &[&str], i: usize, header: &str, file: &str, n: usize) -> Result<f64, String> {
+    if c[i].is_empty() {
+        Ok(f64::NAN)
+    } else {
+        parse_cell(c, i, header, file, n)
+    }
+}
+
+/// Reads back `processes.csv` (as [`procs_csv`] writes it).
+pub fn parse_procs_csv(text: &str) -> Result<Vec<ProcRow>, String> {
+    const FILE: &str = "processes.csv";
+    let h = PROC_CSV_HEADER;
+    let mut lines = text.lines();
+    if lines.next() != Some(h) {
+        return Err(format!("{FILE} line 1: expected the header {h}"));
+    }
+    let mut out = Vec::new();
+    for (k, line) in lines.enumerate().filter(|(_, l)| !l.is_empty()) {
+        let n = k + 2;
+        let c = cells(line, h, FILE, n)?;
+        let u = |i: usize| parse_cell::<u64>(&c, i, h, FILE, n);
+        let brain = if c[13].is_empty() {
+            None
+        } else {
+            let state = (0..=u8::MAX)
+                .find(|b| {
+                    echelon_core::brain_state::BrainState::try_from(*b)
+                        .is_ok_and(|s| s.as_str() == c[16])
+                })
+                .map_or_else(|| parse_cell::<u8>(&c, 16, h, FILE, n), Ok)?;
+            Some(BrainCounts {
+                frames_received: u(13)?,
+                frames_missed: u(14)?,
+                frames_late: u(15)?,
+                state,
+            })
+        };
+        out.push(ProcRow {
+            sample: parse_cell(&c, 0, h, FILE, n)?,
+            t_s: parse_float(&c, 1, h, FILE, n)?,
+            label: c[2].to_string(),
+            kind: c[3].to_string(),
+            pid: parse_cell(&c, 4, h, FILE, n)?,
+            alive: c[5] == "1",
+            rss_kib: u(6)?,
+            anon_kib: u(7)?,
+            file_kib: u(8)?,
+            shmem_kib: u(9)?,
+            threads: u(10)?,
+            fds: parse_cell(&c, 11, h, FILE, n)?,
+            cpu_s: parse_float(&c, 12, h, FILE, n)?,
+            brain,
+        });
+    }
+    Ok(out)
+}
+
+/// Reads back `swarm.csv` (as [`swarm_csv`] writes it).
+pub fn parse_swarm_csv(text: &str) -> Result<Vec<SwarmRow>, String> {
+    const FILE: &str = "swarm.csv";
+    let h = SWARM_CSV_HEADER;
+    let mut lines = text.lines();
+    if lines.next() != Some(h) {
+        return Err(format!("{FILE} line 1: expected the header {h}"));
+    }
+    let mut out = Vec::new();
+    for (k, line) in lines.enumerate().filter(|(_, l)| !l.is_empty()) {
+        let n = k + 2;
+        let c = cells(line, h, FILE, n)?;
+        let f = |i: usize| parse_float(&c, i, h, FILE, n);
+        let u = |i: usize| parse_cell::<u64>(&c, i, h, FILE, n);
+        let z = |i: usize| parse_cell::<usize>(&c, i, h, FILE, n);
+        out.push(SwarmRow {
+            sample: z(0)?,
+            t_s: f(1)?,
+            load: [f(2)?, f(3)?, f(4)?],
+            machine_busy_pct: f(5)?,
+            swarm_cpu_pct: f(6)?,
+            frame_rate_hz: f(7)?,
+            mocap_frame: u(8)?,
+            alive: z(9)?,
+            rss_kib: u(10)?,
+            fds: z(11)?,
+            shm_files: z(12)?,
+            shm_bytes: u(13)?,
+            shm_allocated_bytes: u(14)?,
+            root_files: z(15)?,
+            root_bytes: u(16)?,
+            log_bytes: u(17)?,
+            frames_received: u(18)?,
+            frames_missed: u(19)?,
+            frames_late: u(20)?,
+        });
+    }
+    Ok(out)
+}
+
+/// A soak read back from the `processes.csv` and `swarm.csv` in `dir`, its baseline the first
+/// sample at or after `baseline` (to redraw the figure or recompute the verdict).
+pub fn load(dir: &Path, baseline: Duration) -> Result<SoakResult, String> {
+    let read = |name: &str| {
+        let p = dir.join(name);
+        std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))
+    };
+    let procs = parse_procs_csv(&read("processes.csv")?)?;
+    let swarm_rows = parse_swarm_csv(&read("swarm.csv")?)?;
+    let base = swarm_rows
+        .iter()
+        .find(|r| r.t_s + 0.5 >= baseline.as_secs_f64())
+        .map(|r| r.sample)
+        .ok_or_else(|| {
+            format!(
+                "{}: no sample at or after the baseline {} s",
+                dir.join("swarm.csv").display(),
+                baseline.as_secs_f64()
+            )
+        })?;
+    Ok(SoakResult {
+        procs,
+        swarm_rows,
+        base,
+        ..SoakResult::default()
+    })
+}
+
 /// Growth from `base` to `now`, % of `base`; NaN when `base` is 0.
 pub fn growth_pct(base: u64, now: u64) -> f64 {
     if base == 0 {
@@ -782,6 +937,15 @@ fn fly(
     let mut last_frame = 0u64;
     let mut res = SoakResult::default();
     let mut prev: Option<(Instant, f64, (u64, u64), u64)> = None;
+    // the clock's frame at sample 0 (`wait_ready` drained the ticks so far): the next one
+    let wait = Instant::now();
+    while last_frame == 0 && wait.elapsed() < Duration::from_secs(1) {
+        if let Some(t) = f.ticks.latest() {
+            last_frame = t.frame;
+        } else {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
     let t0 = Instant::now();
     let samples = cfg.samples();
     let mut k = 0usize;
@@ -973,8 +1137,20 @@ fn y_range(ys: impl Iterator<Item = f64>, floor: (f64, f64)) -> (f64, f64) {
     let (lo, hi) = ys
         .filter(|y| y.is_finite())
         .fold(floor, |(a, b), y| (a.min(y), b.max(y)));
+    if lo >= 0.0 {
+        // counts and sizes: from zero, with room for the legend above the lines
+        return (0.0, (hi * 1.45).max(1.0));
+    }
     let pad = ((hi - lo) * 0.08).max(1e-3);
     (lo - pad, hi + pad)
+}
+
+/// The order the kinds are drawn in: the many plants first, the one mocap and bench on top.
+fn draw_rank(kind: &str) -> usize {
+    ["plant", "follower", "leader", "mocap", BENCH]
+        .iter()
+        .position(|k| *k == kind)
+        .unwrap_or(5)
 }
 
 /// `soak.png`: RSS per process (MiB) and its change since the baseline (%), open fds per
@@ -1023,7 +1199,7 @@ pub fn plot(path: &Path, r: &SoakResult) -> Result<(), String> {
         }),
     ];
     for (i, (caption, ydesc, value)) in specs.iter().enumerate() {
-        let series: Vec<Series<'_>> = by
+        let mut series: Vec<Series<'_>> = by
             .iter()
             .map(|(l, rs)| {
                 let b = base_rss.get(l).copied().unwrap_or(0);
@@ -1036,6 +1212,7 @@ pub fn plot(path: &Path, r: &SoakResult) -> Result<(), String> {
                 (*l, rs[0].kind.as_str(), pts)
             })
             .collect();
+        series.sort_by_key(|x| draw_rank(x.1));
         let floor = if i == 1 { (-1.5, 1.5) } else { (0.0, 0.0) };
         let (lo, hi) = y_range(series.iter().flat_map(|s| s.2.iter().map(|p| p.1)), floor);
         let mut c = ChartBuilder::on(&panels[i])
@@ -1060,7 +1237,13 @@ pub fn plot(path: &Path, r: &SoakResult) -> Result<(), String> {
                 .map_err(|x| e(&x))?;
             if !labelled.contains(kind) {
                 labelled.push(*kind);
-                s.label(*kind)
+                let n = series.iter().filter(|x| x.1 == *kind).count();
+                let name = if *kind == BENCH {
+                    "bench (holds the samples)".to_string()
+                } else {
+                    format!("{kind} ({n})")
+                };
+                s.label(name)
                     .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], col));
             }
         }
@@ -1079,7 +1262,11 @@ pub fn plot(path: &Path, r: &SoakResult) -> Result<(), String> {
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .label_font(("sans-serif", 12))
-            .position(SeriesLabelPosition::LowerRight)
+            .position(if i == 1 {
+                SeriesLabelPosition::UpperLeft
+            } else {
+                SeriesLabelPosition::UpperRight
+            })
             .draw()
             .map_err(|x| e(&x))?;
     }
@@ -1106,7 +1293,7 @@ pub fn plot(path: &Path, r: &SoakResult) -> Result<(), String> {
         .x_label_area_size(34)
         .y_label_area_size(56)
         .right_y_label_area_size(40)
-        .build_cartesian_2d(0.0..tmax, lo.min(0.0)..hi)
+        .build_cartesian_2d(0.0..tmax, lo..hi)
         .map_err(|x| e(&x))?
         .set_secondary_coord(0.0..tmax, 0.0..lmax);
     c.configure_mesh()
@@ -1152,7 +1339,7 @@ pub fn plot(path: &Path, r: &SoakResult) -> Result<(), String> {
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .label_font(("sans-serif", 12))
-        .position(SeriesLabelPosition::LowerRight)
+        .position(SeriesLabelPosition::UpperRight)
         .draw()
         .map_err(|x| e(&x))?;
     root.present().map_err(|x| e(&x))?;
@@ -1292,8 +1479,44 @@ mod tests {
             SWARM_CSV_HEADER.split(',').count()
         );
         assert!(s.csv().starts_with("0,0.0,0.00,0.00,0.00,,"), "{}", s.csv());
-        let text = procs_csv(&[r, m]);
+        let text = procs_csv(&[r.clone(), m.clone()]);
         assert_eq!(text.lines().count(), 3);
         assert!(text.starts_with(PROC_CSV_HEADER));
+        // read back: the same rows (cpu_s and t_s to their written decimals)
+        let back = parse_procs_csv(&text).expect("parse");
+        r.cpu_s = 1.23;
+        r.t_s = 40.0;
+        assert_eq!(back, vec![r, m]);
+        let sw = SwarmRow {
+            sample: 3,
+            t_s: 180.0,
+            load: [1.5, 2.25, 3.0],
+            machine_busy_pct: 150.5,
+            swarm_cpu_pct: 20.5,
+            frame_rate_hz: 50.0,
+            mocap_frame: 9000,
+            alive: 65,
+            rss_kib: 1,
+            fds: 2,
+            shm_files: 3,
+            shm_bytes: 4,
+            shm_allocated_bytes: 5,
+            root_files: 6,
+            root_bytes: 7,
+            log_bytes: 8,
+            frames_received: 9,
+            frames_missed: 10,
+            frames_late: 11,
+        };
+        assert_eq!(
+            parse_swarm_csv(&swarm_csv(std::slice::from_ref(&sw))),
+            Ok(vec![sw])
+        );
+        let bad = format!("{PROC_CSV_HEADER}\n1,2,3\n");
+        let err = parse_procs_csv(&bad).err().unwrap_or_default();
+        assert!(err.contains("line 2: 3 cells"), "{err}");
+        let bad = text.replace(",10240,", ",ten,");
+        let err = parse_procs_csv(&bad).err().unwrap_or_default();
+        assert!(err.contains("column rss_kib = \"ten\""), "{err}");
     }
 }

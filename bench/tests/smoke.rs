@@ -90,3 +90,39 @@ fn scale_and_report_smoke() {
     let json = serde_json::to_string(&r).expect("json");
     assert!(json.contains("frame_to_command_us"));
 }
+
+#[test]
+fn soak_smoke() {
+    use echelon_bench::soak::{self, SoakConfig};
+    let cfg = SoakConfig {
+        vehicles: 3,
+        duration: Duration::from_secs(6),
+        every: Duration::from_secs(2),
+        baseline: Duration::from_secs(2),
+    };
+    let mut seen = 0;
+    let r = soak::run(&env(), &cfg, &|| false, |_| seen += 1).expect("soak");
+    assert_eq!(r.stopped, None);
+    assert!(r.leftovers.is_empty(), "{:?}", r.leftovers);
+    assert!(echelon_bus::shm_files_of(&r.swarm).is_ok_and(|f| f.is_empty()));
+    // 4 samples (0, 2, 4, 6 s) of 7 swarm processes and the bench
+    assert_eq!((seen, r.swarm_rows.len(), r.procs.len()), (4, 4, 32));
+    assert!(
+        r.procs
+            .iter()
+            .all(|p| p.alive && p.rss_kib > 0 && p.fds > 0)
+    );
+    assert!(r.swarm_rows.iter().all(|s| s.alive == 7 && s.shm_files > 0));
+    let v = soak::verdict(&r.procs, &r.swarm_rows, r.base);
+    let kinds: Vec<&str> = v.kinds.iter().map(|k| k.kind.as_str()).collect();
+    assert_eq!(kinds, ["mocap", "plant", "leader", "follower", "bench"]);
+    assert!(v.kinds.iter().all(|k| k.worst_end.0.is_finite()), "{v:?}");
+    let out = std::env::temp_dir().join(format!("echelon-bench-soak-{}", std::process::id()));
+    let o = soak::write(&out, &r, "smoke\n").expect("write");
+    let png = std::fs::read(&o.png).expect("png");
+    assert!(png.starts_with(b"\x89PNG"));
+    let csv = std::fs::read_to_string(&o.procs_csv).expect("csv");
+    assert_eq!(csv.lines().count(), 33);
+    assert!(std::fs::read_to_string(&o.verdict).is_ok_and(|t| t.contains("growth from sample 1")));
+    let _ = std::fs::remove_dir_all(&out);
+}
