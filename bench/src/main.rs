@@ -40,7 +40,7 @@ macro_rules! sayln {
 #[command(
     name = "echelon-bench",
     version,
-    about = "What Echelon costs: one bus hop beside a Unix socket, UDP and a futex floor; mocap frame to command; real-time scale; lockstep speed"
+    about = "What Echelon costs: one bus hop beside a Unix socket, UDP and a futex floor; mocap frame to command; real-time scale; lockstep speed; a soak for what grows"
 )]
 struct Cli {
     /// Folder of the Echelon binaries (plant-proc, mocap-emulator, leader-proc, follower-proc).
