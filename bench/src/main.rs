@@ -240,9 +240,9 @@ fn run(cli: Cli) -> Result<(), String> {
             let png = png.unwrap_or_else(|| dir.join("soak.png"));
             soak::plot(&png, &r)?;
             let v = soak::verdict(&r.procs, &r.swarm_rows, r.base);
-            say!("{}", soak::verdict_table(&v));
-            say!("{}", soak::over_time_table(&r.swarm_rows));
-            sayln!("wrote {}", png.display());
+            out!("{}", soak::verdict_table(&v));
+            out!("{}", soak::over_time_table(&r.swarm_rows));
+            outln!("wrote {}", png.display());
             Ok(())
         }
         Cmd::Hop {
@@ -428,7 +428,7 @@ fn soak(
     let v = soak::verdict(&r.procs, &r.swarm_rows, r.base);
     say!("{}", soak::verdict_table(&v));
     say!("{}", soak::over_time_table(&r.swarm_rows));
-    sayln!(
+    outln!(
         "wrote {}, {}, {} and {}",
         o.procs_csv.display(),
         o.swarm_csv.display(),
@@ -443,7 +443,7 @@ fn soak(
         bad.push(format!("left behind after the swarm was reaped: {l}"));
     }
     if bad.is_empty() {
-        sayln!(
+        outln!(
             "every process reaped; nothing left in /dev/shm/{}* or under the root folder",
             echelon_bus::namespace_prefix(&r.swarm).unwrap_or_default()
         );
