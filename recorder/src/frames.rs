@@ -73,6 +73,12 @@ impl Frames {
         // made every follower "miss" a frame. Only a recording without a clock (an in-process
         // simulation's) takes its frames from the truths.
         let mut times: BTreeMap<u64, f64> = rec.clock.iter().map(|t| (t.frame, t.time_s)).collect();
+        // A flight of a set length (`echelon run`): its frames before that length, as the run's
+        // summary counts them; the lockstep clock may have run a few frames on before the stop
+        // reached the plants.
+        if let Some(d) = rec.flight_duration_s() {
+            times.retain(|_, t| *t < d);
+        }
         if times.is_empty() {
             for v in &vehicles {
                 for (k, t) in &v.truth {

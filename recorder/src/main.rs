@@ -37,6 +37,11 @@ struct Args {
     /// Stop once the clock reaches this sim time, s (or the clock is silent after it).
     #[arg(long, value_name = "S")]
     duration_s: Option<f64>,
+    /// The flight's length, s, as a launcher flies it (`echelon run` passes its duration): stored
+    /// in the recording so that `echelon report` and `plot` end where the run's summary ends
+    /// (the lockstep clock may run a few frames past it before the stop). Not a stop condition.
+    #[arg(long, value_name = "S")]
+    flight_duration_s: Option<f64>,
     /// The recorder's iceoryx2 node name.
     #[arg(long, default_value = "recorder")]
     node_name: String,
@@ -72,6 +77,12 @@ fn run() -> ExitCode {
         say!("echelon-recorder: --duration-s must be a positive number of seconds, got {d}");
         return ExitCode::from(2);
     }
+    if let Some(d) = args.flight_duration_s
+        && !(d.is_finite() && d > 0.0)
+    {
+        say!("echelon-recorder: --flight-duration-s must be a positive number of seconds, got {d}");
+        return ExitCode::from(2);
+    }
     let stop = Arc::new(AtomicBool::new(false));
     echelon_bus::private_files();
     echelon_bus::prepare_signal_handling();
@@ -85,6 +96,7 @@ fn run() -> ExitCode {
         scenario,
         observer_name: args.observer_name,
         duration_s: args.duration_s,
+        flight_duration_s: args.flight_duration_s,
         node_name: args.node_name,
         ..RecorderConfig::new(&args.swarm, free_path(&args.out))
     };

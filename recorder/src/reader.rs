@@ -277,6 +277,17 @@ impl Recording {
         self.channels.iter().map(|c| c.messages).sum()
     }
 
+    /// The flight's length as the launcher flew it, s, when the recording says
+    /// (`--flight-duration-s`, written by `echelon run`): the report and the figures take the
+    /// clock's frames before it, as the run's own summary does.
+    pub fn flight_duration_s(&self) -> Option<f64> {
+        self.metadata
+            .get(crate::writer::METADATA_NAME)?
+            .get(crate::writer::FLIGHT_DURATION_KEY)?
+            .parse()
+            .ok()
+    }
+
     /// The vehicle names in the scenario's order when there is one (then any others, sorted).
     pub fn vehicle_order(&self) -> Vec<String> {
         let mut names: Vec<String> = Vec::new();

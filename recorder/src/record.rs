@@ -70,6 +70,9 @@ pub struct RecorderConfig {
     pub grace: Duration,
     /// Uncompressed chunk size, bytes.
     pub chunk_size: u64,
+    /// The flight's length, stored in the file ([`crate::writer::RecordingInfo::flight_duration_s`]);
+    /// not a stop condition.
+    pub flight_duration_s: Option<f64>,
 }
 
 impl RecorderConfig {
@@ -89,6 +92,7 @@ impl RecorderConfig {
             clock_silence: Duration::from_secs(2),
             grace: Duration::from_millis(300),
             chunk_size: crate::writer::DEFAULT_CHUNK_SIZE,
+            flight_duration_s: None,
         }
     }
 }
@@ -445,6 +449,7 @@ pub fn run_recorder_with(
     };
     let info = RecordingInfo {
         chunk_size: config.chunk_size,
+        flight_duration_s: config.flight_duration_s,
         ..info
     };
     // One recorder per observer name (it acknowledges the clock under it): refused before it

@@ -51,6 +51,8 @@ use crate::error::RecordingError;
 
 /// Name of the scenario attachment.
 pub const SCENARIO_ATTACHMENT: &str = "scenario.toml";
+/// The key of the flight's length in the metadata record, s ([`RecordingInfo::flight_duration_s`]).
+pub const FLIGHT_DURATION_KEY: &str = "flight_duration_s";
 /// Name of the metadata record.
 pub const METADATA_NAME: &str = "echelon";
 /// MCAP profile string of Echelon recordings.
@@ -72,6 +74,10 @@ pub struct RecordingInfo {
     pub scenario_toml: Option<String>,
     /// Uncompressed bytes after which a chunk is closed.
     pub chunk_size: u64,
+    /// The flight's length when a launcher flies it for a set time, s: stored in the metadata
+    /// (`flight_duration_s`), so that the report and the figures end where the flight's own
+    /// summary does ([`crate::Recording::flight_duration_s`]).
+    pub flight_duration_s: Option<f64>,
 }
 
 impl RecordingInfo {
@@ -82,6 +88,7 @@ impl RecordingInfo {
             scenario_name: None,
             scenario_toml: None,
             chunk_size: DEFAULT_CHUNK_SIZE,
+            flight_duration_s: None,
         }
     }
 
@@ -170,6 +177,9 @@ impl<W: Write + Seek> RecordingWriter<W> {
             "frame".to_string(),
             "NED: x north, y east, z down (heights negative)".to_string(),
         );
+        if let Some(d) = info.flight_duration_s {
+            meta.insert(FLIGHT_DURATION_KEY.to_string(), d.to_string());
+        }
         mcap.write_metadata(&mcap::records::Metadata {
             name: METADATA_NAME.to_string(),
             metadata: meta,

@@ -419,6 +419,8 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
             scenario_file.display().to_string(),
             "--observer-name".into(),
             "recorder".into(),
+            "--flight-duration-s".into(),
+            duration.to_string(),
         ];
         recorder_lines = Some(sup.spawn_and_wait_ready(spec(
             "echelon-recorder".into(),

@@ -295,6 +295,19 @@ fn report_export_and_plot_read_a_recording_as_a_user_runs_them() {
         report.contains("followers f1 and f2: 0.7"),
         "no sibling line:\n{report}"
     );
+    // The frames the flight summarised, not the few the lockstep clock ran on before the stop
+    // reached the plants (the launcher stores the flight's length in the recording).
+    let frames_line = |t: &str| {
+        t.lines()
+            .find(|l| l.contains(" frames, ") && l.contains(" s sim time"))
+            .map(str::to_string)
+    };
+    let flown_frames = frames_line(&run.summary.table());
+    assert!(
+        flown_frames.is_some(),
+        "no frames line in the flight's table"
+    );
+    assert_eq!(frames_line(&report), flown_frames, "report:\n{report}");
     assert!(
         report.contains("The paper beside this run:\n- distance between followers f1-f2 [ok]\n"),
         "no met Section 2.4 check:\n{report}"
