@@ -8,76 +8,13 @@
 use echelon_messages::BrainState;
 use echelon_recorder::Recording;
 use echelon_tests::bin_dir;
-use echelon_tests::faults::{FaultSwarm, true_formation_error};
+use echelon_tests::faults::{CASCADE_15, FaultSwarm, SECTION_4, WINDOW, assert_truly_in_formation};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 const WALL: Duration = Duration::from_secs(120);
 /// Section 4 converges within ~20 s of its trigger (frame ~416): kill at 30 s.
 const KILL_AT: u64 = 1500;
-
-/// "Back in formation" is judged from the truth over this many frames (5 s) after the brains
-/// say so (every test flies them before it stops).
-const WINDOW: u64 = 250;
-
-/// The largest true formation error (RMS over a [`WINDOW`]) of a follower back in formation.
-struct Bound {
-    /// With the follower's virtual heading ψ_r (the number `echelon report` gives).
-    rms_m: f64,
-    /// With the heading of the leader's true velocity ψ_L.
-    leader_heading_rms_m: f64,
-}
-
-/// Section 4 (the paper's 100-tap moving average, whose ~1 s delay dominates): a clean run's
-/// summary gives 0.465 m RMS; its worst 5-s window 0.477 m (ψ_r), 0.957 m (ψ_L, larger on the
-/// lemniscate's turns). Bound: the worst window and 25 %.
-const SECTION_4: Bound = Bound {
-    rms_m: 0.60,
-    leader_heading_rms_m: 1.20,
-};
-
-/// Cascade-15 (Kalman estimator): a clean run's summary gives 0.005 to 0.017 m RMS; the worst
-/// 5-s window of any follower 0.022 m (ψ_r), 0.209 m (ψ_L). Measured 5 s after the brains say
-/// a restarted l1-0's level is back: l2-0 0.032 m (ψ_r; still settling). Bound: twice the clean
-/// worst window (ψ_r: 0.045 m), the clean worst window and 30 % (ψ_L).
-const CASCADE_15: Bound = Bound {
-    rms_m: 0.045,
-    leader_heading_rms_m: 0.27,
-};
-
-/// Every follower of the swarm's scenario is in formation by the truth over the [`WINDOW`]
-/// frames ending at `to`: its true formation error (RMS) below `bound` with both headings.
-/// Panics on a missing frame (see [`true_formation_error`]).
-fn assert_truly_in_formation(rec: &Recording, s: &FaultSwarm, to: u64, bound: &Bound, what: &str) {
-    let followers: Vec<&str> = s
-        .scenario
-        .vehicles
-        .iter()
-        .filter(|v| v.leader.is_some())
-        .map(|v| v.name.as_str())
-        .collect();
-    assert!(!followers.is_empty(), "no followers to judge");
-    for f in followers {
-        let e = true_formation_error(rec, &s.scenario, f, to, WINDOW);
-        eprintln!(
-            "{what}: {f}'s true formation error over frames {}..={to}: {:.4} m RMS (max {:.4}) with ψ_r, {:.4} m RMS (max {:.4}) with ψ_L",
-            to + 1 - WINDOW,
-            e.rms_m,
-            e.max_m,
-            e.leader_heading_rms_m,
-            e.leader_heading_max_m
-        );
-        assert!(
-            e.rms_m < bound.rms_m && e.leader_heading_rms_m < bound.leader_heading_rms_m,
-            "{what}: {f} not in formation by the truth over frames {}..={to}: {:.4} m RMS with ψ_r (bound {}), {:.4} m with ψ_L (bound {})",
-            to + 1 - WINDOW,
-            e.rms_m,
-            bound.rms_m,
-            e.leader_heading_rms_m,
-            bound.leader_heading_rms_m
-        );
-    }
-}
 
 /// Every process still running stopped with status 0 on SIGTERM, and none was missing from
 /// the stop (an empty map is no pass): `dead` are the processes the test left dead.

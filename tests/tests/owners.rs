@@ -9,7 +9,7 @@
 use echelon_bus::{Role, TopicKind, claim_holder, service_name};
 use echelon_messages::{Command, CommandMode};
 use echelon_recorder::Recording;
-use echelon_tests::faults::{FaultSwarm, true_formation_error};
+use echelon_tests::faults::{FaultSwarm, SECTION_4, WINDOW, assert_truly_in_formation};
 use echelon_tests::{assert_matches_reference, bin_dir, echelon_start};
 use std::process::{Child, Command as Process, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -17,41 +17,8 @@ use std::time::{Duration, Instant};
 const WALL: Duration = Duration::from_secs(120);
 /// Section 4 converges within ~20 s of its trigger (frame ~416): the mistakes come at 30 s.
 const AT: u64 = 1500;
-/// "In formation by the truth" is judged over this many frames (5 s).
-const WINDOW: u64 = 250;
 /// Generous: a refused claimant exits within milliseconds.
 const REFUSED_WITHIN: Duration = Duration::from_secs(30);
-
-/// Every follower of the swarm in formation by the truth over the [`WINDOW`] frames ending at
-/// `to`, with the bounds of `tests/tests/faults.rs` for section-4 (a clean run's worst 5-s
-/// window and 25 %: 0.60 m RMS with ψ_r, 1.20 m with ψ_L).
-fn assert_truly_in_formation(rec: &Recording, s: &FaultSwarm, to: u64, what: &str) {
-    let followers: Vec<&str> = s
-        .scenario
-        .vehicles
-        .iter()
-        .filter(|v| v.leader.is_some())
-        .map(|v| v.name.as_str())
-        .collect();
-    assert!(!followers.is_empty(), "no followers to judge");
-    for f in followers {
-        let e = true_formation_error(rec, &s.scenario, f, to, WINDOW);
-        eprintln!(
-            "{what}: {f}'s true formation error over frames {}..={to}: {:.4} m RMS with ψ_r, {:.4} m with ψ_L",
-            to + 1 - WINDOW,
-            e.rms_m,
-            e.leader_heading_rms_m
-        );
-        assert!(
-            e.rms_m < 0.60 && e.leader_heading_rms_m < 1.20,
-            "{what}: {f} not in formation by the truth over frames {}..={to}: {:.4} m RMS with ψ_r, {:.4} m with ψ_L",
-            to + 1 - WINDOW,
-            e.rms_m,
-            e.leader_heading_rms_m
-        );
-    }
-}
-
 /// Nothing crashed, every process stops with status 0 on SIGTERM, the recording is complete;
 /// returns it.
 fn finish(s: &mut FaultSwarm) -> Recording {
@@ -346,8 +313,14 @@ fn a_second_brain_plant_mocap_or_recorder_is_refused_and_the_first_flies_on() {
     );
     let to = fly_window(&mut s);
     let rec = finish(&mut s);
-    assert_truly_in_formation(&rec, &s, refused_to, "after the refused second processes");
-    assert_truly_in_formation(&rec, &s, to, "after f1's plant was restarted");
+    assert_truly_in_formation(
+        &rec,
+        &s,
+        refused_to,
+        &SECTION_4,
+        "after the refused second processes",
+    );
+    assert_truly_in_formation(&rec, &s, to, &SECTION_4, "after f1's plant was restarted");
 }
 
 /// Fifty fast restarts: f1's brain is killed with SIGKILL and started again at once, fifty
@@ -404,7 +377,13 @@ fn fifty_fast_restarts() {
     let to = fly_window(&mut s);
     assert_eq!(s.stale_nodes(), 0, "dead nodes left behind");
     let rec = finish(&mut s);
-    assert_truly_in_formation(&rec, &s, to, "after fifty restarts of f1's brain");
+    assert_truly_in_formation(
+        &rec,
+        &s,
+        to,
+        &SECTION_4,
+        "after fifty restarts of f1's brain",
+    );
 }
 
 /// A payload of Echelon's command type name with another size.
@@ -487,7 +466,7 @@ fn a_topic_opened_with_another_type_is_refused_and_the_owner_flies_on() {
     assert!(s.all_in_formation(0.05), "{:?}", s.states());
     let to = fly_window(&mut s);
     let rec = finish(&mut s);
-    assert_truly_in_formation(&rec, &s, to, "after the foreign opens");
+    assert_truly_in_formation(&rec, &s, to, &SECTION_4, "after the foreign opens");
 }
 
 /// `n` from "ignored <n> commands on" in a plant's log.
@@ -584,6 +563,18 @@ fn a_foreign_publisher_on_a_vehicles_commands_is_ignored_and_counted() {
         "the count does not name pid {me}: {plant_log}"
     );
     eprintln!("f1's plant ignored {n} of the {sent} foreign commands");
-    assert_truly_in_formation(&rec, &s, flooded_to, "under the foreign commands");
-    assert_truly_in_formation(&rec, &s, to, "after f1's brain restarted, still flooded");
+    assert_truly_in_formation(
+        &rec,
+        &s,
+        flooded_to,
+        &SECTION_4,
+        "under the foreign commands",
+    );
+    assert_truly_in_formation(
+        &rec,
+        &s,
+        to,
+        &SECTION_4,
+        "after f1's brain restarted, still flooded",
+    );
 }
