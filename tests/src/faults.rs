@@ -426,18 +426,7 @@ impl FaultSwarm {
                 let st = self.swarm.wait(i, Duration::from_secs(5));
                 if st.is_none() {
                     let pid = self.swarm.pid(i);
-                    let status =
-                        std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
-                    let wchan =
-                        std::fs::read_to_string(format!("/proc/{pid}/wchan")).unwrap_or_default();
-                    eprintln!(
-                        "{n} (pid {pid}) ignored SIGTERM for 5 s: wchan {wchan}\n{}",
-                        status
-                            .lines()
-                            .filter(|l| l.starts_with("Sig") || l.starts_with("State"))
-                            .collect::<Vec<_>>()
-                            .join("\n")
-                    );
+                    eprintln!("{n} ignored SIGTERM for 5 s: {}", crate::where_is(pid));
                 }
                 out.insert(n.clone(), st.and_then(|s| s.code()));
             }

@@ -44,6 +44,47 @@ pub fn bin_dir() -> &'static Path {
     })
 }
 
+/// Where process `pid` is, for a failure message: each thread's state and kernel wait channel
+/// and, when `gdb` is installed, every thread's backtrace (gdb detaches again; at most 30 s).
+pub fn where_is(pid: u32) -> String {
+    let mut out = format!("pid {pid}:");
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task"))
+        .map(|d| d.flatten().map(|e| e.file_name()).collect::<Vec<_>>())
+        .unwrap_or_default();
+    for tid in tasks {
+        let tid = tid.to_string_lossy();
+        let read = |f: &str| {
+            std::fs::read_to_string(format!("/proc/{pid}/task/{tid}/{f}"))
+                .unwrap_or_default()
+                .trim()
+                .to_string()
+        };
+        let state = read("status")
+            .lines()
+            .find(|l| l.starts_with("State"))
+            .unwrap_or("State: ?")
+            .to_string();
+        out += &format!(
+            "\n  thread {tid} ({}): {state}, wchan {}",
+            read("comm"),
+            read("wchan")
+        );
+    }
+    let gdb = Command::new("timeout")
+        .args(["30", "gdb", "-p", &pid.to_string(), "-batch", "-nx"])
+        .args(["-ex", "thread apply all bt 30"])
+        .stdin(Stdio::null())
+        .output();
+    match gdb {
+        Ok(o) if o.status.success() => {
+            out += "\n";
+            out += &String::from_utf8_lossy(&o.stdout);
+        }
+        _ => out += "\n  (no gdb backtrace)",
+    }
+    out
+}
+
 /// A swarm name unique to this test and process: short, as iceoryx2's socket paths are.
 pub fn unique_swarm(tag: &str) -> String {
     static N: AtomicU32 = AtomicU32::new(0);

@@ -354,7 +354,8 @@ fn fifty_fast_restarts() {
             );
             assert!(
                 Instant::now() < deadline,
-                "round {round}: the restarted brain (pid {pid}) did not claim f1: {holder:?}"
+                "round {round}: the restarted brain (pid {pid}) did not claim f1: {holder:?}\n{}",
+                echelon_tests::where_is(pid)
             );
             s.idle(Duration::from_millis(2));
         }

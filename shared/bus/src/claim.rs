@@ -776,6 +776,10 @@ mod tests {
                     if crate::remove_namespace_in(&base, &swarm).is_ok_and(|r| r.root_removed) {
                         removed += 1;
                     }
+                    // A user's `echelon clean` is one pass; a cleaner that retakes the lock the
+                    // instant it lets go starves a claimant on a loaded machine, which would
+                    // test the scheduler, not the claim.
+                    std::thread::sleep(std::time::Duration::from_millis(2));
                 }
                 removed
             })
