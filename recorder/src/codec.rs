@@ -19,7 +19,7 @@
 //! ```
 
 use echelon_bus::TopicKind;
-use echelon_messages::{Command, Message, Pose, Reference, Status, Tick, Truth};
+use echelon_messages::{Command, FaultEvent, Message, Pose, Reference, Status, Tick, Truth};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
@@ -313,6 +313,170 @@ payload! {
     reserved: [u8; 7]
 }
 
+/// The JSON form of a [`FaultEvent`]: its fields, with the vehicle's name as a string.
+#[derive(Serialize, Deserialize)]
+struct FaultEventJson {
+    frame: u64,
+    time_s: f64,
+    stamp_wall_ns: u64,
+    value: f64,
+    index: u32,
+    span_frames: u32,
+    action: u8,
+    target: u8,
+    phase: u8,
+    vehicle: String,
+}
+
+/// (field, JSON type, unit, description) of a [`FaultEvent`], in CSV order.
+const FAULT_FIELDS: [(&str, &str, &str, &str); 10] = [
+    (
+        "frame",
+        "integer",
+        "",
+        "motion-capture frame at which it happened",
+    ),
+    ("time_s", "number", "s", "simulation time of that frame"),
+    (
+        "stamp_wall_ns",
+        "integer",
+        "ns",
+        "CLOCK_MONOTONIC at publication",
+    ),
+    (
+        "value",
+        "number",
+        "",
+        "noise: sigma [m]; latency: frames; flood: commands per frame; else 0",
+    ),
+    (
+        "index",
+        "integer",
+        "",
+        "index in the scenario's [[faults]]; 4294967295 for a live injection",
+    ),
+    (
+        "span_frames",
+        "integer",
+        "",
+        "frames it lasts from frame (0: no span)",
+    ),
+    (
+        "action",
+        "integer",
+        "",
+        "0 kill, 1 term, 2 freeze, 3 untracked, 4 noise, 5 latency, 6 flood, 7 nan",
+    ),
+    (
+        "target",
+        "integer",
+        "",
+        "0 brain, 1 plant, 2 mocap, 3 recorder, 4 a vehicle's topics",
+    ),
+    ("phase", "integer", "", "0 applied, 1 ended, 2 restarted"),
+    (
+        "vehicle",
+        "string",
+        "",
+        "the target's vehicle (empty for the mocap and the recorder)",
+    ),
+];
+
+impl Payload for FaultEvent {
+    const DESCRIPTION: &'static str = "A fault the launcher or echelon inject applied, ended or restarted (echelon_core::faults).";
+
+    fn json_schema() -> Value {
+        let mut properties = serde_json::Map::new();
+        for (name, ty, unit, doc) in FAULT_FIELDS {
+            let description = if unit.is_empty() {
+                doc.to_string()
+            } else {
+                format!("{doc} [{unit}]")
+            };
+            let mut p = json!({ "type": ty, "description": description });
+            if ty == "integer" {
+                p["minimum"] = json!(0);
+            }
+            properties.insert(name.to_string(), p);
+        }
+        json!({
+            "$schema": "https://json-schema.org/draft/2020-12/schema",
+            "title": <FaultEvent as Message>::TYPE_NAME,
+            "description": Self::DESCRIPTION,
+            "type": "object",
+            "properties": properties,
+            "required": FAULT_FIELDS.iter().map(|f| f.0).collect::<Vec<_>>(),
+        })
+    }
+
+    fn to_json(&self) -> Vec<u8> {
+        let j = FaultEventJson {
+            frame: self.frame,
+            time_s: self.time_s,
+            stamp_wall_ns: self.stamp_wall_ns,
+            value: self.value,
+            index: self.index,
+            span_frames: self.span_frames,
+            action: self.action,
+            target: self.target,
+            phase: self.phase,
+            vehicle: {
+                let n = self.vehicle.iter().position(|b| *b == 0).unwrap_or(32);
+                String::from_utf8_lossy(&self.vehicle[..n]).into_owned()
+            },
+        };
+        serde_json::to_vec(&j).unwrap_or_default()
+    }
+
+    fn from_json(bytes: &[u8]) -> Result<Self, serde_json::Error> {
+        let j: FaultEventJson = serde_json::from_slice(bytes)?;
+        let mut vehicle = [0u8; 32];
+        if j.vehicle.len() > 32 {
+            return Err(serde::de::Error::custom(format!(
+                "vehicle name {:?} is longer than 32 bytes",
+                j.vehicle
+            )));
+        }
+        vehicle[..j.vehicle.len()].copy_from_slice(j.vehicle.as_bytes());
+        Ok(FaultEvent {
+            frame: j.frame,
+            time_s: j.time_s,
+            stamp_wall_ns: j.stamp_wall_ns,
+            value: j.value,
+            index: j.index,
+            span_frames: j.span_frames,
+            action: j.action,
+            target: j.target,
+            phase: j.phase,
+            reserved: [0; 5],
+            vehicle,
+        })
+    }
+
+    fn csv_header() -> Vec<String> {
+        FAULT_FIELDS
+            .iter()
+            .map(|(name, _, unit, _)| column(name, unit))
+            .collect()
+    }
+
+    fn csv_row(&self, out: &mut Vec<String>) {
+        let n = self.vehicle.iter().position(|b| *b == 0).unwrap_or(32);
+        out.extend([
+            self.frame.to_string(),
+            float_cell(self.time_s),
+            self.stamp_wall_ns.to_string(),
+            float_cell(self.value),
+            self.index.to_string(),
+            self.span_frames.to_string(),
+            self.action.to_string(),
+            self.target.to_string(),
+            self.phase.to_string(),
+            String::from_utf8_lossy(&self.vehicle[..n]).into_owned(),
+        ]);
+    }
+}
+
 /// The schema name of a topic kind's payload.
 pub fn schema_name(kind: TopicKind) -> &'static str {
     match kind {
@@ -322,6 +486,7 @@ pub fn schema_name(kind: TopicKind) -> &'static str {
         TopicKind::Reference => Reference::SCHEMA_NAME,
         TopicKind::Status => Status::SCHEMA_NAME,
         TopicKind::Frame => Tick::SCHEMA_NAME,
+        TopicKind::Fault => FaultEvent::SCHEMA_NAME,
     }
 }
 
@@ -334,6 +499,7 @@ pub fn json_schema(kind: TopicKind) -> Value {
         TopicKind::Reference => Reference::json_schema(),
         TopicKind::Status => Status::json_schema(),
         TopicKind::Frame => Tick::json_schema(),
+        TopicKind::Fault => FaultEvent::json_schema(),
     }
 }
 

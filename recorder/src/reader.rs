@@ -57,7 +57,7 @@ impl VehicleTrack {
             TopicKind::Cmd => self.cmd.len(),
             TopicKind::Reference => self.reference.len(),
             TopicKind::Status => self.status.len(),
-            TopicKind::Frame => 0,
+            TopicKind::Frame | TopicKind::Fault => 0,
         }
     }
 }
@@ -268,7 +268,7 @@ impl Recording {
             TopicKind::Cmd => get(data, &mut track.cmd),
             TopicKind::Reference => get(data, &mut track.reference),
             TopicKind::Status => get(data, &mut track.status),
-            TopicKind::Frame => false,
+            TopicKind::Frame | TopicKind::Fault => false,
         }
     }
 

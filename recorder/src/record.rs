@@ -334,6 +334,9 @@ impl Topic {
                 AnySubscriber::Status(bus.subscriber(vehicle, kind).map_err(|x| e(&x))?)
             }
             TopicKind::Frame => return Err("the clock is not a vehicle topic".into()),
+            TopicKind::Fault => {
+                return Err("the fault topic is swarm-wide, not a vehicle topic".into());
+            }
         };
         Ok(Topic {
             vehicle: vehicle.to_string(),

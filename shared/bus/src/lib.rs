@@ -64,7 +64,9 @@
 //! ```
 
 pub use echelon_core::names::{MAX_NAME_LEN, NameError, validate_name};
-pub use echelon_messages::topic::{CLOCK_SOURCE, ParseTopicKindError, TopicKind, service_name};
+pub use echelon_messages::topic::{
+    CLOCK_SOURCE, FAULT_SOURCE, ParseTopicKindError, TopicKind, service_name,
+};
 pub use echelon_messages::{Message, monotonic_ns};
 
 mod claim;

@@ -14,6 +14,7 @@
 pub mod brain;
 pub mod brain_state;
 pub mod estimator;
+pub mod faults;
 pub mod firmware;
 pub mod generator;
 pub mod handover;

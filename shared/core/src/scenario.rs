@@ -74,6 +74,7 @@
 //! negative or not finite, and a stall timeout under 1 s.
 
 use crate::estimator::EstimatorConfig;
+use crate::faults::FaultSpec;
 use crate::firmware::{ActuationMode, FailsafeConfig};
 use crate::generator::{FormationOffset, GeneratorGains, GeneratorWarning, check_conditions};
 use crate::handover::{Handover, handover_offset};
@@ -340,6 +341,9 @@ pub struct Scenario {
     /// ([`crate::supervision`]).
     #[serde(default)]
     pub supervision: Supervision,
+    /// Faults to inject, in sim time or after a condition ([`crate::faults`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<FaultSpec>,
     /// The vehicles.
     pub vehicles: Vec<VehicleConfig>,
     /// Vehicles of the swarm that this scenario does not fly, known by name only: the leader of
@@ -397,6 +401,7 @@ impl Scenario {
             formation: FormationConfig::default(),
             defaults: VehicleDefaults::default(),
             supervision: Supervision::default(),
+            faults: Vec::new(),
             vehicles,
             external: Vec::new(),
         }

@@ -630,6 +630,7 @@ impl_message!(Reference, TopicKind::Reference, "echelon::Reference.v1");
 // ---------------------------------------------------------------------------------------------
 
 pub use echelon_core::brain_state::{BrainState, InvalidBrainState};
+use echelon_core::faults::{ActionKind, FaultOccurrence, FaultTarget, Phase};
 
 /// A brain's role (`Status::role`).
 #[repr(u8)]
@@ -827,6 +828,111 @@ impl Default for Tick {
 
 impl_message!(Tick, TopicKind::Frame, "echelon::Tick.v1");
 
+// ---------------------------------------------------------------------------------------------
+// FaultEvent
+// ---------------------------------------------------------------------------------------------
+
+/// A fault that was applied, ended or restarted: launcher or `echelon inject` -> mocap emulator,
+/// recorder, tools, on the swarm-wide topic `<swarm>/faults/fault`
+/// ([`crate::topic::TopicKind::Fault`], vehicle [`crate::topic::FAULT_SOURCE`]). The wire form
+/// of [`FaultOccurrence`] ([`FaultEvent::of`], [`FaultEvent::occurrence`]); its codes are
+/// `echelon_core::faults`'s.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("echelon::FaultEvent.v1")]
+pub struct FaultEvent {
+    /// The frame at which it happened ([`FaultOccurrence::frame`]).
+    pub frame: u64,
+    /// Sim time of that frame, s.
+    pub time_s: f64,
+    /// `CLOCK_MONOTONIC` when published, ns.
+    pub stamp_wall_ns: u64,
+    /// [`FaultOccurrence::value`]: sigma (m), latency (frames) or commands per frame.
+    pub value: f64,
+    /// Its index in the scenario's `[[faults]]`; [`FaultEvent::LIVE`] for a live injection.
+    pub index: u32,
+    /// [`FaultOccurrence::span_frames`].
+    pub span_frames: u32,
+    /// [`echelon_core::faults::ActionKind::code`].
+    pub action: u8,
+    /// [`echelon_core::faults::FaultTarget::code`].
+    pub target: u8,
+    /// [`echelon_core::faults::Phase::code`].
+    pub phase: u8,
+    /// Padding, always zero.
+    pub reserved: [u8; 5],
+    /// The target's vehicle name, UTF-8, zero-padded (empty for the mocap and the recorder).
+    pub vehicle: [u8; 32],
+}
+
+impl FaultEvent {
+    /// `index` of a fault injected live (not from the scenario).
+    pub const LIVE: u32 = u32::MAX;
+
+    /// The wire form of `o` (a vehicle name longer than 32 bytes is cut: names are at most 32
+    /// ASCII characters).
+    pub fn of(o: &FaultOccurrence) -> Self {
+        let mut vehicle = [0u8; 32];
+        for (d, s) in vehicle
+            .iter_mut()
+            .zip(o.target.vehicle().unwrap_or("").bytes())
+        {
+            *d = s;
+        }
+        Self {
+            frame: o.frame,
+            time_s: o.time_s,
+            stamp_wall_ns: 0,
+            value: o.value,
+            index: o
+                .index
+                .map_or(Self::LIVE, |i| u32::try_from(i).unwrap_or(Self::LIVE - 1)),
+            span_frames: o.span_frames,
+            action: o.action.code(),
+            target: o.target.code(),
+            phase: o.phase.code(),
+            reserved: [0; 5],
+            vehicle,
+        }
+    }
+    /// The occurrence it carries; `None` when a code is unknown or the name is not UTF-8.
+    pub fn occurrence(&self) -> Option<FaultOccurrence> {
+        let n = self.vehicle.iter().position(|b| *b == 0).unwrap_or(32);
+        let name = std::str::from_utf8(&self.vehicle[..n]).ok()?;
+        Some(FaultOccurrence {
+            frame: self.frame,
+            time_s: self.time_s,
+            index: (self.index != Self::LIVE).then_some(self.index as usize),
+            action: ActionKind::from_code(self.action)?,
+            target: FaultTarget::from_code(self.target, name)?,
+            phase: Phase::from_code(self.phase)?,
+            span_frames: self.span_frames,
+            value: self.value,
+        })
+    }
+    /// True when every floating-point field is finite.
+    pub const fn is_finite(&self) -> bool {
+        self.time_s.is_finite() && self.value.is_finite()
+    }
+}
+
+impl Default for FaultEvent {
+    fn default() -> Self {
+        Self::of(&FaultOccurrence {
+            frame: 0,
+            time_s: 0.0,
+            index: None,
+            action: ActionKind::Kill,
+            target: FaultTarget::Mocap,
+            phase: Phase::Applied,
+            span_frames: 0,
+            value: 0.0,
+        })
+    }
+}
+
+impl_message!(FaultEvent, TopicKind::Fault, "echelon::FaultEvent.v1");
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -861,6 +967,7 @@ mod tests {
         assert_eq!(core::mem::size_of::<Reference>(), 8 * 27 + 8);
         assert_eq!(core::mem::size_of::<Status>(), 8 * 15 + 8);
         assert_eq!(core::mem::size_of::<Tick>(), 8 * 4 + 8);
+        assert_eq!(core::mem::size_of::<FaultEvent>(), 8 * 4 + 16 + 32);
     }
 
     #[test]
@@ -873,6 +980,7 @@ mod tests {
             assert_eq!(Reference::type_name(), Reference::TYPE_NAME);
             assert_eq!(Status::type_name(), Status::TYPE_NAME);
             assert_eq!(Tick::type_name(), Tick::TYPE_NAME);
+            assert_eq!(FaultEvent::type_name(), FaultEvent::TYPE_NAME);
         }
     }
 

@@ -7,6 +7,10 @@ use std::str::FromStr;
 /// Vehicle name of the swarm-wide clock topic `<swarm>/mocap/frame`.
 pub const CLOCK_SOURCE: &str = "mocap";
 
+/// Vehicle name of the swarm-wide fault topic `<swarm>/faults/fault` (the launcher and
+/// `echelon inject` publish there what they did; the recorder records it).
+pub const FAULT_SOURCE: &str = "faults";
+
 /// The kind of a topic: the last part of `<swarm>/<vehicle>/<kind>`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum TopicKind {
@@ -22,17 +26,20 @@ pub enum TopicKind {
     Status,
     /// `frame`: [`crate::Tick`], swarm-wide clock under vehicle [`CLOCK_SOURCE`].
     Frame,
+    /// `fault`: [`crate::FaultEvent`], swarm-wide under vehicle [`FAULT_SOURCE`].
+    Fault,
 }
 
 impl TopicKind {
     /// Every kind.
-    pub const ALL: [TopicKind; 6] = [
+    pub const ALL: [TopicKind; 7] = [
         Self::Truth,
         Self::Pose,
         Self::Cmd,
         Self::Reference,
         Self::Status,
         Self::Frame,
+        Self::Fault,
     ];
 
     /// The name used in service names.
@@ -44,6 +51,7 @@ impl TopicKind {
             Self::Reference => "reference",
             Self::Status => "status",
             Self::Frame => "frame",
+            Self::Fault => "fault",
         }
     }
 }
@@ -65,7 +73,7 @@ impl fmt::Display for ParseTopicKindError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "unknown topic kind {:?} (expected truth, pose, cmd, reference, status or frame)",
+            "unknown topic kind {:?} (expected truth, pose, cmd, reference, status, frame or fault)",
             self.value
         )
     }

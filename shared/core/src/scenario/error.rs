@@ -60,6 +60,14 @@ pub enum ScenarioErrorKind {
     BadEstimator,
     /// Hold limits refused by [`crate::hold::HoldLimits::validate`].
     BadHold,
+    /// A `[[faults]]` entry that does not hold together: both or neither of `at_s` and `after`,
+    /// a field its action does not take (a restart of something never killed), a target of
+    /// the wrong kind for its action, a malformed range.
+    BadFault,
+    /// A fault's target names no vehicle of the scenario.
+    UnknownTarget,
+    /// A fault (or its restart, or its end) at or after the end of the flight.
+    PastEnd,
 }
 
 /// A scenario that cannot be flown: where, why, and which check refused it.

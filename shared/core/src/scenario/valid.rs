@@ -25,6 +25,12 @@ impl ValidScenario {
         Self { scenario, warnings }
     }
 
+    /// The scenario's faults, validated ([`crate::faults`]); a range not drawn yet
+    /// ([`Scenario::draw_faults`]) gives its lower end.
+    pub fn faults(&self) -> Vec<crate::faults::Fault> {
+        self.scenario.resolved_faults()
+    }
+
     /// The scenario, read-only.
     pub fn scenario(&self) -> &Scenario {
         &self.scenario

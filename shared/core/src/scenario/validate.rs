@@ -177,6 +177,7 @@ impl Scenario {
                 }
             }
         }
+        self.validate_faults()?;
         Ok(warnings)
     }
 
