@@ -373,7 +373,12 @@ const FAULT_FIELDS: [(&str, &str, &str, &str); 10] = [
         "",
         "0 brain, 1 plant, 2 mocap, 3 recorder, 4 a vehicle's topics",
     ),
-    ("phase", "integer", "", "0 applied, 1 ended, 2 restarted"),
+    (
+        "phase",
+        "integer",
+        "",
+        "0 applied, 1 ended, 2 restarted, 3 requested (echelon inject to the launcher)",
+    ),
     (
         "vehicle",
         "string",

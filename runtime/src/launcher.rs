@@ -16,21 +16,23 @@
 
 use crate::args::parse_clock;
 use crate::exit::RunError;
+use crate::fault_schedule::{FaultEnv, FaultScheduler};
 use crate::placement::CpuPlacement;
 use crate::signals::StopFlag;
 use crate::supervisor::{ProcessSpec, Supervisor};
 use echelon_bus::{
-    Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter,
+    Bus, CLOCK_SOURCE, FAULT_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter,
     remove_swarm_namespace,
 };
+use echelon_core::faults::{Fault, FaultOccurrence, FaultTarget, Phase};
 use echelon_core::handover::Handover;
 use echelon_core::names::validate_name as check_name;
 use echelon_core::scenario::{ClockMode, DEFAULT_SCENARIO, Scenario};
 use echelon_core::summary::{RunSummary, SummaryBuilder, VehicleSample};
 use echelon_core::supervision::ProcessKind;
-use echelon_messages::{BrainState, Reference, Status, Tick, Truth};
+use echelon_messages::{BrainState, FaultEvent, Reference, Status, Tick, Truth};
 use echelon_recorder::RecordingStopped;
-use std::collections::VecDeque;
+use std::collections::{BTreeSet, VecDeque};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -239,6 +241,54 @@ fn find<T: Copy>(q: &VecDeque<T>, frame: u64, f: impl Fn(&T) -> u64) -> Option<T
     q.iter().rev().find(|x| f(x) == frame).copied()
 }
 
+/// Frames the lockstep clock may run ahead of the launcher's acknowledgement (the mocap's
+/// `--observer-lag`).
+const OBSERVER_LAG: u64 = 8;
+
+/// Lockstep: waits (at most `timeout`) until the swarm finished frame `frame - 1`: every plant
+/// that answered frame `frame - 2` published its truth for `frame`, every brain that answered
+/// `frame - 2` its status for `frame - 1` (a brain's status comes before its command, a plant's
+/// truth after its brain's command or its wait for it). Those that did not answer `frame - 2`
+/// are gone or dropped and not waited for.
+fn settle_frame(
+    watched: &mut [Watched],
+    vehicles: &[String],
+    down: &BTreeSet<FaultTarget>,
+    frame: u64,
+    timeout: Duration,
+) -> bool {
+    let deadline = Instant::now() + timeout;
+    loop {
+        for w in watched.iter_mut() {
+            let Watched {
+                truth,
+                status,
+                reference,
+                truths,
+                statuses,
+                references,
+            } = w;
+            truth.drain(|t| keep(truths, t, 128));
+            status.drain(|s| keep(statuses, s, 16));
+            reference.drain(|r| keep(references, r, 16));
+        }
+        let done = watched.iter().zip(vehicles).all(|(w, v)| {
+            let plant_down = down.contains(&FaultTarget::Plant(v.clone()));
+            let brain_down = down.contains(&FaultTarget::Brain(v.clone()));
+            let truth = plant_down || w.truths.back().is_none_or(|t| t.frame + 1 != frame);
+            let status = brain_down || w.statuses.back().is_none_or(|s| s.frame + 2 != frame);
+            truth && status
+        });
+        if done {
+            return true;
+        }
+        if Instant::now() >= deadline {
+            return false;
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+}
+
 fn bin_dir(args: &RunArgs) -> Result<PathBuf, RunError> {
     if let Some(d) = &args.bin_dir {
         return Ok(d.clone());
@@ -281,6 +331,9 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     if let Some(d) = args.duration_s {
         scenario.duration_s = d;
     }
+    // Ranges in [[faults]] are drawn from the run's seed; the run's folder keeps the values.
+    let drawn = scenario.faults_have_ranges();
+    scenario.draw_faults(scenario.seed);
     let scenario = scenario.validated().map_err(|e| {
         if args.duration_s.is_some() && e.field_is_in("duration_s") {
             e.with_flag("--duration-s")
@@ -290,6 +343,19 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     })?;
     for w in scenario.warnings() {
         crate::say!("warning: {w}");
+    }
+    let faults = scenario.faults();
+    for f in &faults {
+        crate::say!(
+            "echelon: fault {}: {}{}",
+            f.index,
+            f.describe(),
+            if drawn {
+                " (drawn with the run's seed)"
+            } else {
+                ""
+            }
+        );
     }
     let clock = args.clock.unwrap_or(scenario.clock);
     let stall_s = scenario.supervision.stall_timeout_s;
@@ -375,6 +441,45 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     waiter
         .attach(&tick_sub)
         .map_err(|e| RunError::failed("wait set", e))?;
+    let mut names = std::collections::BTreeMap::new();
+    names.insert(FaultTarget::Mocap, "mocap-emulator".to_string());
+    names.insert(FaultTarget::Recorder, "echelon-recorder".to_string());
+    for v in &scenario.vehicles {
+        let bin = if v.path.is_some() {
+            "leader-proc"
+        } else {
+            "follower-proc"
+        };
+        names.insert(
+            FaultTarget::Brain(v.name.clone()),
+            format!("{bin}:{}", v.name),
+        );
+        names.insert(
+            FaultTarget::Plant(v.name.clone()),
+            format!("plant-proc:{}", v.name),
+        );
+    }
+    let has_faults = !faults.is_empty();
+    let mut scheduler = FaultScheduler::new(
+        &bus,
+        faults,
+        clock,
+        scenario.mocap.rate_hz,
+        OBSERVER_LAG,
+        names,
+    )?;
+    // `echelon inject`'s requests for this swarm.
+    let mut requests = bus
+        .subscriber::<FaultEvent>(FAULT_SOURCE, TopicKind::Fault)
+        .map_err(|e| RunError::failed("fault request subscriber", e))?;
+    let followers: Vec<bool> = scenario
+        .vehicles
+        .iter()
+        .map(|v| v.leader.is_some())
+        .collect();
+    let vehicle_names: Vec<String> = scenario.vehicles.iter().map(|v| v.name.clone()).collect();
+    let mut acked: Option<u64> = None;
+    let mut pacing = false;
 
     let common = |extra: &[&str]| -> Vec<String> {
         let mut a = vec![
@@ -434,10 +539,21 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         crate::say!("echelon: recording into {}", recording.display());
     }
     let mut mocap_args = common(&[]);
+    // A plant waits its brain's command at most T; the mocap waits a plant 2T, so a brain's
+    // absence never makes the mocap drop its plant (which would depend on which wait ends first).
+    let plant_wait_ms = args.barrier_timeout_ms.unwrap_or(1000);
     if clock == ClockMode::Lockstep {
-        mocap_args.extend(["--observers".to_string(), observers.join(",")]);
-        if let Some(ms) = args.barrier_timeout_ms {
-            mocap_args.extend(["--barrier-timeout-ms".to_string(), ms.to_string()]);
+        mocap_args.extend([
+            "--observers".to_string(),
+            observers.join(","),
+            "--observer-lag".into(),
+            OBSERVER_LAG.to_string(),
+            "--barrier-timeout-ms".into(),
+            (2 * plant_wait_ms).to_string(),
+        ]);
+        if has_faults {
+            // It holds the clock at a fault's frame until it has applied the fault.
+            mocap_args.extend(["--patient-observers".to_string(), observer.to_string()]);
         }
     }
     sup.spawn(spec(
@@ -480,18 +596,24 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         ))?;
     }
     // Plants last: in lockstep their first truths start the clock, so every brain is up by then.
+    let plant_wait = plant_wait_ms.to_string();
     for v in &scenario.vehicles {
+        let mut plant_args = common(&["--vehicle", &v.name]);
+        if clock == ClockMode::Lockstep {
+            plant_args.extend(["--barrier-timeout-ms".to_string(), plant_wait.clone()]);
+        }
         sup.spawn(spec(
             format!("plant-proc:{}", v.name),
             ProcessKind::Plant,
             Some(&v.name),
             "plant-proc",
-            common(&["--vehicle", &v.name]),
+            plant_args,
             format!("plant-{}.log", v.name),
         ))?;
     }
 
     let mut summary = SummaryBuilder::for_scenario(&scenario);
+    let mut fault_log: Vec<FaultOccurrence> = Vec::new();
     let tty = std::io::stderr().is_terminal() && !args.quiet;
     let mut last_line = Instant::now();
     let mut last_tick: Option<Tick> = None;
@@ -540,8 +662,9 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                 logs.display()
             )));
         }
+        // While the launcher paces the clock by the brains' statuses it polls them.
         let outcome = waiter
-            .wait(Duration::from_millis(100))
+            .wait(Duration::from_millis(if pacing { 1 } else { 100 }))
             .map_err(|e| RunError::failed("waiting", e))?;
         if matches!(outcome, WaitOutcome::Interrupted) {
             continue;
@@ -572,8 +695,14 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                     .iter()
                     .map(|w| {
                         let s = find(&w.statuses, k, |s| s.frame)?;
-                        let t =
-                            find(&w.truths, k, |t| t.frame).or_else(|| w.truths.back().copied())?;
+                        // In lockstep a frame without its plant's truth (out of the barrier)
+                        // is missed, as `echelon report` counts it; in real time it takes the
+                        // newest truth before it.
+                        let t = find(&w.truths, k, |t| t.frame).or_else(|| {
+                            (clock == ClockMode::RealTime)
+                                .then(|| w.truths.iter().rev().find(|t| t.frame <= k).copied())
+                                .flatten()
+                        })?;
                         let r = find(&w.references, k, |r| r.frame);
                         let state = BrainState::try_from(s.state).unwrap_or(BrainState::Failed);
                         Some(VehicleSample {
@@ -592,6 +721,10 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                     })
                     .collect();
                 summary.add_frame(prev.time_s, &samples);
+                let in_formation = samples.iter().zip(&followers).all(|(s, follower)| {
+                    !follower || s.is_some_and(|s| s.state == BrainState::Formation.as_str())
+                });
+                scheduler.completed(k, in_formation);
                 processed = Some(k);
             }
             if last_tick.is_none_or(|l| l.frame != tick.frame) {
@@ -606,8 +739,43 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
             }
         }
         if let Some(t) = last_tick {
+            requests.drain(|e| {
+                if let Some(o) = e.occurrence()
+                    && o.phase == Phase::Requested
+                {
+                    let fault = Fault::live(&o, scenario.mocap.rate_hz);
+                    scheduler.inject(fault, o.frame.max(t.frame + 1));
+                }
+            });
+            if !scheduler.is_idle() {
+                let mut settle = |frame: u64, down: &BTreeSet<FaultTarget>, timeout: Duration| {
+                    settle_frame(&mut watched, &vehicle_names, down, frame, timeout)
+                };
+                let mut env = FaultEnv {
+                    sup: &mut sup,
+                    bus: &bus,
+                    settle: &mut settle,
+                };
+                for o in scheduler.run_due(t.frame + 1, &mut env)? {
+                    fault_log.push(o);
+                }
+            }
+            // Held below a fault's frame until the fault is applied, and paced by the brains
+            // while a fault keeps a plant out of the barrier (lockstep).
+            let newest: Vec<(String, Option<u64>)> = vehicle_names
+                .iter()
+                .zip(&watched)
+                .map(|(v, w)| (v.clone(), w.statuses.back().map(|s| s.frame)))
+                .collect();
+            pacing = scheduler.pace(&newest).is_some();
+            let frame = [scheduler.ack_cap(), scheduler.pace(&newest)]
+                .into_iter()
+                .flatten()
+                .fold(t.frame, u64::min)
+                .max(acked.unwrap_or(0));
+            acked = Some(frame);
             ack.publish(&Tick {
-                frame: t.frame,
+                frame,
                 time_s: t.time_s,
                 dt_s: t.dt_s,
                 ..Tick::default()
@@ -682,6 +850,9 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         }
     }
     drop(watched);
+    // Their ports hold the launcher's node open.
+    drop(scheduler);
+    drop(requests);
     drop(tick_sub);
     drop(ack);
     drop(waiter);

@@ -24,6 +24,7 @@ pub mod args;
 pub mod barrier;
 pub mod brain;
 pub mod exit;
+pub mod fault_schedule;
 pub mod handover;
 pub mod launcher;
 pub mod mocap;

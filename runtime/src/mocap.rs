@@ -63,6 +63,11 @@ pub struct MocapArgs {
     /// clock waits for, comma-separated.
     #[arg(long, value_parser = parse_names)]
     pub observers: Option<NameList>,
+    /// Lockstep: observers of --observers waited for without a timeout: the launcher, which
+    /// holds the clock at a fault's frame until it has applied the fault (and whose death stops
+    /// the swarm), comma-separated.
+    #[arg(long, value_parser = parse_names)]
+    pub patient_observers: Option<NameList>,
     /// Lockstep: how many frames the clock may run ahead of an observer's acknowledgement.
     #[arg(long, default_value_t = 8)]
     pub observer_lag: u64,
@@ -96,6 +101,8 @@ pub struct MocapRunConfig {
     pub expect: usize,
     /// Lockstep: observers whose acknowledgements the clock waits for.
     pub observers: Vec<String>,
+    /// Lockstep: those of `observers` waited for without a timeout.
+    pub patient_observers: Vec<String>,
     /// Lockstep: frames the clock may run ahead of an observer.
     pub observer_lag: u64,
     /// Lockstep: a silent plant is dropped from the barrier after this.
@@ -157,6 +164,15 @@ impl MocapArgs {
         } else {
             fs.validated_swarm()?
         };
+        let observers = self.observers.clone().map(|n| n.0).unwrap_or_default();
+        if let Some(p) = &self.patient_observers
+            && let Some(stray) = p.0.iter().find(|n| !observers.contains(n))
+        {
+            return Err(RunError::Usage(format!(
+                "--patient-observers: {stray:?} is not one of --observers ({})",
+                observers.join(",")
+            )));
+        }
         Ok(MocapRunConfig {
             swarm: self.swarm.swarm.clone(),
             clock: self.swarm.clock_mode(Some(&valid)),
@@ -165,7 +181,12 @@ impl MocapArgs {
             expect: self
                 .expect
                 .unwrap_or(if from_file { valid.vehicles.len() } else { 1 }),
-            observers: self.observers.clone().map(|n| n.0).unwrap_or_default(),
+            observers,
+            patient_observers: self
+                .patient_observers
+                .clone()
+                .map(|n| n.0)
+                .unwrap_or_default(),
             observer_lag: self.observer_lag.max(1),
             barrier_timeout: Duration::from_millis(self.barrier_timeout_ms),
             observer_timeout: Duration::from_millis(self.observer_timeout_ms),
@@ -494,6 +515,9 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
             }
             if !observers_ready && now >= observer_deadline {
                 for (o, name) in m.observers.iter_mut().zip(&m.config.observers) {
+                    if m.config.patient_observers.contains(name) {
+                        continue;
+                    }
                     if barrier.stop_waiting_if_silent(&mut o.seat) {
                         crate::say!(
                             "mocap-emulator: observer {name:?} silent for {:?}: no longer waited for",
@@ -501,7 +525,10 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
                         );
                     }
                 }
-                break;
+                // A patient observer (the launcher applying a fault) is waited for on.
+                if barrier.observers_ready(m.observers.iter().map(|o| &o.seat)) {
+                    break;
+                }
             }
             m.wait(Duration::from_millis(50))?;
         }

@@ -220,20 +220,16 @@ fn say_foreign(ports: &mut Ports) {
 }
 
 /// Applies every command waiting on the port; returns the newest frame seen.
-fn take_commands(ports: &mut Ports, plant: &mut Plant, up_to_frame: Option<u64>) -> Option<u64> {
+/// The newest of the brain's commands waiting, up to `up_to_frame`'s (not applied: the caller
+/// applies the newest it took once it stops waiting, so that the firmware sees one command per
+/// frame, whichever way the commands were split between drains).
+fn take_commands(ports: &mut Ports, up_to_frame: Option<u64>) -> Option<Command> {
     let mut newest = None;
-    let mut apply = None;
     ports.cmd.drain(|c| {
         if up_to_frame.is_none_or(|f| c.frame <= f) {
-            newest = Some(c.frame);
-            apply = Some(c);
+            newest = Some(c);
         }
     });
-    if let Some(c) = apply
-        && let Some(fc) = firmware_command_of(&c)
-    {
-        plant.command(fc);
-    }
     say_foreign(ports);
     newest
 }
@@ -288,6 +284,9 @@ fn lockstep(
     };
     publish(ports, plant, frame, last_cmd_frame)?;
     let mut brain_present = true;
+    // The publisher of the brain that was last taken as absent: a publisher of the brain's
+    // process other than it is a restarted brain.
+    let mut absent_publisher: Option<u128> = None;
     let mut newest_tick: Option<Tick> = None;
     while !stop.is_set() {
         // 1. The mocap's frame `frame` (its poses are out).
@@ -319,12 +318,28 @@ fn lockstep(
             frame = tick.frame;
             plant.time_s = tick.time_s;
         }
-        // 2. The brain's command for this frame.
+        // 2. The brain's command for this frame. A brain whose command topic has no publisher
+        // left (killed, and its port cleaned up) is absent at once, without a wait; an absent
+        // brain is present again when a command of its arrives or when a new publisher of its
+        // process appears (restarted): so a lockstep launcher that removes a killed brain's
+        // ports and starts it again before a frame decides exactly which frames wait for it.
+        if brain_present && ports.cmd.publishers() == 0 {
+            brain_present = false;
+            absent_publisher = None;
+        }
+        if !brain_present
+            && let Some(p) = ports.cmd.owner_publisher()
+            && Some(p) != absent_publisher
+        {
+            brain_present = true;
+        }
         let deadline = Instant::now() + config.barrier_timeout;
+        let mut taken: Option<Command> = None;
         loop {
-            if let Some(f) = take_commands(ports, plant, Some(frame)) {
-                last_cmd_frame = Some(f);
+            if let Some(c) = take_commands(ports, Some(frame)) {
+                last_cmd_frame = Some(c.frame);
                 brain_present = true;
+                taken = Some(c);
             }
             if !brain_present || last_cmd_frame == Some(frame) || stop.is_set() {
                 break;
@@ -332,6 +347,7 @@ fn lockstep(
             let now = Instant::now();
             if now >= deadline {
                 brain_present = false;
+                absent_publisher = ports.cmd.owner_publisher();
                 break;
             }
             commands
@@ -342,6 +358,9 @@ fn lockstep(
             if newest_tick.is_some_and(|t| t.frame > frame) {
                 break;
             }
+        }
+        if let Some(fc) = taken.as_ref().and_then(firmware_command_of) {
+            plant.command(fc);
         }
         // 3. Integrate [t_k, t_k+1] and publish the truth of frame k + 1.
         plant.advance(dt, substeps);

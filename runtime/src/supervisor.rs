@@ -58,6 +58,12 @@ enum Life {
     },
     /// Reaped after the launcher stopped it.
     Stopped,
+    /// Stopped by a scheduled or injected fault (killed or terminated): not a failure, not
+    /// restarted by its policy; [`Supervisor::fault_restart`] starts it again.
+    Faulted {
+        /// Its exit status.
+        status: ExitStatus,
+    },
 }
 
 #[derive(Debug)]
@@ -147,6 +153,88 @@ impl Supervisor {
     /// An empty supervisor.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    fn named(&mut self, name: &str) -> Result<&mut Proc, String> {
+        self.procs
+            .iter_mut()
+            .find(|p| p.spec.name == name)
+            .ok_or_else(|| format!("no process named {name:?} in this run"))
+    }
+
+    /// The pid of process `name`, while it runs.
+    pub fn pid_of(&self, name: &str) -> Option<u32> {
+        self.procs
+            .iter()
+            .find(|p| p.spec.name == name)
+            .and_then(Proc::pid)
+    }
+
+    /// Sends `sig` to process `name` (a fault's SIGSTOP or SIGCONT); an error when it is not
+    /// running.
+    pub fn signal(&mut self, name: &str, sig: i32) -> Result<u32, String> {
+        let p = self.named(name)?;
+        let pid = p.pid().ok_or_else(|| format!("{name} is not running"))?;
+        send(pid, sig);
+        Ok(pid)
+    }
+
+    /// A fault stops process `name` with `sig` (SIGKILL or SIGTERM) and reaps it (SIGKILL after
+    /// `grace` if it is still alive): it is neither a failure nor restarted by its policy. Returns
+    /// its pid and exit status.
+    pub fn fault_stop(
+        &mut self,
+        name: &str,
+        sig: i32,
+        grace: Duration,
+    ) -> Result<(u32, ExitStatus), String> {
+        let p = self.named(name)?;
+        let Life::Running(child) = &mut p.life else {
+            return Err(format!("{name} is not running"));
+        };
+        let pid = child.id();
+        send(pid, sig);
+        // A frozen process handles its SIGTERM once it runs again.
+        send(pid, libc::SIGCONT);
+        let deadline = Instant::now() + grace;
+        let status = loop {
+            match child.try_wait() {
+                Ok(Some(st)) => break st,
+                Ok(None) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(2))
+                }
+                _ => {
+                    let _ = child.kill();
+                    match child.wait() {
+                        Ok(st) => break st,
+                        Err(e) => return Err(format!("reaping {name} (pid {pid}): {e}")),
+                    }
+                }
+            }
+        };
+        p.life = Life::Faulted { status };
+        Ok((pid, status))
+    }
+
+    /// Starts again a process a fault stopped ([`Supervisor::fault_restart`] does not count
+    /// against its `max_restarts`); returns its new pid.
+    pub fn fault_restart(&mut self, name: &str) -> Result<u32, String> {
+        let p = self.named(name)?;
+        let Life::Faulted { status } = p.life else {
+            return Err(format!("{name} was not stopped by a fault"));
+        };
+        let log = Self::open_log(&p.spec.log, false).map_err(|e| e.to_string())?;
+        let mut log = log;
+        // The log says where the new process's output starts; best effort.
+        let _ = writeln!(
+            log,
+            "--- echelon: {} started again after a fault ({status}) ---",
+            p.spec.name
+        );
+        let child = Self::start(&p.spec, log).map_err(|e| e.to_string())?;
+        let pid = child.id();
+        p.life = Life::Running(child);
+        Ok(pid)
     }
 
     fn open_log(log: &Path, fresh: bool) -> Result<File, RunError> {

@@ -46,7 +46,7 @@ fn scenarios_lists_the_built_ins() {
         .collect();
     assert_eq!(
         names,
-        ["section-4", "section-3-3", "cascade-15"],
+        ["section-4", "section-3-3", "cascade-15", "section-4-faults"],
         "{stdout}"
     );
     assert_eq!(names.len(), BUILTIN.len());

@@ -80,6 +80,37 @@ impl OwnerGate {
         Some(f)
     }
 
+    /// The id of a publisher of the owner's node on the service of `pubs`, if it has one now
+    /// (the claim is read again only when no publisher is of the node it named last).
+    pub(crate) fn owner_publisher<T: Message>(
+        &mut self,
+        pubs: &PortFactory<ipc::Service, T, ()>,
+    ) -> Option<u128> {
+        let find = |owner: Option<u128>| {
+            let mut found = None;
+            let owner = owner?;
+            pubs.dynamic_config().list_publishers(|d| {
+                if d.node_id.value() == owner {
+                    found = Some(d.publisher_id.value());
+                    CallbackProgression::Stop
+                } else {
+                    CallbackProgression::Continue
+                }
+            });
+            found
+        };
+        if let Some(p) = find(self.owner_node) {
+            return Some(p);
+        }
+        if pubs.dynamic_config().number_of_publishers() == 0 {
+            return None;
+        }
+        if let ClaimRead::Holder(h) = read_claim(&self.claim) {
+            (self.owner_node, self.owner_pid) = (h.node, h.pid);
+        }
+        find(self.owner_node)
+    }
+
     /// Whether the sample of publisher `origin` on the service of `pubs` comes from the owner.
     pub(crate) fn admits<T: Message>(
         &mut self,

@@ -334,6 +334,14 @@ impl<T: Message> Subscriber<T> {
         self.service_factory.dynamic_config().number_of_publishers()
     }
 
+    /// The id of a publisher of the owner's process on the topic, if it has one now (a
+    /// shared-memory read; the owner's claim file is read again only when no publisher is of
+    /// the node it named last). `None` for a subscriber without an owner.
+    pub fn owner_publisher(&mut self) -> Option<u128> {
+        let gate = self.gate.as_deref_mut()?;
+        gate.owner_publisher(&self.service_factory)
+    }
+
     /// What this subscriber received and rejected so far.
     pub fn counters(&self) -> RxCounters {
         self.counters

@@ -307,10 +307,13 @@ pub enum FaultTime {
     },
 }
 
+/// [`Fault::index`] of a fault injected live (`echelon inject`), not from the scenario.
+pub const LIVE_INDEX: usize = usize::MAX;
+
 /// A validated fault, every value drawn: what the launcher and the mocap emulator apply.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Fault {
-    /// Its index in the scenario's `[[faults]]`.
+    /// Its index in the scenario's `[[faults]]`; [`LIVE_INDEX`] for a live injection.
     pub index: usize,
     /// When it acts.
     pub when: FaultTime,
@@ -331,6 +334,47 @@ pub struct Fault {
 }
 
 impl Fault {
+    /// A live injection's fault from the request `echelon inject` published (its
+    /// [`Phase::Requested`] occurrence), at a motion capture of `rate_hz`.
+    pub fn live(request: &FaultOccurrence, rate_hz: f64) -> Self {
+        let span_s = f64::from(request.span_frames) / rate_hz;
+        let spans = !matches!(request.action, ActionKind::Kill | ActionKind::Term);
+        Self {
+            index: LIVE_INDEX,
+            when: FaultTime::At {
+                time_s: request.time_s,
+            },
+            target: request.target.clone(),
+            action: request.action,
+            restart_after_s: (!spans && request.span_frames > 0).then_some(span_s),
+            for_s: spans.then_some(span_s),
+            sigma_m: if request.action == ActionKind::Noise {
+                request.value
+            } else {
+                0.0
+            },
+            latency_frames: if request.action == ActionKind::Latency {
+                request.value as u32
+            } else {
+                0
+            },
+            per_frame: if request.action == ActionKind::Flood {
+                request.value as u32
+            } else {
+                0
+            },
+        }
+    }
+
+    /// "fault 2" or "live fault", for logs.
+    pub fn label(&self) -> String {
+        if self.index == LIVE_INDEX {
+            "live fault".to_string()
+        } else {
+            format!("fault {}", self.index)
+        }
+    }
+
     /// "f1/brain kill at 30 s, restarted after 2 s": one line for logs and tables.
     pub fn describe(&self) -> String {
         let when = match self.when {
@@ -390,6 +434,10 @@ pub enum Phase {
     Ended,
     /// The killed or terminated process was started again and flies from the frame.
     Restarted,
+    /// `echelon inject` asks the swarm's launcher to apply it (at its next frame); the
+    /// launcher answers with the fault's own occurrences. Not a fault's happening: summaries
+    /// and the motion-capture emulator ignore it.
+    Requested,
 }
 
 impl Phase {
@@ -399,6 +447,7 @@ impl Phase {
             Self::Applied => 0,
             Self::Ended => 1,
             Self::Restarted => 2,
+            Self::Requested => 3,
         }
     }
     /// The phase of a fault event's code.
@@ -407,6 +456,7 @@ impl Phase {
             0 => Some(Self::Applied),
             1 => Some(Self::Ended),
             2 => Some(Self::Restarted),
+            3 => Some(Self::Requested),
             _ => None,
         }
     }
@@ -416,6 +466,7 @@ impl Phase {
             Self::Applied => "applied",
             Self::Ended => "ended",
             Self::Restarted => "restarted",
+            Self::Requested => "requested",
         }
     }
 }
@@ -456,7 +507,7 @@ impl Fault {
         FaultOccurrence {
             frame,
             time_s,
-            index: Some(self.index),
+            index: (self.index != LIVE_INDEX).then_some(self.index),
             action: self.action,
             target: self.target.clone(),
             phase,

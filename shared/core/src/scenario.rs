@@ -113,6 +113,10 @@ pub const BUILTIN: &[(&str, &str)] = &[
         "cascade-15",
         include_str!("../../../scenarios/cascade-15.toml"),
     ),
+    (
+        "section-4-faults",
+        include_str!("../../../scenarios/section-4-faults.toml"),
+    ),
 ];
 
 /// The scenario `echelon run` flies when given none: the paper's lab experiment (Section 4).
