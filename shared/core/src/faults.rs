@@ -785,11 +785,15 @@ impl Scenario {
                 ));
             }
             latency_frames = frames.round() as u32;
-            if latency_frames > 250 {
+            let most = crate::mocap_faults::MAX_LATENCY_FRAMES;
+            if latency_frames > most {
                 return Err(ScenarioError::new(
                     K::OutOfRange,
                     field("latency_s"),
-                    format!("at most 250 frames ({} s), got {l}", 250.0 / rate),
+                    format!(
+                        "at most {most} frames ({} s), got {l}",
+                        f64::from(most) / rate
+                    ),
                 ));
             }
         }

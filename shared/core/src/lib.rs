@@ -20,6 +20,7 @@ pub mod generator;
 pub mod handover;
 pub mod hold;
 pub mod mocap;
+pub mod mocap_faults;
 pub mod names;
 pub mod own_state;
 pub mod paths;
