@@ -5,6 +5,11 @@
 //! an earlier frame; a leader reads the newest earlier status of every brain it waits for (the
 //! trigger (35)). It publishes its status, its reference and then its command for frame `k`, in
 //! that order, so that in lockstep every status of frame `k` is out before any plant moves on.
+//!
+//! A pose of an earlier frame that arrives late (a motion-capture `latency` fault delays the
+//! stream; the poses keep their own frame numbers) is used once, at the frame it arrives in, as a
+//! measurement of its own instant, and counted in the status's `frames_late`; a pose stamped
+//! after the current frame is rejected (`frames_rejected`).
 
 use crate::args::{
     FlagScenario, NameList, SwarmArgs, flag_vehicle, one_vehicle, parse_names, parse_vec3,
@@ -345,25 +350,57 @@ impl PeerTracker {
     }
 }
 
-/// The pose of frame `k` at time `time_s` from a port (older frames are skipped, a missing one is
-/// `None`). A pose stamped for a later frame or a later time than the clock's (a rogue or broken
-/// publisher: the mocap publishes a frame's poses just before the frame) is rejected and counted
-/// in `rejected`.
+/// What a brain keeps of one pose topic between frames.
+#[derive(Debug, Clone, Copy, Default)]
+struct PoseSlot {
+    /// The newest due pose received.
+    newest: Option<Pose>,
+    /// The frame of the last pose used.
+    used: Option<u64>,
+    /// Poses used at a later frame than their own (a delayed stream).
+    late: u64,
+}
+
+/// The pose to use at frame `k` (time `time_s`) from a port: the newest pose received, if it is
+/// of frame `k`, or of an earlier frame and newer than the last one used (a delayed stream: a
+/// motion-capture `latency` fault delivers the pose of frame `j` at frame `j + n` with its own
+/// frame number and time, `echelon_core::mocap_faults`; the brain uses it once, as a measurement
+/// of its own instant, and counts it in `slot.late`); `None` when nothing new came (older
+/// frames are skipped). A pose stamped for a later frame or a later time than the clock's (a
+/// rogue or broken publisher: the mocap publishes a frame's poses just before the frame) is
+/// rejected and counted in `rejected`.
 fn pose_for(
     sub: &mut Subscriber<Pose>,
     k: u64,
     time_s: f64,
-    last: &mut Option<Pose>,
+    slot: &mut PoseSlot,
     rejected: &mut u64,
 ) -> Option<Measurement> {
+    let newest = &mut slot.newest;
     sub.drain(|p| {
         if pose_is_due(&p, k, time_s) {
-            *last = Some(p);
+            *newest = Some(p);
         } else {
             *rejected += 1;
         }
     });
-    last.filter(|p| p.frame == k).map(|p| measurement_of(&p))
+    slot.take(k).map(|p| measurement_of(&p))
+}
+
+impl PoseSlot {
+    /// The newest pose if it is of frame `k`, or of an earlier frame newer than the last one
+    /// used (then counted late); it is used from then on.
+    fn take(&mut self, k: u64) -> Option<Pose> {
+        let used = self.used;
+        let p = self
+            .newest
+            .filter(|p| p.frame == k || used.is_none_or(|u| p.frame > u))?;
+        if p.frame != k {
+            self.late += 1;
+        }
+        self.used = Some(p.frame);
+        Some(p)
+    }
 }
 
 /// Whether a pose may be used at frame `k` (time `time_s`): it is of frame `k` or earlier and
@@ -447,7 +484,7 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
         ),
         _ => (None, None),
     };
-    let mut last_successor: Option<Pose> = None;
+    let mut last_successor = PoseSlot::default();
     let mut peers = Vec::with_capacity(config.wait_for.len());
     for p in &config.wait_for {
         peers.push(PeerTracker::new(
@@ -467,8 +504,8 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
     let mut brain = Brain::new(config.brain.clone(), config.mocap_rate_hz)
         .map_err(|e| RunError::Usage(e.to_string()))?;
 
-    let mut last_own: Option<Pose> = None;
-    let mut last_leader: Option<Pose> = None;
+    let mut last_own = PoseSlot::default();
+    let mut last_leader = PoseSlot::default();
     let mut last_frame: Option<u64> = None;
     let mut last_time_s: Option<f64> = None;
     let (mut received, mut missed, mut late, mut from_future) = (0u64, 0u64, 0u64, 0u64);
@@ -566,7 +603,7 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
         status.frames_rejected = own_pose.counters().rejected()
             + leader_pose.as_ref().map_or(0, |s| s.counters().rejected())
             + from_future;
-        status.frames_late = late;
+        status.frames_late = late + last_own.late;
         status.frames_missed = missed;
         status_pub
             .publish(&status)
@@ -630,7 +667,7 @@ fn say_foreign(
 
 #[cfg(test)]
 mod tests {
-    use super::{FollowerArgs, LeaderArgs, Pose, pose_is_due};
+    use super::{FollowerArgs, LeaderArgs, Pose, PoseSlot, pose_is_due};
     use crate::exit::RunError;
     use clap::Parser;
     use echelon_core::scenario::ScenarioErrorKind as K;
@@ -774,6 +811,41 @@ name = "lead"
         .config()
         .expect("valid");
         assert_eq!(c.wait_for, vec!["f1".to_string(), "f2".to_string()]);
+    }
+
+    /// A delayed stream (poses of frames 10, 11, ... arriving at frames 13, 14, ...) is used, each
+    /// pose once and counted late; nothing new is `None`; an on-time pose after a restart of
+    /// the numbering is used.
+    #[test]
+    fn a_delayed_pose_is_used_once_and_counted_late() {
+        let pose = |frame| Pose {
+            frame,
+            tracked: 1,
+            ..Pose::default()
+        };
+        let mut slot = PoseSlot {
+            newest: Some(pose(9)),
+            ..PoseSlot::default()
+        };
+        assert_eq!(slot.take(9).map(|p| p.frame), Some(9));
+        // Frames 10..12: nothing new (the delay line fills).
+        for k in 10..13 {
+            assert_eq!(slot.take(k), None, "frame {k}");
+        }
+        for k in 13..20 {
+            slot.newest = Some(pose(k - 3));
+            assert_eq!(slot.take(k).map(|p| p.frame), Some(k - 3), "frame {k}");
+            assert_eq!(slot.take(k), None, "used once");
+        }
+        assert_eq!(slot.late, 7);
+        // On time again (the backlog's newest is this frame's).
+        slot.newest = Some(pose(20));
+        assert_eq!(slot.take(20).map(|p| p.frame), Some(20));
+        assert_eq!(slot.late, 7);
+        // The numbering restarted (a real-time mocap emulator restarted): frame 3 is on time.
+        slot.newest = Some(pose(3));
+        assert_eq!(slot.take(3).map(|p| p.frame), Some(3));
+        assert_eq!(slot.late, 7);
     }
 
     /// A pose is used at frame k only if it is of frame k or earlier and not stamped after the

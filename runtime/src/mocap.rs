@@ -10,19 +10,30 @@
 //!   for frame `k` (and every observer, e.g. the recorder, has acknowledged frame
 //!   `k - observer_lag`). A plant or observer that does not answer within `--barrier-timeout-ms`
 //!   is dropped from the barrier; a plant that publishes the awaited frame again rejoins it.
+//!
+//! **Motion-capture faults.** It subscribes to the swarm's fault topic `<swarm>/faults/fault`
+//! and does the faults `untracked`, `noise` and `latency` to the poses of the vehicle they name
+//! ([`echelon_core::mocap_faults`] says exactly what each does). It takes the fault events right
+//! before it composes each frame (in lockstep after the barrier lets the frame go), so an event
+//! the launcher publishes before it acknowledges the frame that lets frame `F` out acts exactly
+//! from `F`; an event for a frame already past (a live injection) acts from the next frame for
+//! the rest of its span, and the log says so. It logs one line when each fault starts and one
+//! when it ends ("mocap-emulator: f1 untracked from frame 1500 for 100 frames", "mocap-emulator:
+//! f1 untracked ended at frame 1600"). Events of other actions are not its business.
 
 use crate::args::{FlagScenario, NameList, SwarmArgs, parse_names};
 use crate::barrier::{LockstepBarrier, ObserverSeat, PlantSeat};
 use crate::exit::RunError;
 use crate::signals::StopFlag;
 use echelon_bus::{
-    Bus, CLOCK_SOURCE, Claim, Housekeeping, HousekeepingConfig, HousekeepingUpdate, Publisher,
-    Role, Subscriber, TopicKind, WaitOutcome, Waiter,
+    Bus, CLOCK_SOURCE, Claim, FAULT_SOURCE, Housekeeping, HousekeepingConfig, HousekeepingUpdate,
+    Publisher, Role, Subscriber, TopicKind, WaitOutcome, Waiter,
 };
-use echelon_core::mocap::{BodyTracker, MocapConfig};
+use echelon_core::mocap::{BodyTracker, Measurement, MocapConfig};
+use echelon_core::mocap_faults::{Change, MocapFaults, Schedule};
 use echelon_core::scenario::{ClockMode, Scenario};
 use echelon_messages::wire::{body_truth, pose_of};
-use echelon_messages::{Pose, Tick, Truth, monotonic_ns};
+use echelon_messages::{FaultEvent, Pose, Tick, Truth, monotonic_ns};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
@@ -210,6 +221,12 @@ struct Mocap<'a> {
     fired: Option<echelon_bus::Fired>,
     housekeeping: Housekeeping,
     discovered: Vec<String>,
+    /// The swarm's fault events (launcher, `echelon inject`).
+    fault_events: Subscriber<FaultEvent>,
+    /// The motion-capture faults scheduled and acting.
+    faults: MocapFaults,
+    /// What one body publishes in a frame (reused).
+    delivered: Vec<Measurement>,
 }
 
 /// How often the housekeeping thread lists the swarm's plants.
@@ -244,6 +261,9 @@ impl<'a> Mocap<'a> {
                 seat: ObserverSeat::new(),
             });
         }
+        let fault_events = bus
+            .subscriber::<FaultEvent>(FAULT_SOURCE, TopicKind::Fault)
+            .map_err(|e| RunError::failed("fault subscriber", e))?;
         let attached = observers.len();
         let keyed = (0..observers.len()).map(Keyed::Observer).collect();
         let housekeeping = Housekeeping::start(
@@ -267,6 +287,9 @@ impl<'a> Mocap<'a> {
             fired: None,
             housekeeping,
             discovered: Vec::new(),
+            fault_events,
+            faults: MocapFaults::new(config.seed),
+            delivered: Vec::new(),
         })
     }
 
@@ -391,20 +414,61 @@ impl<'a> Mocap<'a> {
         Ok(())
     }
 
+    /// Takes the fault events waiting (right before frame `frame` is composed) and says which
+    /// motion-capture faults start and end at `frame`.
+    fn take_faults(&mut self, frame: u64) {
+        let faults = &mut self.faults;
+        self.fault_events.drain(|e| {
+            let Some(o) = e.occurrence() else {
+                crate::say!(
+                    "mocap-emulator: a fault event for frame {} with unknown codes (action {}, target {}, phase {}): ignored",
+                    e.frame,
+                    e.action,
+                    e.target,
+                    e.phase
+                );
+                return;
+            };
+            match faults.schedule(&o, frame) {
+                Schedule::NotMine | Schedule::Scheduled(_) => {}
+                Schedule::Refused(why) => {
+                    crate::say!("mocap-emulator: fault event ignored: {why}");
+                }
+            }
+        });
+        if self.faults.is_empty() {
+            return;
+        }
+        for c in self.faults.changes(frame) {
+            match c {
+                Change::Started(f) => crate::say!("mocap-emulator: {f}"),
+                Change::Ended(f) => crate::say!(
+                    "mocap-emulator: {} {} ended at frame {frame}",
+                    f.vehicle,
+                    f.kind.action()
+                ),
+            }
+        }
+    }
+
     fn publish_frame(
         &mut self,
         frame: u64,
         time_s: f64,
         tracked: impl Fn(&Body) -> bool,
     ) -> Result<(), RunError> {
-        for b in self.bodies.values_mut() {
+        self.take_faults(frame);
+        for (name, b) in self.bodies.iter_mut() {
             if !tracked(b) {
                 continue;
             }
             let Some(t) = b.last else { continue };
-            if let Some(m) = b.tracker.measure(frame, time_s, &body_truth(&t)) {
+            let m = b.tracker.measure(frame, time_s, &body_truth(&t));
+            self.delivered.clear();
+            self.faults.apply(name, frame, m, &mut self.delivered);
+            for m in &self.delivered {
                 b.pose
-                    .publish(&pose_of(&m))
+                    .publish(&pose_of(m))
                     .map_err(|e| RunError::failed("publishing a pose", e))?;
             }
         }
