@@ -3,7 +3,8 @@
 //! The process loops of an Echelon swarm, one per binary, over the library in `echelon-core`:
 //! [`plant`] (an airframe), [`mocap`] (the emulated VICON and, in lockstep, the clock master),
 //! [`brain`] (a leader or a follower), and [`launcher`] (`echelon run`, whose processes
-//! [`supervisor`] starts, restarts and stops). Each binary's `main`
+//! [`supervisor`] starts, restarts and stops), and [`rogue`], the rogue publishers of the
+//! faults `flood` and `nan`. Each binary's `main`
 //! parses its arguments with clap and calls `run` here; [`exit`] maps errors to exit codes in
 //! one place. Every process's diagnostics on standard error go through [`say!`] (from the bus
 //! crate, re-exported here), which never panics: a line that cannot be written (a full disk, a
@@ -31,6 +32,7 @@ pub mod output;
 pub mod owners;
 pub mod placement;
 pub mod plant;
+pub mod rogue;
 pub mod signals;
 pub mod supervisor;
 
