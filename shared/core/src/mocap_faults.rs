@@ -421,9 +421,15 @@ impl MocapFaults {
         m: Option<Measurement>,
         out: &mut Vec<Measurement>,
     ) {
+        // Every vehicle's last tracked values are kept from its first frame (an untracked
+        // fault repeats them), so each one has its entry.
         match self.vehicles.get_mut(vehicle) {
             Some(v) => v.apply(frame, m, out),
-            None => out.extend(m),
+            None => self
+                .vehicles
+                .entry(vehicle.to_string())
+                .or_default()
+                .apply(frame, m, out),
         }
     }
 
@@ -480,11 +486,20 @@ mod tests {
     #[test]
     fn untracked_marks_its_span_and_repeats_the_last_tracked_values() {
         let mut f = MocapFaults::new(1);
-        assert!(matches!(
-            f.schedule(&event(ActionKind::Untracked, 10, 5, 0.0), 3),
-            Schedule::Scheduled(_)
-        ));
-        let out = fly(&mut f, 20);
+        let mut out: Vec<Vec<Measurement>> = Vec::new();
+        for k in 0..20 {
+            if k == 3 {
+                // Scheduled once the vehicle has flown a few frames.
+                assert!(matches!(
+                    f.schedule(&event(ActionKind::Untracked, 10, 5, 0.0), 3),
+                    Schedule::Scheduled(_)
+                ));
+            }
+            f.changes(k);
+            let mut o = Vec::new();
+            f.apply("f1", k, Some(measured(k)), &mut o);
+            out.push(o);
+        }
         for (k, o) in out.iter().enumerate() {
             let k = k as u64;
             assert_eq!(o.len(), 1, "frame {k}");
