@@ -1,12 +1,18 @@
 //! The fault-injection harness: a scenario's processes started by hand in lockstep (mocap
 //! emulator, recorder, plants, brains), the test itself an observer of the clock (the mocap never
 //! runs more than a few frames ahead of it, so it sees every status), and verbs to kill a chosen
-//! process with SIGKILL at a chosen frame and to start it again with the same arguments.
+//! process with SIGKILL at a chosen frame and to start it again with the same arguments, and to
+//! inject a fault event as the launcher does ([`FaultSwarm::inject_at`]: the motion-capture
+//! faults, and the rogue publishers of `flood` and `nan` played from the test's own node).
 
 use crate::Swarm;
-use echelon_bus::{Bus, CLOCK_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter};
+use echelon_bus::{
+    Bus, CLOCK_SOURCE, FAULT_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter,
+};
+use echelon_core::faults::{ActionKind, FaultOccurrence, Phase};
 use echelon_core::scenario::Scenario;
-use echelon_messages::{BrainState, Status, Tick};
+use echelon_messages::{BrainState, FaultEvent, Status, Tick};
+use echelon_runtime::rogue::Rogue;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitStatus;
@@ -46,6 +52,9 @@ pub struct FaultSwarm {
     /// The MCAP file the swarm's recorder writes (`recording.mcap` in the test's folder).
     pub recording: PathBuf,
     procs: BTreeMap<String, (usize, &'static str, Vec<String>)>,
+    /// The rogue publishers playing (see [`FaultSwarm::inject_at`]).
+    rogues: Vec<Rogue>,
+    fault_events: Publisher<FaultEvent>,
     ack: Publisher<Tick>,
     clock: Subscriber<Tick>,
     waiter: Waiter,
@@ -55,6 +64,11 @@ pub struct FaultSwarm {
     pub traces: BTreeMap<String, BrainTrace>,
     /// The newest clock frame seen.
     pub frame: u64,
+    /// The newest frame acknowledged, and the most the next acknowledgements may say.
+    acked: Option<u64>,
+    ack_limit: Option<u64>,
+    /// Each rogue publisher that finished: its action, vehicle and samples published.
+    pub rogues_published: Vec<(ActionKind, String, u64)>,
     /// The processes: dropped after the test's own ports and node (fields drop in order), so
     /// that the swarm's namespace can be removed once they are reaped.
     pub swarm: Swarm,
@@ -81,6 +95,12 @@ impl Clock {
 /// The barrier timeout: long enough that a loaded machine (tests run in parallel on 2 cores) does not
 /// drop a live observer, short enough that a killed process costs the test little.
 const TIMEOUT_MS: &str = "2000";
+
+/// How many frames the lockstep clock may run ahead of the test's acknowledgement (the mocap
+/// emulator's `--observer-lag`, given explicitly): frame `f` goes out once the test has
+/// acknowledged frame `f - OBSERVER_LAG`.
+pub const OBSERVER_LAG: u64 = 8;
+const OBSERVER_LAG_FLAG: &str = "8";
 
 impl FaultSwarm {
     /// Starts `scenario` (a built-in name) in lockstep with a recorder; the processes are named
@@ -125,6 +145,9 @@ impl FaultSwarm {
         let clock = bus
             .subscriber::<Tick>(CLOCK_SOURCE, TopicKind::Frame)
             .expect("clock");
+        let fault_events = bus
+            .publisher::<FaultEvent>(FAULT_SOURCE, TopicKind::Fault)
+            .expect("fault events");
         let mut waiter = Waiter::new().expect("waiter");
         waiter.attach(&clock).expect("attach");
         let mut statuses = BTreeMap::new();
@@ -141,6 +164,8 @@ impl FaultSwarm {
             scenario: sc.clone(),
             recording: recording.clone(),
             procs: BTreeMap::new(),
+            rogues: Vec::new(),
+            fault_events,
             bus,
             ack,
             clock,
@@ -148,6 +173,9 @@ impl FaultSwarm {
             statuses,
             traces: BTreeMap::new(),
             frame: 0,
+            acked: None,
+            ack_limit: None,
+            rogues_published: Vec::new(),
         };
         let common = |extra: &[&str]| -> Vec<String> {
             let mut v: Vec<String> = ["--scenario", scenario, "--clock", mode.flag()]
@@ -177,6 +205,8 @@ impl FaultSwarm {
                     "recorder,test",
                     "--barrier-timeout-ms",
                     TIMEOUT_MS,
+                    "--observer-lag",
+                    OBSERVER_LAG_FLAG,
                 ],
                 &["--barrier-timeout-ms", TIMEOUT_MS],
             ),
@@ -368,13 +398,78 @@ impl FaultSwarm {
             });
         }
         if let Some(t) = newest {
+            // The rogue publishers' samples of every frame since the last one seen, before
+            // that frame is acknowledged (as the launcher plays them).
+            let first = if self.acked.is_some() && t.frame > self.frame {
+                self.frame + 1
+            } else {
+                t.frame
+            };
+            let dt = 1.0 / self.scenario.mocap.rate_hz;
+            for k in first..=t.frame {
+                for r in &mut self.rogues {
+                    r.publish_frame(k, k as f64 * dt).expect("rogue publisher");
+                }
+            }
+            let (done, playing): (Vec<Rogue>, Vec<Rogue>) = self
+                .rogues
+                .drain(..)
+                .partition(|r| r.ends_at() <= t.frame + 1);
+            self.rogues = playing;
+            for r in done {
+                self.rogues_published
+                    .push((r.action(), r.vehicle().to_string(), r.published()));
+            }
             self.frame = t.frame;
+        }
+        // Acknowledges the newest frame seen, or as much of it as a hold allows; again after a
+        // hold even without a new frame (the clock waits for it).
+        let ack = self.ack_limit.map_or(self.frame, |l| self.frame.min(l));
+        if newest.is_some() || self.acked.is_some_and(|a| a < ack) {
             self.ack
                 .publish(&Tick {
-                    frame: t.frame,
+                    frame: ack,
                     ..Tick::default()
                 })
                 .expect("ack");
+            self.acked = Some(ack);
+        }
+    }
+
+    /// Runs the lockstep clock to frame `f - 1` and holds it there: the test acknowledges no
+    /// frame that would let frame `f` out (at most `f - 1 - OBSERVER_LAG`) until the next verb.
+    /// Panics when it is too late (frame `f` may be out already) or after `wall`.
+    pub fn hold_before(&mut self, f: u64, wall: Duration) {
+        assert!(
+            f > OBSERVER_LAG && self.acked.is_none_or(|a| a + OBSERVER_LAG < f),
+            "too late to hold the clock before frame {f}: frame {:?} acknowledged",
+            self.acked
+        );
+        self.ack_limit = Some(f - 1 - OBSERVER_LAG);
+        self.run_to(f - 1, wall);
+        self.ack_limit = None;
+        assert_eq!(self.frame, f - 1, "the clock ran past the held frame");
+    }
+
+    /// Publishes a fault event from the test's own node on `<swarm>/faults/fault`, now (a live
+    /// injection, if the clock is past its frame).
+    pub fn publish_fault(&mut self, o: &FaultOccurrence) {
+        self.fault_events
+            .publish(&FaultEvent::of(o))
+            .expect("publishing a fault event");
+    }
+
+    /// Injects `o` as the launcher does in lockstep: holds the clock before `o.frame`
+    /// ([`FaultSwarm::hold_before`]), publishes its event, and for an applied `flood` or `nan`
+    /// starts its rogue publisher on the test's own node (it publishes each frame of its span,
+    /// before the test acknowledges the frame; its count ends up in
+    /// [`FaultSwarm::rogues_published`]). The next verb lets frame `o.frame` out.
+    pub fn inject_at(&mut self, o: &FaultOccurrence, wall: Duration) {
+        self.hold_before(o.frame, wall);
+        self.publish_fault(o);
+        if o.phase == Phase::Applied && matches!(o.action, ActionKind::Flood | ActionKind::Nan) {
+            let r = Rogue::open(&self.bus, o).expect("a rogue publisher");
+            self.rogues.push(r);
         }
     }
 
