@@ -27,6 +27,7 @@
 //! as soon as the launcher sees the clock, and say so.
 
 use crate::exit::RunError;
+use crate::rogue::Rogue;
 use crate::supervisor::Supervisor;
 use echelon_bus::{Bus, FAULT_SOURCE, Publisher, Role, Subscriber, TopicKind};
 use echelon_core::faults::{
@@ -92,6 +93,9 @@ pub struct FaultScheduler {
     names: BTreeMap<FaultTarget, String>,
     /// The processes a fault stopped or froze and that are not back yet.
     down: BTreeSet<FaultTarget>,
+    /// The rogue publishers playing (flood, nan), and the newest frame they played.
+    rogues: Vec<Rogue>,
+    rogue_frame: Option<u64>,
     events: Publisher<FaultEvent>,
 }
 
@@ -120,6 +124,8 @@ impl FaultScheduler {
             evaluated: None,
             names,
             down: BTreeSet::new(),
+            rogues: Vec::new(),
+            rogue_frame: None,
             events,
         };
         for f in faults {
@@ -170,7 +176,10 @@ impl FaultScheduler {
 
     /// Whether there is nothing left to do.
     pub fn is_idle(&self) -> bool {
-        self.steps.is_empty() && self.wall_steps.is_empty() && self.waiting.is_empty()
+        self.steps.is_empty()
+            && self.wall_steps.is_empty()
+            && self.waiting.is_empty()
+            && self.rogues.is_empty()
     }
 
     /// Lockstep: the highest frame the launcher may acknowledge now, so that the clock stops
@@ -244,6 +253,7 @@ impl FaultScheduler {
             // The clock was not running: the restart is the frame the clock comes back with.
             out.extend(self.end(&w.fault, next_frame, env)?);
         }
+        self.play_rogues(next_frame)?;
         while self.steps.first().is_some_and(|s| s.frame <= next_frame) {
             let step = self.steps.remove(0);
             let frame = if step.frame < next_frame {
@@ -276,6 +286,22 @@ impl FaultScheduler {
             }
         }
         Ok(out)
+    }
+
+    /// The rogue publishers' samples of frame `frame`, once per frame; those whose span is
+    /// over are dropped (their ports closed).
+    fn play_rogues(&mut self, frame: u64) -> Result<(), RunError> {
+        if self.rogue_frame.is_some_and(|f| f >= frame) {
+            return Ok(());
+        }
+        self.rogue_frame = Some(frame);
+        let time_s = self.time_of(frame);
+        for r in &mut self.rogues {
+            r.publish_frame(frame, time_s)
+                .map_err(|e| RunError::failed("a rogue publisher", e))?;
+        }
+        self.rogues.retain(|r| r.ends_at() > frame);
+        Ok(())
     }
 
     fn time_of(&self, frame: u64) -> f64 {
@@ -349,11 +375,33 @@ impl FaultScheduler {
             ActionKind::Untracked | ActionKind::Noise | ActionKind::Latency => {
                 format!("the mocap emulator applies it to {}", f.target)
             }
-            ActionKind::Flood | ActionKind::Nan => {
-                format!("rogue publisher on {}'s topics", f.target)
-            }
+            ActionKind::Flood | ActionKind::Nan => String::new(),
         };
         let o = self.publish(f, Phase::Applied, frame)?;
+        let said = if matches!(f.action, ActionKind::Flood | ActionKind::Nan) {
+            match Rogue::open(env.bus, &o) {
+                Ok(r) => {
+                    let said = format!(
+                        "a rogue publisher on {}'s {} until frame {}",
+                        f.target,
+                        if f.action == ActionKind::Flood {
+                            "commands"
+                        } else {
+                            "poses"
+                        },
+                        r.ends_at()
+                    );
+                    self.rogues.push(r);
+                    // This frame's samples go out before the frame does.
+                    self.rogue_frame = None;
+                    self.play_rogues(frame)?;
+                    said
+                }
+                Err(e) => format!("no rogue publisher: {e}"),
+            }
+        } else {
+            said
+        };
         crate::say!(
             "echelon: {} ({}) at frame {frame}: {said}",
             f.label(),

@@ -87,6 +87,10 @@ pub enum EchelonCommand {
         #[arg(long)]
         csv: PathBuf,
     },
+    /// Inject a fault into a running swarm, launched or started by hand: kill, term or freeze
+    /// a process (`f1/brain`, `f1/plant`, `mocap`, `recorder`), or have the mocap lose, blur or
+    /// delay a vehicle's poses, or flood its topics (`f1`).
+    Inject(crate::inject::InjectArgs),
     /// Remove a stopped swarm's iceoryx2 files (its root folder and its files in /dev/shm).
     /// Refuses while any of its processes is alive.
     Clean {
@@ -178,6 +182,7 @@ pub fn run(args: EchelonArgs) -> Result<(), RunError> {
             crate::out!("{}", s.to_toml())
         }
         EchelonCommand::Watch(w) => watch(&w),
+        EchelonCommand::Inject(i) => crate::inject::run_inject(&i),
         EchelonCommand::Plot { recording, out } => {
             let rec = open_recording(&recording)?;
             let dir = out.unwrap_or_else(|| {

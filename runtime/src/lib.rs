@@ -27,6 +27,7 @@ pub mod brain;
 pub mod exit;
 pub mod fault_schedule;
 pub mod handover;
+pub mod inject;
 pub mod launcher;
 pub mod mocap;
 pub mod output;

@@ -29,6 +29,7 @@ use echelon_bus::{
     Bus, CLOCK_SOURCE, Claim, FAULT_SOURCE, Housekeeping, HousekeepingConfig, HousekeepingUpdate,
     Publisher, Role, Subscriber, TopicKind, WaitOutcome, Waiter,
 };
+use echelon_core::faults::{FaultTarget, Phase};
 use echelon_core::mocap::{BodyTracker, Measurement, MocapConfig};
 use echelon_core::mocap_faults::{Change, MocapFaults, Schedule};
 use echelon_core::scenario::{ClockMode, Scenario};
@@ -246,6 +247,9 @@ struct Mocap<'a> {
     fault_events: Subscriber<FaultEvent>,
     /// The motion-capture faults scheduled and acting.
     faults: MocapFaults,
+    /// Plants a fault stopped or froze (the launcher says so on the fault topic): dropped from
+    /// the lockstep barrier at once, not after the barrier timeout.
+    stopped_plants: std::collections::BTreeSet<String>,
     /// What one body publishes in a frame (reused).
     delivered: Vec<Measurement>,
 }
@@ -310,6 +314,7 @@ impl<'a> Mocap<'a> {
             discovered: Vec::new(),
             fault_events,
             faults: MocapFaults::new(config.seed),
+            stopped_plants: std::collections::BTreeSet::new(),
             delivered: Vec::new(),
         })
     }
@@ -439,6 +444,7 @@ impl<'a> Mocap<'a> {
     /// motion-capture faults start and end at `frame`.
     fn take_faults(&mut self, frame: u64) {
         let faults = &mut self.faults;
+        let stopped = &mut self.stopped_plants;
         self.fault_events.drain(|e| {
             let Some(o) = e.occurrence() else {
                 crate::say!(
@@ -450,6 +456,19 @@ impl<'a> Mocap<'a> {
                 );
                 return;
             };
+            if let FaultTarget::Plant(v) = &o.target
+                && o.action.on_process()
+            {
+                match o.phase {
+                    Phase::Applied => {
+                        stopped.insert(v.clone());
+                    }
+                    Phase::Ended | Phase::Restarted => {
+                        stopped.remove(v);
+                    }
+                    Phase::Requested => {}
+                }
+            }
             match faults.schedule(&o, frame) {
                 Schedule::NotMine | Schedule::Scheduled(_) => {}
                 Schedule::Refused(why) => {
@@ -558,6 +577,15 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
                 if barrier.admit(&mut b.seat) && b.seat.dropped_at.is_some() {
                     crate::say!(
                         "mocap-emulator: plant {name:?} back in the barrier at frame {frame}"
+                    );
+                }
+            }
+            for name in &m.stopped_plants {
+                if let Some(b) = m.bodies.get_mut(name)
+                    && barrier.drop_if_silent(&mut b.seat)
+                {
+                    crate::say!(
+                        "mocap-emulator: plant {name:?} stopped by a fault at frame {frame}: dropped from the barrier"
                     );
                 }
             }

@@ -13,13 +13,15 @@ use crate::args::{FlagScenario, SwarmArgs, flag_vehicle, one_vehicle, parse_vec3
 use crate::exit::RunError;
 use crate::signals::StopFlag;
 use echelon_bus::{
-    Bus, CLOCK_SOURCE, Claim, Publisher, Role, Subscriber, TopicKind, WaitOutcome, Waiter,
+    Bus, CLOCK_SOURCE, Claim, FAULT_SOURCE, Publisher, Role, Subscriber, TopicKind, WaitOutcome,
+    Waiter,
 };
+use echelon_core::faults::{FaultTarget, Phase};
 use echelon_core::paths::PathConfig;
 use echelon_core::plant::{Plant, PlantConfig};
 use echelon_core::scenario::{ClockMode, VehicleConfig};
 use echelon_messages::wire::{firmware_command_of, truth_of};
-use echelon_messages::{Command, Tick, Truth, monotonic_ns};
+use echelon_messages::{Command, FaultEvent, Tick, Truth, monotonic_ns};
 use std::time::{Duration, Instant};
 
 /// `plant-proc`: the airframe of one vehicle.
@@ -152,6 +154,9 @@ struct Ports {
     truth: Publisher<Truth>,
     cmd: Subscriber<Command>,
     tick: Subscriber<Tick>,
+    /// Lockstep: the swarm's fault events, for a fault that stops or freezes its brain (the
+    /// plant then stops waiting for its commands at once, not after the barrier timeout).
+    faults: Option<Subscriber<FaultEvent>>,
 }
 
 fn open(config: &PlantRunConfig, claim: &mut Claim) -> Result<Ports, RunError> {
@@ -174,12 +179,20 @@ fn open(config: &PlantRunConfig, claim: &mut Claim) -> Result<Ports, RunError> {
     let tick = bus
         .subscriber_owned_by::<Tick>(CLOCK_SOURCE, TopicKind::Frame, &Role::Mocap)
         .map_err(|e| RunError::failed("clock subscriber", e))?;
+    let faults = match config.clock {
+        ClockMode::Lockstep => Some(
+            bus.subscriber::<FaultEvent>(FAULT_SOURCE, TopicKind::Fault)
+                .map_err(|e| RunError::failed("fault subscriber", e))?,
+        ),
+        ClockMode::RealTime => None,
+    };
     Ok(Ports {
         who: format!("plant {}", config.vehicle),
         _bus: bus,
         truth,
         cmd,
         tick,
+        faults,
     })
 }
 
@@ -327,6 +340,11 @@ fn lockstep(
             brain_present = false;
             absent_publisher = None;
         }
+        // Read every frame, so that no old event is left to act later.
+        if brain_stopped_by_fault(ports, &config.vehicle) && brain_present {
+            brain_present = false;
+            absent_publisher = ports.cmd.owner_publisher();
+        }
         if !brain_present
             && let Some(p) = ports.cmd.owner_publisher()
             && Some(p) != absent_publisher
@@ -368,6 +386,29 @@ fn lockstep(
         publish(ports, plant, frame, last_cmd_frame)?;
     }
     Ok(())
+}
+
+/// Whether a fault event since the last call says that this vehicle's brain was stopped or
+/// frozen (its process is there, or its port not yet removed, but it will not answer).
+fn brain_stopped_by_fault(ports: &mut Ports, vehicle: &str) -> bool {
+    let Some(faults) = ports.faults.as_mut() else {
+        return false;
+    };
+    // The newest event about the brain wins (applied, then ended or restarted: back).
+    let mut stopped = false;
+    faults.drain(|e| {
+        if let Some(o) = e.occurrence()
+            && o.action.on_process()
+            && o.target == FaultTarget::Brain(vehicle.to_string())
+        {
+            match o.phase {
+                Phase::Applied => stopped = true,
+                Phase::Ended | Phase::Restarted => stopped = false,
+                Phase::Requested => {}
+            }
+        }
+    });
+    stopped
 }
 
 /// Lockstep, before the first frame: the longest wait for the brain's command topic.

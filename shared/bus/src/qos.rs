@@ -36,7 +36,8 @@ pub struct Qos {
 /// The sizing of a kind's services: the clock keeps one frame of history, topics their own.
 pub const fn qos_of(kind: TopicKind) -> Qos {
     match kind {
-        TopicKind::Frame => Qos::CLOCK,
+        // The fault topic is swarm-wide too: every lockstep plant reads it.
+        TopicKind::Frame | TopicKind::Fault => Qos::CLOCK,
         _ => Qos::TOPIC,
     }
 }

@@ -6,7 +6,9 @@ use echelon_core::scenario::{Scenario, ScenarioErrorKind as K};
 
 /// section-4 (60 s, vehicles leader, f1, f2) with `faults` (TOML `[[faults]]` tables) appended.
 fn with_faults(faults: &str) -> Result<Scenario, echelon_core::scenario::ScenarioError> {
-    let base = Scenario::parse_builtin("section-4").expect("built-in").to_toml();
+    let base = Scenario::parse_builtin("section-4")
+        .expect("built-in")
+        .to_toml();
     Scenario::parse(&format!("{base}\n{faults}"), None)
 }
 
@@ -35,11 +37,17 @@ fn the_built_in_schedule_is_valid_and_reads_as_written() {
         }
     );
     assert_eq!(f[1].target, FaultTarget::Vehicle("leader".into()));
-    assert_eq!((f[1].action, f[1].for_s), (ActionKind::Untracked, Some(0.5)));
+    assert_eq!(
+        (f[1].action, f[1].for_s),
+        (ActionKind::Untracked, Some(0.5))
+    );
     assert_eq!(f[1].when, FaultTime::At { time_s: 55.0 });
     // 0.5 s at 50 Hz is 25 frames.
     assert_eq!(f[1].span_frames(50.0), 25);
-    assert_eq!((f[2].action, f[2].target.to_string()), (ActionKind::Freeze, "f2/plant".into()));
+    assert_eq!(
+        (f[2].action, f[2].target.to_string()),
+        (ActionKind::Freeze, "f2/plant".into())
+    );
     assert_eq!((f[3].action, f[3].per_frame), (ActionKind::Flood, 100));
     // The TOML round trip keeps it (the run's folder and recordings carry the scenario).
     let back = Scenario::parse(&s.to_toml(), None).expect("parse");
@@ -162,8 +170,14 @@ fn every_bad_entry_is_refused_by_kind_at_its_field() {
     for (entry, kind, field, says) in cases {
         let (k, f, message) = refused(entry);
         assert_eq!((k, f.as_str()), (*kind, *field), "{entry}: {message}");
-        assert!(message.contains(says), "{entry}: {message:?} should say {says:?}");
-        assert!(message.contains(field), "{entry}: {message:?} names no field");
+        assert!(
+            message.contains(says),
+            "{entry}: {message:?} should say {says:?}"
+        );
+        assert!(
+            message.contains(field),
+            "{entry}: {message:?} names no field"
+        );
     }
     // The second entry's error names index 1.
     let (_, f, _) = refused(
@@ -174,8 +188,9 @@ fn every_bad_entry_is_refused_by_kind_at_its_field() {
 
 #[test]
 fn unknown_fields_and_actions_are_parse_errors_naming_them() {
-    let e = with_faults("[[faults]]\nat_s = 10.0\ntarget = \"f1/brain\"\naction = \"kill\"\nwhen = 3")
-        .expect_err("unknown field");
+    let e =
+        with_faults("[[faults]]\nat_s = 10.0\ntarget = \"f1/brain\"\naction = \"kill\"\nwhen = 3")
+            .expect_err("unknown field");
     assert_eq!(e.kind, K::UnknownField, "{e}");
     assert!(e.to_string().contains("when"), "{e}");
     let e = with_faults("[[faults]]\nat_s = 10.0\ntarget = \"f1/brain\"\naction = \"explode\"")
@@ -221,5 +236,9 @@ fn ranges_are_drawn_per_seed_within_their_ends_and_stay_put_once_drawn() {
     assert_eq!(seen_targets.len(), 2, "both targets drawn over 40 seeds");
     times.sort_by(f64::total_cmp);
     times.dedup();
-    assert!(times.len() > 30, "40 seeds drew only {} distinct times", times.len());
+    assert!(
+        times.len() > 30,
+        "40 seeds drew only {} distinct times",
+        times.len()
+    );
 }
