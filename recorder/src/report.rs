@@ -131,6 +131,7 @@ pub fn report(rec: &Recording) -> Result<Report, RecordingError> {
                         .and_then(|s| s.brain_state().ok())
                         .unwrap_or(BrainState::Waiting)
                         .as_str(),
+                    formation_error_m: status.map(|s| s.formation_error_m),
                 })
             });
         }

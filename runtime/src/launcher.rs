@@ -588,6 +588,7 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                             }),
                             formation_started: s.formation_has_started(),
                             state: state.as_str(),
+                            formation_error_m: Some(s.formation_error_m),
                         })
                     })
                     .collect();

@@ -523,6 +523,7 @@ pub fn true_formation_error_with(
             tracking_error_m: None,
             formation_started: false,
             state: "formation",
+            formation_error_m: None,
         })
     };
     let (mut sq, mut max, mut l_sq, mut l_max) = (0.0, 0.0f64, 0.0, 0.0f64);

@@ -25,6 +25,7 @@ pub mod own_state;
 pub mod paths;
 pub mod plant;
 pub mod quadrotor;
+pub mod recovery;
 pub mod saturation;
 pub mod scenario;
 pub mod sim;

@@ -35,6 +35,10 @@
 //! handover = { d_x = 0.35, d_y = -0.7 }   # optional: d to f1 after a hand-over
 //! ```
 //!
+//! `formation.recovered_within_m` (default 0.1 m) is the formation error within which a fault's
+//! formation counts as back ([`crate::recovery`]: every airborne follower whose brain has not
+//! failed in formation within it for 50 frames).
+//!
 //! `[supervision]` ([`crate::supervision`]) says when `echelon run` restarts a process that
 //! failed (default: on failure, 3 times, after 0.5 s doubling to 8 s) and when it gives up on a
 //! run; `[supervision.brain]`, `.plant`, `.mocap`, `.recorder` and a vehicle's `supervision`
@@ -64,8 +68,9 @@
 //! [`Scenario::validate`] rejects, naming the file, the field and the value: unknown fields,
 //! duplicate or malformed names, a vehicle with both or neither of `path` and `leader`, a leader
 //! that does not exist, a vehicle that leads itself, a cycle in the leader graph, `d_x = 0`,
-//! non-positive mass, inertia or gains, non-finite numbers, `|d_x κ_L| ≥ 1` for a follower of a
-//! path leader (Lemma 2; the message gives the path's maximum curvature), and initial positions
+//! non-positive mass, inertia, gains or `formation.recovered_within_m`, non-finite numbers,
+//! `|d_x κ_L| ≥ 1` for a follower of a path leader (Lemma 2; the message gives the path's
+//! maximum curvature), and initial positions
 //! closer than [`FormationConfig::min_initial_separation_m`], a `successor` that is not a
 //! direct follower of its vehicle, a `handover` offset on a vehicle whose leader has no other
 //! successor, and a hand-over offset with `d_x = 0` or, for followers of a path leader,
@@ -166,6 +171,10 @@ pub struct FormationConfig {
     pub min_initial_separation_m: f64,
     /// Formation errors are summarised from this long after the trigger, s. Default 20.
     pub settle_s: f64,
+    /// A fault's formation is back once every airborne follower whose brain has not failed is
+    /// in formation within this formation error for 50 frames
+    /// ([`crate::recovery`]: `frames_to_formation`), m. Default 0.1.
+    pub recovered_within_m: f64,
     /// Bounds of a holding brain's braking reference ([`crate::hold`]). Default
     /// `{ max_deceleration_mps2 = 1.0, max_jerk_mps3 = 6.0 }`.
     pub hold: HoldLimits,
@@ -182,6 +191,7 @@ impl Default for FormationConfig {
             path_resume_max_m: 1.0,
             min_initial_separation_m: 0.2,
             settle_s: 20.0,
+            recovered_within_m: 0.1,
             hold: HoldLimits::default(),
         }
     }

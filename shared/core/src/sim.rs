@@ -227,6 +227,7 @@ impl Simulation {
                         .map(|_| (r.truth.position_m - r.output.reference.position).norm()),
                     formation_started: r.output.status.formation_started,
                     state: r.output.status.state.as_str(),
+                    formation_error_m: Some(r.output.status.formation_error_m),
                 })
             })
             .collect();

@@ -13,8 +13,15 @@
 //! - **Siblings**: for two followers of the same leader with the same `d_x`, Section 2.4 predicts
 //!   a rigid formation at distance `|d_y1 - d_y2|` (horizontal); the mean and the largest
 //!   deviation from the mean of their horizontal distance after settling.
+//! - **Faults**: for every fault occurrence added ([`SummaryBuilder::add_fault`]), the
+//!   recovery metrics of [`crate::recovery`] (reactions, frames until the formation is back,
+//!   worst formation error, least separation, landings), one [`FaultRecovery`] per applied
+//!   fault. Frames are numbered by their time (`round(t f)` at the motion capture's rate `f`,
+//!   [`SummaryBuilder::with_frame_rate_hz`]; without a rate, by the order they are added from 0).
 
+use crate::faults::FaultOccurrence;
 use crate::generator::FormationOffset;
+use crate::recovery::{FaultRecovery, RecoveryTracker};
 use crate::virtual_vehicle::rotation;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -34,6 +41,9 @@ pub struct VehicleSample {
     pub formation_started: bool,
     /// Lower-case brain state.
     pub state: &'static str,
+    /// `formation_error_m` of its status: the brain's own `‖(e₁, e_z)‖`, m (followers; the
+    /// recovery metrics use it after a hand-over, [`crate::recovery`]).
+    pub formation_error_m: Option<f64>,
 }
 
 /// The summary of one vehicle.
@@ -95,6 +105,10 @@ pub struct RunSummary {
     pub vehicles: Vec<VehicleSummary>,
     /// Pairs of followers of the same leader with equal `d_x`.
     pub siblings: Vec<SiblingSummary>,
+    /// What each applied fault did ([`crate::recovery`]), in frame order; absent from the JSON
+    /// of a run without faults.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<FaultRecovery>,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -123,6 +137,9 @@ pub struct SummaryBuilder {
     last_formation: Vec<Option<f64>>,
     /// (a, b, predicted distance, samples of the distance after settling).
     siblings: Vec<(usize, usize, f64, Vec<f64>)>,
+    /// The motion capture's rate, Hz: frame numbers from times.
+    frame_rate_hz: Option<f64>,
+    recovery: RecoveryTracker,
 }
 
 impl SummaryBuilder {
@@ -145,8 +162,15 @@ impl SummaryBuilder {
                 }
             }
         }
+        let recovery = RecoveryTracker::new(
+            names.clone(),
+            leaders.iter().map(|l| l.map(|(j, _)| j)).collect(),
+            crate::scenario::FormationConfig::default().recovered_within_m,
+        );
         Self {
             siblings,
+            frame_rate_hz: None,
+            recovery,
             scenario: scenario.to_string(),
             names,
             leaders,
@@ -179,6 +203,40 @@ impl SummaryBuilder {
             })
             .collect();
         Self::new(&s.name, names, leaders, s.formation.settle_s)
+            .with_frame_rate_hz(s.mocap.rate_hz)
+            .with_recovered_within_m(s.formation.recovered_within_m)
+    }
+
+    /// Numbers frames by their time at a motion capture of `rate_hz`: frame `round(t rate_hz)`
+    /// (the frames fault occurrences name).
+    pub fn with_frame_rate_hz(mut self, rate_hz: f64) -> Self {
+        self.frame_rate_hz = (rate_hz.is_finite() && rate_hz > 0.0).then_some(rate_hz);
+        self
+    }
+
+    /// The formation error within which a fault's formation counts as back, m
+    /// (`formation.recovered_within_m`; default 0.1).
+    pub fn with_recovered_within_m(mut self, bound_m: f64) -> Self {
+        self.recovery.set_recovered_within_m(bound_m);
+        self
+    }
+
+    /// Adds a fault occurrence (applied, ended or restarted), as published on the fault topic.
+    /// Occurrences are keyed by their frame, not by the order of the calls: add one before
+    /// its own frame ([`crate::recovery`]).
+    pub fn add_fault(&mut self, occurrence: &FaultOccurrence) {
+        self.recovery.add_occurrence(occurrence);
+    }
+
+    /// The formation error of each follower in the last frame as the recovery metrics use it
+    /// (the true one, or the brain's own after a hand-over: [`crate::recovery`]), m.
+    pub fn last_recovery_errors(&self) -> &[Option<f64>] {
+        self.recovery.last_errors()
+    }
+
+    /// The formation error within which a fault's formation counts as back, m.
+    pub fn recovered_within_m(&self) -> f64 {
+        self.recovery.recovered_within_m()
     }
 
     /// The formation error of each vehicle in the last frame (followers), m.
@@ -193,6 +251,10 @@ impl SummaryBuilder {
 
     /// Adds one frame; `samples[i]` is `None` when vehicle `i` was not seen.
     pub fn add_frame(&mut self, time_s: f64, samples: &[Option<VehicleSample>]) {
+        let frame = match self.frame_rate_hz {
+            Some(r) => (time_s * r).round().max(0.0) as u64,
+            None => self.frames,
+        };
         self.frames += 1;
         self.last_time_s = time_s;
         if self.trigger_time_s.is_none() && samples.iter().flatten().any(|s| s.formation_started) {
@@ -246,6 +308,8 @@ impl SummaryBuilder {
                 }
             }
         }
+        self.recovery
+            .add_frame(frame, samples, &self.last_formation);
     }
 
     /// The summary so far.
@@ -306,6 +370,7 @@ impl SummaryBuilder {
                     }
                 })
                 .collect(),
+            faults: self.recovery.finish(),
         }
     }
 }
@@ -363,6 +428,66 @@ impl RunSummary {
             self.settle_s,
             f(self.min_separation_m)
         ));
+        if !self.faults.is_empty() {
+            out.push_str(&self.faults_table());
+        }
+        out
+    }
+
+    /// The faults section of [`Self::table`]: one line per applied fault and one of its
+    /// dependents' reactions ([`crate::recovery`]).
+    pub fn faults_table(&self) -> String {
+        let f = |x: Option<f64>| x.map_or_else(|| "-".to_string(), |v| format!("{v:.3}"));
+        let n = |x: Option<u64>| x.map_or_else(|| "-".to_string(), |v| v.to_string());
+        let mut out = format!(
+            "faults (back: frames from its end until every airborne follower is in formation within {} m for {} frames):\n",
+            self.faults.first().map_or(0.1, |r| r.recovered_within_m),
+            crate::recovery::RECOVERED_FRAMES
+        );
+        out.push_str(&format!(
+            "{:<6} {:>8} {:>8} {:>8} {:>10} {:>10} {:<10} {}\n",
+            "fault", "applied", "ended", "back", "worst.err", "least.sep", "landed", "what"
+        ));
+        out.push_str(&format!(
+            "{:<6} {:>8} {:>8} {:>8} {:>10} {:>10}\n",
+            "", "[frame]", "[frame]", "[frames]", "[m]", "[m]"
+        ));
+        for r in &self.faults {
+            let landed = if r.landed.is_empty() {
+                "-".to_string()
+            } else {
+                r.landed.join(",")
+            };
+            out.push_str(&format!(
+                "{:<6} {:>8} {:>8} {:>8} {:>10} {:>10} {:<10} {}\n",
+                r.index
+                    .map_or_else(|| "live".to_string(), |i| format!("#{i}")),
+                r.applied_frame,
+                n(r.ended_frame),
+                n(r.frames_to_formation),
+                f(r.worst_formation_error_m),
+                f(r.least_separation_m),
+                landed,
+                r.fault
+            ));
+            let reactions: Vec<String> = r
+                .reactions
+                .iter()
+                .map(|x| match (&x.state, x.frames_after_fault) {
+                    (Some(s), Some(k)) => format!("{} {s} after {k}", x.vehicle),
+                    _ => format!("{} none", x.vehicle),
+                })
+                .collect();
+            out.push_str(&format!(
+                "{:<6} reactions [frames after the fault]: {}\n",
+                "",
+                if reactions.is_empty() {
+                    "no dependent".to_string()
+                } else {
+                    reactions.join(", ")
+                }
+            ));
+        }
         out
     }
 }

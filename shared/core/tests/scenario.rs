@@ -173,6 +173,11 @@ fn every_check_has_its_kind() {
             K::NonPositive,
             "formation.path_resume_max_m",
         ),
+        (
+            |s| s.formation.recovered_within_m = 0.0,
+            K::NonPositive,
+            "formation.recovered_within_m",
+        ),
         (|s| s.mocap.rate_hz = 0.0, K::OutOfRange, "mocap.rate_hz"),
         (
             |s| s.mocap.dropout_probability = 1.0,

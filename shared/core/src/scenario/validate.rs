@@ -66,6 +66,7 @@ impl Scenario {
         let f = &self.formation;
         positive("formation.trigger_e_max_m", f.trigger_e_max_m)?;
         positive("formation.path_resume_max_m", f.path_resume_max_m)?;
+        positive("formation.recovered_within_m", f.recovered_within_m)?;
         positive(
             "formation.min_initial_separation_m",
             f.min_initial_separation_m,
