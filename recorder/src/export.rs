@@ -1,7 +1,8 @@
 //! CSV export: one file per topic, a header row of field names with units, one row per
 //! message, for MATLAB (`readtable`) and pandas (`read_csv`).
 //!
-//! Files are named `<vehicle>.<kind>.csv` (the clock: `mocap.frame.csv`). Vector fields are
+//! Files are named `<vehicle>.<kind>.csv` (the clock: `mocap.frame.csv`; the fault topic, when
+//! the recording has fault events: `faults.csv`). Vector fields are
 //! split into components: `position_ned_m_x [m]`, ..., quaternions `attitude_wxyz_w`, ....
 //! Numbers are printed in Rust's shortest round-trip form.
 
@@ -43,6 +44,11 @@ pub fn export_csv(rec: &Recording, dir: &Path) -> Result<Vec<PathBuf>, Recording
     if !rec.clock.is_empty() {
         let p = name(CLOCK_SOURCE, TopicKind::Frame);
         write_csv(&p, &rec.clock)?;
+        written.push(p);
+    }
+    if !rec.faults.is_empty() {
+        let p = dir.join("faults.csv");
+        write_csv(&p, &rec.faults)?;
         written.push(p);
     }
     for (vehicle, t) in &rec.vehicles {

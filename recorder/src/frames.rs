@@ -17,16 +17,14 @@ pub(crate) fn by_frame<T: Message>(msgs: &[T]) -> BTreeMap<u64, T> {
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Aligned {
     pub truth: BTreeMap<u64, Truth>,
+    /// References once the virtual vehicle is initialised (what the figures draw).
     pub reference: BTreeMap<u64, Reference>,
+    /// Every reference, as the launcher sees them (the summary's samples).
+    pub raw_reference: BTreeMap<u64, Reference>,
     pub status: BTreeMap<u64, Status>,
 }
 
 impl Aligned {
-    /// The newest status at or before `frame`.
-    pub fn status_at(&self, frame: u64) -> Option<&Status> {
-        self.status.range(..=frame).next_back().map(|(_, s)| s)
-    }
-
     /// `‖p_truth - p_ref‖` at `frame`, m.
     pub fn tracking_error(&self, frame: u64) -> Option<f64> {
         let t = self.truth.get(&frame)?;
@@ -64,6 +62,7 @@ impl Frames {
                 Aligned {
                     truth: by_frame(&t.truth),
                     reference: by_frame(&initialised),
+                    raw_reference: by_frame(&t.reference),
                     status: by_frame(&t.status),
                 }
             })

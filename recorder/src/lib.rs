@@ -4,7 +4,8 @@
 //! exports such recordings.
 //!
 //! - [`run_recorder`] (the `echelon-recorder` binary): subscribes to every
-//!   `<swarm>/<vehicle>/<kind>` topic and the clock, discovering late joiners, and writes
+//!   `<swarm>/<vehicle>/<kind>` topic, the clock and the fault topic, discovering late
+//!   joiners, and writes
 //!   [MCAP](https://mcap.dev) with JSON messages and JSON Schemas (Foxglove opens it), the
 //!   scenario as an attachment; lockstep flow control through an observer acknowledgement.
 //!   A file that cannot be written (a full disk) stops the recording, not the recorder
@@ -14,8 +15,10 @@
 //! - [`Recording::open`]: reads a recording back into the bus payload types, also from a file
 //!   whose recorder was killed (up to its last complete chunk).
 //! - [`plot()`]: the paper's figures (x-y paths, height, generator errors, tracking errors,
-//!   velocities, distances) as PNG, with an embedded font.
-//! - [`report()`]: the summary table and the paper's numbers beside ours.
+//!   velocities, distances; with faults, the formation errors of the recovery metrics) as PNG,
+//!   with an embedded font, every fault marked on the time axis.
+//! - [`report()`]: the summary table (with its faults section: [`echelon_core::recovery`]) and
+//!   the paper's numbers beside ours.
 //! - [`export_csv`]: one CSV per topic.
 //!
 //! Axis convention (as everywhere in Echelon): NED, x north, y east, z down; heights are -z.

@@ -8,6 +8,11 @@
 //! | `tracking_errors.png` | ‖p - p_ref‖ of each follower against time | Figs. 9, 14 |
 //! | `velocities.png` | followers' velocity (NED) and their references against time | Fig. 13 |
 //! | `distances.png` | distance leader-follower and between followers against time | Fig. 10 |
+//! | `recovery.png` | each follower's formation error as the recovery metrics take it, the bound `formation.recovered_within_m` (only for a recording with faults) | [`echelon_core::recovery`] |
+//!
+//! Every figure against time marks every fault of the recording (`<swarm>/faults/fault`): a
+//! vertical line where it was applied, a shaded span to its end (thawed, restarted, over) and
+//! a short label (`#0 f1/brain kill`).
 //!
 //! One vehicle, one colour in every figure; virtual followers and references are dashed in
 //! their follower's colour. Text uses DejaVu Sans embedded in the binary, so no system font is
@@ -16,6 +21,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
+use echelon_core::recovery::pair_occurrences;
 use echelon_messages::Reference;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -71,6 +77,41 @@ const PAIR_PALETTE: [RGBColor; 4] = [
 pub fn vehicle_color(index: usize) -> RGBColor {
     PALETTE[index % PALETTE.len()]
 }
+
+/// The colour of fault marks.
+const FAULT_COLOR: RGBColor = RGBColor(170, 0, 90);
+
+/// A fault on the time axis (module doc).
+#[derive(Debug, Clone, PartialEq)]
+struct FaultMark {
+    /// Sim time at which it was applied, s.
+    applied_s: f64,
+    /// Sim time of its end, s, if it has one.
+    end_s: Option<f64>,
+    /// `#0 f1/brain kill`.
+    label: String,
+}
+
+/// The faults of `rec`, paired with their ends.
+fn fault_marks(rec: &Recording) -> Vec<FaultMark> {
+    pair_occurrences(&rec.fault_occurrences())
+        .into_iter()
+        .map(|span| {
+            let a = &span.applied;
+            FaultMark {
+                applied_s: a.time_s,
+                end_s: span.end.map(|e| e.time_s),
+                label: match a.index {
+                    Some(i) => format!("#{i} {} {}", a.target, a.action),
+                    None => format!("{} {}", a.target, a.action),
+                },
+            }
+        })
+        .collect()
+}
+
+/// The legend's note on fault marks.
+const FAULT_NOTE: &str = "faults: line when applied, shaded to their end";
 
 /// One line of a figure.
 struct Line {
@@ -263,26 +304,30 @@ fn titled_root<'a>(
         .map_err(|e| plot_err(path, e))
 }
 
-/// A figure of `panels` stacked vertically, sharing the time axis `[0, t_end]`.
+/// A figure of `panels` stacked vertically, sharing the time axis `[0, t_end]`, with the
+/// faults `marks` on it.
 fn time_figure(
     path: &Path,
     title: &str,
     t_end: f64,
+    marks: &[FaultMark],
     panels: &[Panel],
 ) -> Result<(), RecordingError> {
     let height = HEIGHT.max(PANEL_HEIGHT * panels.len() as u32 + 80);
     let root = titled_root(path, (WIDTH, height), title)?;
+    let extra: &[&str] = if marks.is_empty() { &[] } else { &[FAULT_NOTE] };
     let legend_w = legend_width(
         panels
             .iter()
-            .flat_map(|p| p.lines.iter().map(|l| l.label.as_str())),
+            .flat_map(|p| p.lines.iter().map(|l| l.label.as_str()))
+            .chain(extra.iter().copied()),
     );
     let (charts, legends) = root.split_horizontally(WIDTH - legend_w);
     let areas = charts.split_evenly((panels.len(), 1));
     let legend_areas = legends.split_evenly((panels.len(), 1));
     for ((panel, area), legend) in panels.iter().zip(&areas).zip(&legend_areas) {
-        time_panel(area, panel, t_end, path)?;
-        draw_side_legend(legend, &panel.lines, &[], path)?;
+        time_panel(area, panel, t_end, marks, path)?;
+        draw_side_legend(legend, &panel.lines, extra, path)?;
     }
     root.present().map_err(|e| plot_err(path, e))
 }
@@ -291,6 +336,7 @@ fn time_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     panel: &Panel,
     t_end: f64,
+    marks: &[FaultMark],
     path: &Path,
 ) -> Result<(), RecordingError> {
     let (mut y0, y1) = padded_range(
@@ -323,8 +369,39 @@ fn time_panel<DB: DrawingBackend>(
         .bold_line_style(BLACK.mix(0.15))
         .draw()
         .map_err(|e| plot_err(path, e))?;
-    let px = pixel_size(&chart, (0.0, t_end.max(0.1)), (y0, y1));
+    let x1 = t_end.max(0.1);
+    let px = pixel_size(&chart, (0.0, x1), (y0, y1));
+    // Spans under the lines, the fault lines and labels over them.
+    for m in marks {
+        if let Some(end) = m.end_s.filter(|e| *e > m.applied_s) {
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(m.applied_s.clamp(0.0, x1), y0), (end.clamp(0.0, x1), y1)],
+                    FAULT_COLOR.mix(0.10).filled(),
+                )))
+                .map_err(|e| plot_err(path, e))?;
+        }
+    }
     draw_lines(&mut chart, &panel.lines, px, path)?;
+    let font = (FONT, 15).into_font().color(&FAULT_COLOR);
+    for (i, m) in marks.iter().enumerate() {
+        let t = m.applied_s.clamp(0.0, x1);
+        for dx in [0.0, px.0] {
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(t + dx, y0), (t + dx, y1)],
+                    FAULT_COLOR.stroke_width(1),
+                )))
+                .map_err(|e| plot_err(path, e))?;
+        }
+        // Staggered, so that labels of faults close in time stay readable.
+        let dy = 4 + 18 * (i % 4) as i32;
+        chart
+            .draw_series(std::iter::once(
+                EmptyElement::at((t, y1)) + Text::new(m.label.clone(), (5, dy), font.clone()),
+            ))
+            .map_err(|e| plot_err(path, e))?;
+    }
     Ok(())
 }
 
@@ -336,6 +413,8 @@ struct Cast {
     /// Indices of vehicles without a leader.
     leaders: Vec<usize>,
     t_end: f64,
+    /// The recording's faults.
+    marks: Vec<FaultMark>,
 }
 
 impl Cast {
@@ -356,6 +435,7 @@ impl Cast {
             followers,
             leaders,
             t_end,
+            marks: fault_marks(rec),
         }
     }
     fn name(&self, i: usize) -> &str {
@@ -447,8 +527,74 @@ pub fn plot(rec: &Recording, out_dir: &Path) -> Result<Vec<PathBuf>, RecordingEr
             )?;
             out.push(p);
         }
+
+        if !rec.faults.is_empty() {
+            let p = out_dir.join("recovery.png");
+            recovery_figure(
+                rec,
+                &cast,
+                &p,
+                &format!("Formation errors and faults ({scenario})"),
+            )?;
+            out.push(p);
+        }
     }
     Ok(out)
+}
+
+/// Each follower's formation error as the recovery metrics take it ([`echelon_core::recovery`]:
+/// the true error against its leader, or its brain's own after a hand-over), with the bound
+/// within which the formation counts as back.
+fn recovery_figure(
+    rec: &Recording,
+    cast: &Cast,
+    path: &Path,
+    title: &str,
+) -> Result<(), RecordingError> {
+    let mut series: Vec<Vec<(f64, f64)>> = Vec::new();
+    let fed = crate::report::summarise(rec, &cast.frames, |t, b| {
+        let errors = b.last_recovery_errors();
+        series.resize(errors.len(), Vec::new());
+        for (s, e) in series.iter_mut().zip(errors) {
+            if let Some(e) = e {
+                s.push((t, *e));
+            }
+        }
+    });
+    let mut lines: Vec<Line> = fed
+        .names
+        .iter()
+        .zip(series)
+        .filter(|(_, pts)| !pts.is_empty())
+        .map(|(name, pts)| {
+            let i = cast.frames.index(name);
+            Line {
+                width: i.map_or(2, |i| cast.width(i)),
+                ..Line::solid(name.clone(), vehicle_color(i.unwrap_or(0)), pts)
+            }
+        })
+        .collect();
+    let bound = fed.builder.recovered_within_m();
+    lines.push(Line {
+        label: format!("back within {bound} m (formation.recovered_within_m)"),
+        color: RGBColor(150, 150, 150),
+        dashed: true,
+        width: 1,
+        points: vec![(0.0, bound), (cast.t_end, bound)],
+    });
+    time_figure(
+        path,
+        title,
+        cast.t_end,
+        &cast.marks,
+        &[Panel {
+            title: "formation error: true against the leader, or the brain's own after a hand-over"
+                .into(),
+            y_label: "formation error [m]".into(),
+            lines,
+            non_negative: true,
+        }],
+    )
 }
 
 /// A line's first and last point, colour, and whether it is dashed (virtual follower).
@@ -608,6 +754,7 @@ fn height_figure(cast: &Cast, path: &Path, title: &str) -> Result<(), RecordingE
         path,
         title,
         cast.t_end,
+        &cast.marks,
         &[Panel {
             title: "height = -z (NED z points down; floor at 0)".into(),
             y_label: "height -z [m]".into(),
@@ -645,6 +792,7 @@ fn generator_figure(cast: &Cast, path: &Path, title: &str) -> Result<(), Recordi
         path,
         title,
         cast.t_end,
+        &cast.marks,
         &[
             Panel {
                 title: format!("e1,x: along the virtual vehicle's heading, eq. (7){when}"),
@@ -689,6 +837,7 @@ fn tracking_figure(cast: &Cast, path: &Path, title: &str) -> Result<(), Recordin
         path,
         title,
         cast.t_end,
+        &cast.marks,
         &[Panel {
             title:
                 "|p - p_ref|: true position against the reference handed to the tracking controller"
@@ -731,6 +880,7 @@ fn velocity_figure(cast: &Cast, path: &Path, title: &str) -> Result<(), Recordin
         path,
         title,
         cast.t_end,
+        &cast.marks,
         &[
             Panel {
                 title: "v_x (north)".into(),
@@ -805,6 +955,7 @@ fn distance_figure(
         path,
         title,
         cast.t_end,
+        &cast.marks,
         &[Panel {
             title: "distance between true positions (3-D)".into(),
             y_label: "distance [m]".into(),

@@ -11,9 +11,10 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use echelon_bus::{CLOCK_SOURCE, TopicKind};
+use echelon_bus::{CLOCK_SOURCE, FAULT_SOURCE, TopicKind};
+use echelon_core::faults::FaultOccurrence;
 use echelon_core::scenario::Scenario;
-use echelon_messages::{Command, Message, Pose, Reference, Status, Tick, Truth};
+use echelon_messages::{Command, FaultEvent, Message, Pose, Reference, Status, Tick, Truth};
 use mcap::read::{LinearReader, MessageStream, Options};
 use mcap::records::Record;
 
@@ -92,6 +93,9 @@ pub struct Recording {
     pub scenario: Option<Scenario>,
     /// The clock `<swarm>/mocap/frame`.
     pub clock: Vec<Tick>,
+    /// The fault topic `<swarm>/faults/fault`: every fault the launcher (or `echelon inject`)
+    /// applied, ended or restarted, sorted by frame (stable).
+    pub faults: Vec<FaultEvent>,
     /// Per vehicle, by name.
     pub vehicles: BTreeMap<String, VehicleTrack>,
     /// Channels in the order they appeared.
@@ -229,6 +233,7 @@ impl Recording {
             rec.stopped_at.get_or_insert_with(|| s.to_string());
         }
         push_sorted(&mut rec.clock);
+        push_sorted(&mut rec.faults);
         for track in rec.vehicles.values_mut() {
             push_sorted(&mut track.truth);
             push_sorted(&mut track.pose);
@@ -261,6 +266,10 @@ impl Recording {
             // Only the clock; observers' acknowledgements are not vehicle data.
             return vehicle == CLOCK_SOURCE && get(data, &mut self.clock);
         }
+        if kind == TopicKind::Fault {
+            // Swarm-wide, like the clock: not a vehicle's.
+            return vehicle == FAULT_SOURCE && get(data, &mut self.faults);
+        }
         let track = self.vehicles.entry(vehicle.to_string()).or_default();
         match kind {
             TopicKind::Truth => get(data, &mut track.truth),
@@ -270,6 +279,23 @@ impl Recording {
             TopicKind::Status => get(data, &mut track.status),
             TopicKind::Frame | TopicKind::Fault => false,
         }
+    }
+
+    /// The occurrences the fault events carry, in frame order (an event whose codes name no
+    /// action, target or phase is left out: [`Self::undecodable_faults`] counts them).
+    pub fn fault_occurrences(&self) -> Vec<FaultOccurrence> {
+        self.faults
+            .iter()
+            .filter_map(FaultEvent::occurrence)
+            .collect()
+    }
+
+    /// Fault events whose codes name no action, target or phase.
+    pub fn undecodable_faults(&self) -> usize {
+        self.faults
+            .iter()
+            .filter(|e| e.occurrence().is_none())
+            .count()
     }
 
     /// All messages read.

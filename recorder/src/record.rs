@@ -3,8 +3,9 @@
 //! Loop, until stopped:
 //! 1. wait on the clock `<swarm>/mocap/frame` for at most [`RecorderConfig::poll`] (a
 //!    `Waiter`: no busy spinning; a signal interrupts the wait);
-//! 2. drain the clock, then every vehicle subscriber (queues hold 64 samples, so every one is
-//!    drained on every pass), writing each message;
+//! 2. drain the clock, then the fault topic `<swarm>/faults/fault` (swarm-wide, like the clock)
+//!    and every vehicle subscriber (queues hold 64 samples, so every one is drained on every
+//!    pass), writing each message;
 //! 3. with an observer name: publish a `Tick` on `<swarm>/<observer>/frame` whose `frame` is
 //!    the newest clock frame received before step 2: everything published before that tick
 //!    is now in the file's writer. The lockstep mocap emulator does not run more than a few
@@ -32,9 +33,11 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use echelon_bus::{Bus, CLOCK_SOURCE, Claim, Role, Subscriber, TopicKind, WaitOutcome, Waiter};
+use echelon_bus::{
+    Bus, CLOCK_SOURCE, Claim, FAULT_SOURCE, Role, Subscriber, TopicKind, WaitOutcome, Waiter,
+};
 use echelon_core::scenario::Scenario;
-use echelon_messages::{Command, Pose, Reference, Status, Tick, Truth};
+use echelon_messages::{Command, FaultEvent, Pose, Reference, Status, Tick, Truth};
 
 use crate::codec::Payload;
 use crate::error::RecordingError;
@@ -130,7 +133,7 @@ pub struct RecorderStats {
     pub acks: u64,
     /// Samples the subscribers rejected (non-finite, backwards, superseded).
     pub rejected: u64,
-    /// Topics subscribed to (the clock included).
+    /// Topics subscribed to (the clock and the fault topic included).
     pub topics: usize,
     /// Why it stopped.
     pub reason: StopReason,
@@ -229,7 +232,7 @@ pub enum RecorderEvent<'a> {
     /// start its clock now: nothing published from then on is missed), with the number of
     /// topics subscribed to.
     Ready {
-        /// Topics subscribed to (the clock included).
+        /// Topics subscribed to (the clock and the fault topic included).
         topics: usize,
     },
     /// The file could not be written: the recording stopped (the recorder goes on
@@ -475,6 +478,11 @@ pub fn run_recorder_with(
     let mut clock = bus
         .subscriber::<Tick>(CLOCK_SOURCE, TopicKind::Frame)
         .map_err(|e| bus_err("clock", e))?;
+    // Swarm-wide like the clock: opened (created) at once, so that no fault published from the
+    // first frame on is missed.
+    let mut faults = bus
+        .subscriber::<FaultEvent>(FAULT_SOURCE, TopicKind::Fault)
+        .map_err(|e| bus_err("fault topic", e))?;
     let mut topics: Vec<Topic> = Vec::new();
     let mut warned = Vec::new();
     discover(&bus, config.scenario.as_ref(), &mut topics, &mut warned);
@@ -490,7 +498,7 @@ pub fn run_recorder_with(
     let mut waiter = Waiter::new().map_err(|e| bus_err("waiter", e))?;
     waiter.attach(&clock).map_err(|e| bus_err("waiter", e))?;
     on_event(RecorderEvent::Ready {
-        topics: topics.len() + 1,
+        topics: topics.len() + 2,
     });
 
     let start = Instant::now();
@@ -522,6 +530,7 @@ pub fn run_recorder_with(
             write_one(&mut writer, CLOCK_SOURCE, &t, &mut first_error);
             newest = Some(t);
         });
+        drain_into(&mut faults, FAULT_SOURCE, &mut writer, &mut first_error);
         for topic in &mut topics {
             topic.drain(&mut writer, &mut first_error);
         }
@@ -592,6 +601,7 @@ pub fn run_recorder_with(
         write_one(&mut writer, CLOCK_SOURCE, &t, &mut first_error);
         last_tick = Some(t);
     });
+    drain_into(&mut faults, FAULT_SOURCE, &mut writer, &mut first_error);
     for topic in &mut topics {
         topic.drain(&mut writer, &mut first_error);
     }
@@ -600,11 +610,14 @@ pub fn run_recorder_with(
         on_event(RecorderEvent::Stopped(&s));
         stopped = Some(s);
     }
-    let rejected = topics.iter().map(Topic::rejected).sum::<u64>() + clock.counters().rejected();
-    let topic_count = topics.len() + 1;
+    let rejected = topics.iter().map(Topic::rejected).sum::<u64>()
+        + clock.counters().rejected()
+        + faults.counters().rejected();
+    let topic_count = topics.len() + 2;
     drop(waiter);
     drop(ack);
     drop(topics);
+    drop(faults);
     drop(clock);
     if let Some(w) = writer.take() {
         let counted = w.stats().clone();

@@ -2,11 +2,17 @@
 //! single-process simulator compute, [`echelon_core::summary`]), the distances between
 //! vehicles after settling, and, for the paper's scenarios, the paper's figures beside ours.
 //!
-//! Per frame `k`, each vehicle's [`VehicleSample`] is built from its truth of frame `k`
-//! (position, `Truth::ON_GROUND`), its reference of frame `k` (followers: virtual heading
-//! `heading_rad`, tracking error `‖p - p_ref‖`), and its newest status at or before `k` (brain
-//! state, formation started). A leader publishes no reference: its tracking error is its
-//! status's `tracking_error_m` (its controller's `‖p̂ - p_d‖`).
+//! Per frame `k`, each vehicle's [`VehicleSample`] is built as the launcher builds it from the
+//! bus: from its status of frame `k` (brain state, formation started, the brain's own
+//! formation error; without one the vehicle is not seen in that frame, a missed frame), its
+//! truth of frame `k`, or else its newest before `k` (position, `Truth::ON_GROUND`), and its
+//! reference of frame `k` (followers: virtual heading `heading_rad`; tracking error
+//! `‖p - p_ref‖` once its virtual vehicle is initialised). Without a reference, its tracking
+//! error is its status's `tracking_error_m` (its controller's `‖p̂ - p_d‖`).
+//!
+//! The fault events of the recording (`<swarm>/faults/fault`) are fed to the same builder
+//! ([`SummaryBuilder::add_fault`]), so the summary's faults section
+//! ([`echelon_core::recovery`]) is the run's own.
 
 use std::fmt;
 
@@ -80,15 +86,23 @@ pub struct Report {
     pub notes: Vec<String>,
 }
 
-/// Builds the report of `rec` (see the module doc).
-pub fn report(rec: &Recording) -> Result<Report, RecordingError> {
-    let frames = Frames::new(rec);
-    if frames.names.is_empty() {
-        return Err(RecordingError::Empty(format!(
-            "{}: no vehicle topics in the recording",
-            rec.path.display()
-        )));
-    }
+/// A recording fed into a summary builder ([`summarise`]).
+pub(crate) struct Summarised {
+    /// The builder, every frame added.
+    pub builder: SummaryBuilder,
+    /// Its vehicles, in its order (the scenario's).
+    pub names: Vec<String>,
+    /// What the reader should know.
+    pub notes: Vec<String>,
+}
+
+/// Feeds the frames and fault events of `rec` into a summary builder (module doc), calling
+/// `on_frame(time_s, builder)` after each frame.
+pub(crate) fn summarise(
+    rec: &Recording,
+    frames: &Frames,
+    mut on_frame: impl FnMut(f64, &SummaryBuilder),
+) -> Summarised {
     let mut notes = Vec::new();
     let mut builder = match &rec.scenario {
         Some(s) => SummaryBuilder::for_scenario(s),
@@ -97,14 +111,27 @@ pub fn report(rec: &Recording) -> Result<Report, RecordingError> {
                 "no scenario in the recording: formation errors need the offsets, not computed"
                     .to_string(),
             );
-            SummaryBuilder::new(
+            let b = SummaryBuilder::new(
                 "(unknown)",
                 frames.names.clone(),
                 vec![None; frames.names.len()],
                 0.0,
-            )
+            );
+            match rec.clock.first() {
+                Some(t) if t.dt_s > 0.0 => b.with_frame_rate_hz(1.0 / t.dt_s),
+                _ => b,
+            }
         }
     };
+    for o in rec.fault_occurrences() {
+        builder.add_fault(&o);
+    }
+    let bad = rec.undecodable_faults();
+    if bad > 0 {
+        notes.push(format!(
+            "{bad} fault events with codes that name no action, target or phase: left out"
+        ));
+    }
     // The builder's vehicle order (the scenario's), mapped to our aligned vehicles.
     let builder_names: Vec<String> = match &rec.scenario {
         Some(s) => s.vehicles.iter().map(|v| v.name.clone()).collect(),
@@ -116,27 +143,47 @@ pub fn report(rec: &Recording) -> Result<Report, RecordingError> {
         for (slot, idx) in samples.iter_mut().zip(&map) {
             *slot = idx.and_then(|i| {
                 let v = &frames.vehicles[i];
-                let truth = v.truth.get(&k)?;
-                let status = v.status_at(k);
-                let reference = v.reference.get(&k);
+                let status = v.status.get(&k)?;
+                let truth = v
+                    .truth
+                    .get(&k)
+                    .or_else(|| v.truth.range(..k).next_back().map(|(_, t)| t))?;
+                let reference = v.raw_reference.get(&k);
                 Some(VehicleSample {
                     position_m: truth.position(),
                     on_ground: truth.has(Truth::ON_GROUND),
-                    virtual_heading_rad: reference.map(|r| r.heading_rad),
-                    tracking_error_m: v
-                        .tracking_error(k)
-                        .or_else(|| status.map(|s| s.tracking_error_m)),
-                    formation_started: status.is_some_and(|s| s.formation_has_started()),
-                    state: status
-                        .and_then(|s| s.brain_state().ok())
-                        .unwrap_or(BrainState::Waiting)
-                        .as_str(),
-                    formation_error_m: status.map(|s| s.formation_error_m),
+                    virtual_heading_rad: reference
+                        .filter(|_| status.is_follower())
+                        .map(|r| r.heading_rad),
+                    tracking_error_m: v.tracking_error(k).or(Some(status.tracking_error_m)),
+                    formation_started: status.formation_has_started(),
+                    state: status.brain_state().unwrap_or(BrainState::Failed).as_str(),
+                    formation_error_m: Some(status.formation_error_m),
                 })
             });
         }
         builder.add_frame(t, &samples);
+        on_frame(t, &builder);
     }
+    Summarised {
+        builder,
+        names: builder_names,
+        notes,
+    }
+}
+
+/// Builds the report of `rec` (see the module doc).
+pub fn report(rec: &Recording) -> Result<Report, RecordingError> {
+    let frames = Frames::new(rec);
+    if frames.names.is_empty() {
+        return Err(RecordingError::Empty(format!(
+            "{}: no vehicle topics in the recording",
+            rec.path.display()
+        )));
+    }
+    let Summarised {
+        builder, mut notes, ..
+    } = summarise(rec, &frames, |_, _| {});
     let summary = builder.finish();
     let window_start_s = summary.trigger_time_s.map(|t| t + summary.settle_s);
     if summary.trigger_time_s.is_none() {
