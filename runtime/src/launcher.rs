@@ -24,7 +24,7 @@ use echelon_bus::{
     Bus, CLOCK_SOURCE, FAULT_SOURCE, Publisher, Subscriber, TopicKind, WaitOutcome, Waiter,
     remove_swarm_namespace,
 };
-use echelon_core::faults::{Fault, FaultOccurrence, FaultTarget, Phase};
+use echelon_core::faults::{Fault, FaultTarget, Phase};
 use echelon_core::handover::Handover;
 use echelon_core::names::validate_name as check_name;
 use echelon_core::scenario::{ClockMode, DEFAULT_SCENARIO, Scenario};
@@ -618,7 +618,6 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     }
 
     let mut summary = SummaryBuilder::for_scenario(&scenario);
-    let mut fault_log: Vec<FaultOccurrence> = Vec::new();
     let tty = std::io::stderr().is_terminal() && !args.quiet;
     let mut last_line = Instant::now();
     let mut last_tick: Option<Tick> = None;
@@ -700,14 +699,12 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                     .iter()
                     .map(|w| {
                         let s = find(&w.statuses, k, |s| s.frame)?;
-                        // In lockstep a frame without its plant's truth (out of the barrier)
-                        // is missed, as `echelon report` counts it; in real time it takes the
-                        // newest truth before it.
-                        let t = find(&w.truths, k, |t| t.frame).or_else(|| {
-                            (clock == ClockMode::RealTime)
-                                .then(|| w.truths.iter().rev().find(|t| t.frame <= k).copied())
-                                .flatten()
-                        })?;
+                        // A frame without its plant's truth (a plant out of the barrier, frozen
+                        // or gone) takes the newest truth before it, as `echelon report` does;
+                        // never one that arrived since, so that the summary does not depend on
+                        // how the launcher's wake-ups fell.
+                        let t = find(&w.truths, k, |t| t.frame)
+                            .or_else(|| w.truths.iter().rev().find(|t| t.frame <= k).copied())?;
                         let r = find(&w.references, k, |r| r.frame);
                         let state = BrainState::try_from(s.state).unwrap_or(BrainState::Failed);
                         Some(VehicleSample {
@@ -716,10 +713,15 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                             virtual_heading_rad: r
                                 .filter(|_| s.is_follower())
                                 .map(|r| r.heading_rad),
-                            tracking_error_m: r.map(|r| {
-                                (t.position() - nalgebra::Vector3::from(r.ref_position_ned_m))
-                                    .norm()
-                            }),
+                            // Against the truth of this very frame, else (a plant out of the
+                            // barrier) the controller's own, as `echelon report` computes it.
+                            tracking_error_m: r
+                                .filter(|_| t.frame == k)
+                                .map(|r| {
+                                    (t.position() - nalgebra::Vector3::from(r.ref_position_ned_m))
+                                        .norm()
+                                })
+                                .or(Some(s.tracking_error_m)),
                             formation_started: s.formation_has_started(),
                             state: state.as_str(),
                             formation_error_m: Some(s.formation_error_m),
@@ -763,7 +765,7 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                     settle: &mut settle,
                 };
                 for o in scheduler.run_due(t.frame + 1, &mut env)? {
-                    fault_log.push(o);
+                    summary.add_fault(&o);
                 }
             }
             // Held below a fault's frame until the fault is applied, and paced by the brains
