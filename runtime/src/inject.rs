@@ -18,7 +18,8 @@
 //!   metrics, and `inject` prints what the launcher reports back.
 //! - **A swarm started by hand**: `inject` acts itself: it signals the holder of the target's
 //!   claim; to restart it, it starts the same command line again (read from `/proc/<pid>`, same
-//!   folder and environment, its output into `echelon-inject-<role>-<pid>.log` there); it runs a
+//!   folder and environment, its output into `$TMPDIR/echelon-inject-<binary>-<old pid>.log`,
+//!   /tmp by default); it runs a
 //!   rogue publisher itself; and it publishes the fault's events, which a recorder records.
 //!   Motion-capture faults are applied by the mocap emulator from the event in both cases.
 
@@ -63,6 +64,9 @@ pub struct InjectArgs {
     #[arg(long, default_value = "recorder")]
     pub recorder: String,
 }
+
+/// How long `inject` waits for a first frame of the swarm's clock (a swarm just started).
+const CLOCK_WAIT: Duration = Duration::from_secs(20);
 
 /// What to inject, checked.
 struct Request {
@@ -224,9 +228,9 @@ pub fn run_inject(args: &InjectArgs) -> Result<(), RunError> {
         .publisher::<FaultEvent>(FAULT_SOURCE, TopicKind::Fault)
         .map_err(|e| RunError::failed("fault publisher", e))?;
     // The clock tells the frame and its rate.
-    let tick = newest_tick(&mut clock, Duration::from_secs(5)).ok_or_else(|| {
+    let tick = newest_tick(&mut clock, CLOCK_WAIT).ok_or_else(|| {
         RunError::Failed(format!(
-            "swarm {swarm:?} has no clock (no frame from its mocap emulator within 5 s)"
+            "swarm {swarm:?} has no clock (no frame from its mocap emulator within {CLOCK_WAIT:?})"
         ))
     })?;
     let rate_hz = 1.0 / tick.dt_s;
@@ -413,9 +417,18 @@ fn signal(pid: u32, sig: i32) -> Result<(), RunError> {
     }
 }
 
+/// Waits until process `pid` is gone or a zombie (its parent, not us, reaps it).
 fn wait_gone(pid: u32, timeout: Duration) {
     let deadline = Instant::now() + timeout;
-    while std::path::Path::new(&format!("/proc/{pid}")).exists() && Instant::now() < deadline {
+    let alive = || {
+        std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| {
+            // The state follows the command name's closing parenthesis.
+            s.rsplit_once(')')
+                .and_then(|(_, rest)| rest.trim_start().chars().next())
+                .is_some_and(|c| c != 'Z' && c != 'X')
+        })
+    };
+    while alive() && Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(5));
     }
 }
@@ -467,7 +480,7 @@ fn command_of(pid: u32) -> Result<Again, RunError> {
         || "process".to_string(),
         |n| n.to_string_lossy().into_owned(),
     );
-    let log = cwd.join(format!("echelon-inject-{exe}-{pid}.log"));
+    let log = std::env::temp_dir().join(format!("echelon-inject-{exe}-{pid}.log"));
     Ok(Again {
         argv,
         cwd,

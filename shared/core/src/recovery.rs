@@ -27,7 +27,10 @@
 //! - **Counted followers** of a frame: the vehicles with a scenario leader that have a sample in
 //!   the frame, are airborne, and whose brain is not `failed` (a follower without a sample, a
 //!   brain that is dead or silent, is not counted).
-//! - **In formation** (a frame): at least one follower is counted, and every counted follower
+//! - **In formation** (a frame of an episode): at least one follower is counted, every
+//!   follower that was airborne at `F` is counted again (but the vehicle of a kill or term
+//!   without a restart, which is not coming back: a follower landed by the fault and started
+//!   again is back only once it has rejoined), and every counted follower
 //!   is in state `formation` (or `leading`: a successor flying on in formation with its
 //!   dead-reckoned leader after a hand-over, [`crate::handover`]) with its formation error at
 //!   most the scenario's `formation.recovered_within_m` (default 0.1 m).
@@ -47,7 +50,7 @@
 //! precede its own (the launcher adds frame `F`'s before it adds frame `F - 1`), but must be
 //! added before its own frame is. One added later counts from the next frame added.
 
-use crate::faults::{ActionKind, FaultOccurrence, Phase};
+use crate::faults::{ActionKind, FaultOccurrence, FaultTarget, Phase};
 use crate::summary::VehicleSample;
 use serde::{Deserialize, Serialize};
 
@@ -347,6 +350,7 @@ impl RecoveryTracker {
         }
         // Each follower's error and whether the frame is in formation.
         let mut counted = 0usize;
+        let mut counted_i: Vec<usize> = Vec::with_capacity(n);
         let mut in_formation = true;
         let mut worst: Option<f64> = None;
         for i in 0..self.names.len() {
@@ -367,6 +371,7 @@ impl RecoveryTracker {
                 continue;
             }
             counted += 1;
+            counted_i.push(i);
             worst = max_opt(worst, e);
             let within = e.is_some_and(|e| e <= self.recovered_within_m);
             in_formation &= within && FORMATION_STATES.contains(&s.state);
@@ -415,7 +420,26 @@ impl RecoveryTracker {
                     e.landed[i] = true;
                 }
             }
-            e.in_formation.push((frame, in_formation));
+            // The formation is back only with every follower that flew at F and is to come
+            // back (all but the vehicle of a kill without a restart): a follower landed by the
+            // fault and started again counts once more only when it has rejoined.
+            let gone_for_good = match &e.applied.target {
+                FaultTarget::Brain(v) | FaultTarget::Plant(v)
+                    if e.applied.action.on_process()
+                        && e.applied.action != ActionKind::Freeze
+                        && e.applied.span_frames == 0 =>
+                {
+                    Some(v.as_str())
+                }
+                _ => None,
+            };
+            let all_back = (0..n).all(|i| {
+                self.leaders[i].is_none()
+                    || !e.airborne_at_start[i]
+                    || gone_for_good == Some(self.names[i].as_str())
+                    || counted_i.contains(&i)
+            });
+            e.in_formation.push((frame, in_formation && all_back));
             e.worst = max_opt(e.worst, worst);
             e.least = min_opt(e.least, least);
         }
