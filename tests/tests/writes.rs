@@ -489,14 +489,24 @@ fn a_full_disk_stops_the_recording_not_the_flight() {
         "last {last}, stopped {stopped_frame}"
     );
     assert_eq!(frames, (0..=last).collect::<Vec<_>>(), "every frame once");
-    // Every truth up to the frame before the last tick: the chunk that closed last may end
-    // between a frame's tick and the truths the recorder drained after it.
+    // Every truth but the tail's: the recorder, an observer the clock may run 8 frames ahead
+    // of (the observer lag), drains what came topic by topic, so the chunk that closed last
+    // may end after a batch's ticks and before its truths (under a loaded machine the batch
+    // held frames 154 to 156: two truths were cut with it).
+    let tail = last.saturating_sub(OBSERVER_LAG + 1);
+    assert!(
+        tail > 100,
+        "too little recorded to check: last frame {last}"
+    );
     for v in ["leader", "f1", "f2"] {
         let truths: std::collections::BTreeSet<u64> =
             rec.vehicles[v].truth.iter().map(|t| t.frame).collect();
-        let missing: Vec<u64> = (0..last).filter(|k| !truths.contains(k)).collect();
+        let missing: Vec<u64> = (0..tail).filter(|k| !truths.contains(k)).collect();
         assert!(missing.is_empty(), "{v}: no truth for frames {missing:?}");
     }
     drop(swarm);
     drop(disk);
 }
+
+/// Frames the lockstep clock may run ahead of an observer (the mocap's `--observer-lag`).
+const OBSERVER_LAG: u64 = 8;
