@@ -87,6 +87,10 @@ pub enum EchelonCommand {
         #[arg(long)]
         csv: PathBuf,
     },
+    /// Fly N lockstep runs of a scenario (fault ranges and seeds drawn per run, optionally a
+    /// grid of parameters) on every CPU, resumably, and tabulate the recovery metrics per
+    /// fault kind (table.csv, table.md, recovery.png).
+    Campaign(crate::campaign::CampaignArgs),
     /// Remove a stopped swarm's iceoryx2 files (its root folder and its files in /dev/shm).
     /// Refuses while any of its processes is alive.
     Clean {
@@ -170,6 +174,7 @@ fn open_recording(path: &Path) -> Result<echelon_recorder::Recording, RunError> 
 pub fn run(args: EchelonArgs) -> Result<(), RunError> {
     match args.command {
         EchelonCommand::Run(r) => run_scenario(&r).map(|_| ()),
+        EchelonCommand::Campaign(c) => crate::campaign::run(&c),
         EchelonCommand::Check { scenario } => {
             let s = Scenario::load_or_builtin(&scenario)?;
             for w in s.warnings() {

@@ -3,7 +3,7 @@
 //! The process loops of an Echelon swarm, one per binary, over the library in `echelon-core`:
 //! [`plant`] (an airframe), [`mocap`] (the emulated VICON and, in lockstep, the clock master),
 //! [`brain`] (a leader or a follower), and [`launcher`] (`echelon run`, whose processes
-//! [`supervisor`] starts, restarts and stops). Each binary's `main`
+//! [`supervisor`] starts, restarts and stops; [`campaign`] flies many runs of it). Each binary's `main`
 //! parses its arguments with clap and calls `run` here; [`exit`] maps errors to exit codes in
 //! one place. Every process's diagnostics on standard error go through [`say!`] (from the bus
 //! crate, re-exported here), which never panics: a line that cannot be written (a full disk, a
@@ -23,6 +23,7 @@
 pub mod args;
 pub mod barrier;
 pub mod brain;
+pub mod campaign;
 pub mod exit;
 pub mod fault_schedule;
 pub mod handover;
