@@ -107,6 +107,15 @@ impl GridAxis {
                 "{field:?} is not a dotted field path (e.g. defaults.generator.k1)"
             )));
         }
+        match path[0].as_str() {
+            "seed" => {
+                return Err(usage(
+                    "the runs' seeds come from --seed and --runs, not from the grid".into(),
+                ));
+            }
+            "clock" => return Err(usage("a campaign's runs are all lockstep".into())),
+            _ => {}
+        }
         let texts = split_values(values);
         if texts.iter().any(String::is_empty) {
             return Err(usage(format!("an empty value in {values:?}")));
@@ -163,7 +172,8 @@ fn coerce(old: &toml::Value, new: &toml::Value) -> Result<toml::Value, String> {
             n.type_str()
         )),
         (V::Array(_), n) if is_scalar(n) => Err(format!(
-            "expected an array (the scenario has {old}), got {} {n}",
+            "expected an array (the scenario has {old}), got {} {} {n}",
+            article(n.type_str()),
             n.type_str()
         )),
         (o, V::Array(_)) if is_scalar(o) => Err(format!(
@@ -296,7 +306,7 @@ pub fn variants(
         let scenario: Scenario = d.try_into().map_err(|e: toml::de::Error| {
             RunError::Usage(format!(
                 "--grid {label}: the scenario does not read back: {}",
-                e.to_string().trim()
+                e.to_string().trim().replace('\n', " ")
             ))
         })?;
         let scenario = scenario.validated().map_err(|e| {
@@ -395,6 +405,9 @@ mod tests {
         assert!(e.contains("expected a float"), "{e}");
         let e = err(&["vehicles.f1.offset_m=0.3"]);
         assert!(e.contains("expected an array"), "{e}");
+        assert!(e.contains("got a float 0.3"), "{e}");
+        assert!(GridAxis::parse("seed=1,2").is_err());
+        assert!(GridAxis::parse("clock=real_time").is_err());
         let e = err(&["formation.rejoin_frames=1.5"]);
         assert!(e.contains("expected an integer"), "{e}");
         // Valid TOML of the right type that the scenario refuses: the validation's error.
