@@ -81,10 +81,13 @@ pub struct CampaignArgs {
     /// Fly again the runs that failed in an earlier invocation.
     #[arg(long)]
     pub retry_failed: bool,
-    /// Each run's --barrier-timeout-ms: long, so that runs slowed by each other stay
-    /// deterministic (a plant dropped from the barrier would change a summary).
-    #[arg(long, default_value_t = 20_000)]
-    pub barrier_timeout_ms: u64,
+    /// Each run's --barrier-timeout-ms. Default: echelon run's (1000). A longer one keeps the
+    /// runs bit-identical on a machine so loaded that a live plant is starved for seconds (a
+    /// plant dropped from the barrier changes a summary), but each plant freeze then costs
+    /// twice as much wall time (the motion capture waits that long before it drops the frozen
+    /// plant).
+    #[arg(long)]
+    pub barrier_timeout_ms: Option<u64>,
     /// Prefix of the runs' swarm names (run k flies as <prefix>r<k>). Default: c<pid>.
     #[arg(long)]
     pub swarm_prefix: Option<String>,
@@ -737,9 +740,10 @@ fn start(
         "--summary".into(),
         p.summary().display().to_string(),
         "--quiet".into(),
-        "--barrier-timeout-ms".into(),
-        args.barrier_timeout_ms.to_string(),
     ];
+    if let Some(ms) = args.barrier_timeout_ms {
+        a.extend(["--barrier-timeout-ms".into(), ms.to_string()]);
+    }
     if !args.record {
         a.push("--no-record".into());
     }

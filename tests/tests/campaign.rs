@@ -17,6 +17,10 @@ use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+/// Every campaign's runs: a plant starved for seconds by the parallel tests must not be dropped
+/// from the lockstep barrier (that would change a summary compared bit for bit).
+const BARRIER: [&str; 2] = ["--barrier-timeout-ms", "20000"];
+
 /// A campaign never takes this long, even on a loaded machine (it is no timing assertion).
 const PATIENCE: Duration = Duration::from_secs(900);
 
@@ -61,6 +65,7 @@ fn echelon(args: &[&str]) -> Output {
 fn campaign(swarm: &mut Swarm, label: &str, args: &[&str]) -> String {
     let mut all = vec!["campaign"];
     all.extend_from_slice(args);
+    all.extend(BARRIER);
     let i = swarm.start_exactly(label, "echelon", &all);
     let status = swarm
         .wait(i, PATIENCE)
@@ -415,9 +420,13 @@ fn sigint_stops_every_run_and_the_campaign_goes_on() {
     let out = swarm.dir.path().join("c");
     let out_s = out.display().to_string();
     let prefix = unique_swarm("cmpi");
+    // 90 s of flight: the runs are still flying when the signal comes.
+    let scenario = short_faults(swarm.dir.path());
     let args = [
         "campaign",
-        "section-4-faults",
+        scenario.as_str(),
+        "--duration-s",
+        "90",
         "--runs",
         "2",
         "--jobs",
@@ -426,6 +435,8 @@ fn sigint_stops_every_run_and_the_campaign_goes_on() {
         &out_s,
         "--swarm-prefix",
         &prefix,
+        BARRIER[0],
+        BARRIER[1],
     ];
     let c = swarm.start_exactly("interrupted", "echelon", &args);
     let deadline = Instant::now() + PATIENCE;
@@ -466,7 +477,7 @@ fn sigint_stops_every_run_and_the_campaign_goes_on() {
         );
         assert!(!out.join(format!("runs/{k}/run.json")).exists(), "run {k}");
     }
-    let log = campaign(&mut swarm, "went-on", &args[1..]);
+    let log = campaign(&mut swarm, "went-on", &args[1..args.len() - 2]);
     assert_eq!(started_runs(&log), [0, 1].into(), "{log}");
     assert!(
         log.contains("2 runs: 2 flown now, 0 done before, 0 failed in all"),
