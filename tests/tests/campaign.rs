@@ -193,18 +193,15 @@ fn a_small_campaign_flies_resumes_and_repeats_its_runs() {
         "the seeds drew the same times: {drawn_at:?}"
     );
 
-    // One row: the kill once the summaries carry their faults, "no fault" until then.
-    let has_faults = serde_json::from_str::<serde_json::Value>(&summaries[0])
+    // One row: the kill, applied once in each of the 8 runs.
+    let faults = serde_json::from_str::<serde_json::Value>(&summaries[0])
         .unwrap()
         .get("faults")
-        .is_some();
+        .and_then(|f| f.as_array().map(Vec::len));
+    assert_eq!(faults, Some(1), "the run's summary carries its fault");
     let rows = csv_rows(&out);
     assert_eq!(rows.len(), 1, "{rows:?}");
-    let (kind, faults) = if has_faults {
-        ("kill brain", "8")
-    } else {
-        ("no fault", "0")
-    };
+    let (kind, faults) = ("kill brain", "8");
     assert_eq!(
         rows[0][..6],
         ["0", "base", kind, "8", "0", faults],
