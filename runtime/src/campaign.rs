@@ -83,9 +83,9 @@ pub struct CampaignArgs {
     pub retry_failed: bool,
     /// Each run's --barrier-timeout-ms. Default: echelon run's (1000). A longer one keeps the
     /// runs bit-identical on a machine so loaded that a live plant is starved for seconds (a
-    /// plant dropped from the barrier changes a summary), but each plant freeze then costs
-    /// twice as much wall time (the motion capture waits that long before it drops the frozen
-    /// plant).
+    /// plant dropped from the barrier changes a summary); it costs nothing more for the
+    /// faults (the motion capture drops a plant a fault stopped at once, and a plant stops
+    /// waiting for a brain a fault stopped at once).
     #[arg(long)]
     pub barrier_timeout_ms: Option<u64>,
     /// Prefix of the runs' swarm names (run k flies as <prefix>r<k>). Default: c<pid>.
