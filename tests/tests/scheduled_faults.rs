@@ -200,7 +200,7 @@ impl Drop for Adopted {
 /// `echelon inject` into a swarm started by hand (lockstep, the test an observer of the clock):
 /// targets that are not there and actions that do not fit them are refused (exit 2) saying
 /// what is wrong; a kill of f1's brain with a restart: the claim is taken by a new process with
-/// the same command line, which flies the formation again; the leader untracked for 0.2 s by
+/// the same command line, which flies the formation again; the leader untracked for 0.5 s by
 /// the mocap emulator: f2 holds; the recording holds each fault's events, without an index.
 #[test]
 fn inject_into_a_hand_started_swarm() {
@@ -273,7 +273,9 @@ fn inject_into_a_hand_started_swarm() {
         s.states()
     );
     // A live motion-capture fault through the mocap emulator.
-    let out = inject(&swarm, &["leader", "untracked", "--for-s", "0.2"]);
+    // 0.5 s: the clock may run up to the observer lag (8 frames) past the test's last
+    // acknowledgement while inject starts, and a late event acts for the rest of its span only.
+    let out = inject(&swarm, &["leader", "untracked", "--for-s", "0.5"]);
     assert!(
         out.status.success(),
         "{}",
