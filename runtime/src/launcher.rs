@@ -240,6 +240,24 @@ struct Watched {
     references: VecDeque<Reference>,
 }
 
+impl Watched {
+    /// Takes what arrived on its topics into its queues (the newest 128 truths, 16 statuses
+    /// and references).
+    fn drain(&mut self) {
+        let Watched {
+            truth,
+            status,
+            reference,
+            truths,
+            statuses,
+            references,
+        } = self;
+        truth.drain(|t| keep(truths, t, 128));
+        status.drain(|s| keep(statuses, s, 16));
+        reference.drain(|r| keep(references, r, 16));
+    }
+}
+
 fn keep<T: Copy>(q: &mut VecDeque<T>, v: T, n: usize) {
     if q.len() == n {
         q.pop_front();
@@ -270,17 +288,7 @@ fn settle_frame(
     let deadline = Instant::now() + timeout;
     loop {
         for w in watched.iter_mut() {
-            let Watched {
-                truth,
-                status,
-                reference,
-                truths,
-                statuses,
-                references,
-            } = w;
-            truth.drain(|t| keep(truths, t, 128));
-            status.drain(|s| keep(statuses, s, 16));
-            reference.drain(|r| keep(references, r, 16));
+            w.drain();
         }
         let done = watched.iter().zip(vehicles).all(|(w, v)| {
             let plant_down = down.contains(&FaultTarget::Plant(v.clone()));
@@ -681,17 +689,7 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         let mut ticks = Vec::new();
         tick_sub.drain(|t| ticks.push(t));
         for w in &mut watched {
-            let Watched {
-                truth,
-                status,
-                reference,
-                truths,
-                statuses,
-                references,
-            } = w;
-            truth.drain(|t| keep(truths, t, 128));
-            status.drain(|s| keep(statuses, s, 16));
-            reference.drain(|r| keep(references, r, 16));
+            w.drain();
         }
         for tick in ticks {
             // Frame k - 1 is complete once frame k is out: its statuses and references were

@@ -530,6 +530,37 @@ impl FaultSwarm {
         out
     }
 
+    /// Flies [`WINDOW`] frames on and 5 more (at most `wall` of wall time); returns the
+    /// window's last frame.
+    pub fn fly_window(&mut self, wall: Duration) -> u64 {
+        let to = self.frame + WINDOW;
+        self.run_to(to + 5, wall);
+        to
+    }
+
+    /// Checks that nothing crashed and that every process stops with status 0 on SIGTERM, and
+    /// returns the recording, checked complete.
+    pub fn finish_clean(&mut self) -> echelon_recorder::Recording {
+        assert!(
+            self.crashed(&[]).is_empty(),
+            "crashed: {:?}",
+            self.crashed(&[])
+        );
+        let codes = self.stop();
+        assert_eq!(
+            codes.keys().cloned().collect::<Vec<_>>(),
+            self.process_names(),
+            "not every process was running at the stop: {codes:?}"
+        );
+        assert!(
+            codes.values().all(|c| *c == Some(0)),
+            "unclean exits on SIGTERM: {codes:?}"
+        );
+        let rec = echelon_recorder::Recording::open(&self.recording).expect("recording");
+        assert!(rec.complete, "the recording is not complete");
+        rec
+    }
+
     /// Waits on the clock only (for verbs that do not need statuses).
     pub fn idle(&mut self, d: Duration) {
         let end = Instant::now() + d;

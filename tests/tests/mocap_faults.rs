@@ -19,7 +19,7 @@ use echelon_core::faults::{ActionKind, FaultOccurrence, FaultTarget, Phase};
 use echelon_core::mocap_faults::FaultNoise;
 use echelon_messages::{BrainState, Pose, Truth};
 use echelon_recorder::Recording;
-use echelon_tests::faults::{FaultSwarm, SECTION_4, WINDOW, assert_truly_in_formation};
+use echelon_tests::faults::{FaultSwarm, SECTION_4, assert_truly_in_formation};
 use std::collections::BTreeMap;
 use std::time::Duration;
 
@@ -47,32 +47,6 @@ fn occurrence(
         span_frames,
         value,
     }
-}
-
-/// Nothing crashed, every process stops with status 0 on SIGTERM, the recording is complete;
-/// returns it.
-fn finish(s: &mut FaultSwarm) -> Recording {
-    assert!(s.crashed(&[]).is_empty(), "crashed: {:?}", s.crashed(&[]));
-    let codes = s.stop();
-    assert_eq!(
-        codes.keys().cloned().collect::<Vec<_>>(),
-        s.process_names(),
-        "not every process was running at the stop: {codes:?}"
-    );
-    assert!(
-        codes.values().all(|c| *c == Some(0)),
-        "unclean exits on SIGTERM: {codes:?}"
-    );
-    let rec = Recording::open(&s.recording).expect("recording");
-    assert!(rec.complete, "the recording is not complete");
-    rec
-}
-
-/// Flies [`WINDOW`] frames on and 5 more; returns the window's last frame.
-fn fly_window(s: &mut FaultSwarm) -> u64 {
-    let to = s.frame + WINDOW;
-    s.run_to(to + 5, WALL);
-    to
 }
 
 /// `vehicle`'s recorded poses by frame (every one, in recording order).
@@ -196,8 +170,8 @@ fn the_leader_untracked_for_1_s() {
         "f2 failed at frame {f2_failed}; back in formation at frame {}",
         s.frame
     );
-    let to = fly_window(&mut s);
-    let rec = finish(&mut s);
+    let to = s.fly_window(WALL);
+    let rec = s.finish_clean();
     let mocap = s.log("mocap");
     for line in [
         format!("mocap-emulator: leader untracked from frame {AT} for {span} frames"),
@@ -297,8 +271,8 @@ fn noise_then_latency_on_the_leader() {
     for v in ["leader", "f1", "f2"] {
         stayed(&s, v, lat_at - 1..lat_end + 45, BrainState::Formation);
     }
-    let to = fly_window(&mut s);
-    let rec = finish(&mut s);
+    let to = s.fly_window(WALL);
+    let rec = s.finish_clean();
     let mocap = s.log("mocap");
     for line in [
         format!(
@@ -441,8 +415,8 @@ fn a_flood_of_commands_and_nan_poses_are_ignored_and_counted() {
             (ActionKind::Nan, "leader".to_string(), u64::from(span)),
         ]
     );
-    let to = fly_window(&mut s);
-    let rec = finish(&mut s);
+    let to = s.fly_window(WALL);
+    let rec = s.finish_clean();
     let me = std::process::id();
     let cmd = echelon_bus::service_name(&s.swarm.name, "f1", echelon_bus::TopicKind::Cmd);
     let plant = s.log("plant:f1");

@@ -8,7 +8,6 @@
 
 use echelon_bus::{Role, TopicKind, claim_holder, service_name};
 use echelon_messages::{Command, CommandMode};
-use echelon_recorder::Recording;
 use echelon_tests::faults::{FaultSwarm, SECTION_4, WINDOW, assert_truly_in_formation};
 use echelon_tests::{assert_matches_reference, bin_dir, echelon_start};
 use std::process::{Child, Command as Process, ExitStatus, Stdio};
@@ -19,32 +18,6 @@ const WALL: Duration = Duration::from_secs(120);
 const AT: u64 = 1500;
 /// Generous: a refused claimant exits within milliseconds.
 const REFUSED_WITHIN: Duration = Duration::from_secs(30);
-/// Nothing crashed, every process stops with status 0 on SIGTERM, the recording is complete;
-/// returns it.
-fn finish(s: &mut FaultSwarm) -> Recording {
-    assert!(s.crashed(&[]).is_empty(), "crashed: {:?}", s.crashed(&[]));
-    let codes = s.stop();
-    assert_eq!(
-        codes.keys().cloned().collect::<Vec<_>>(),
-        s.process_names(),
-        "not every process was running at the stop: {codes:?}"
-    );
-    assert!(
-        codes.values().all(|c| *c == Some(0)),
-        "unclean exits on SIGTERM: {codes:?}"
-    );
-    let rec = Recording::open(&s.recording).expect("recording");
-    assert!(rec.complete, "the recording is not complete");
-    rec
-}
-
-/// Flies [`WINDOW`] frames on and 5 more; returns the window's last frame.
-fn fly_window(s: &mut FaultSwarm) -> u64 {
-    let to = s.frame + WINDOW;
-    s.run_to(to + 5, WALL);
-    to
-}
-
 /// The pid that `role`'s claim in `swarm` names, if it is held.
 fn holder_pid(swarm: &str, role: &Role) -> Option<u32> {
     claim_holder(swarm, role)
@@ -289,7 +262,7 @@ fn a_second_brain_plant_mocap_or_recorder_is_refused_and_the_first_flies_on() {
     );
     s.run_to(s.frame + 20, WALL);
     assert!(s.all_in_formation(0.05), "{:?}", s.states());
-    let refused_to = fly_window(&mut s);
+    let refused_to = s.fly_window(WALL);
     // A holder killed with SIGKILL frees its name by itself: started again at once, it claims.
     s.kill("plant:f1");
     s.restart("plant:f1");
@@ -311,8 +284,8 @@ fn a_second_brain_plant_mocap_or_recorder_is_refused_and_the_first_flies_on() {
         "not back in formation: {:?}",
         s.states()
     );
-    let to = fly_window(&mut s);
-    let rec = finish(&mut s);
+    let to = s.fly_window(WALL);
+    let rec = s.finish_clean();
     assert_truly_in_formation(
         &rec,
         &s,
@@ -375,9 +348,9 @@ fn fifty_fast_restarts() {
             .map(|(n, t)| (n.clone(), t.last()))
             .collect::<std::collections::BTreeMap<_, _>>()
     );
-    let to = fly_window(&mut s);
+    let to = s.fly_window(WALL);
     assert_eq!(s.stale_nodes(), 0, "dead nodes left behind");
-    let rec = finish(&mut s);
+    let rec = s.finish_clean();
     assert_truly_in_formation(
         &rec,
         &s,
@@ -465,8 +438,8 @@ fn a_topic_opened_with_another_type_is_refused_and_the_owner_flies_on() {
     drop(node);
     s.run_to(s.frame + 20, WALL);
     assert!(s.all_in_formation(0.05), "{:?}", s.states());
-    let to = fly_window(&mut s);
-    let rec = finish(&mut s);
+    let to = s.fly_window(WALL);
+    let rec = s.finish_clean();
     assert_truly_in_formation(&rec, &s, to, &SECTION_4, "after the foreign opens");
 }
 
@@ -539,7 +512,7 @@ fn a_foreign_publisher_on_a_vehicles_commands_is_ignored_and_counted() {
     }
     let to = s.frame - 5;
     drop(foreign);
-    let rec = finish(&mut s);
+    let rec = s.finish_clean();
     let plant_log = s.log("plant:f1");
     eprintln!("f1's plant said: {plant_log}");
     let topic = service_name(&s.swarm.name, "f1", TopicKind::Cmd);
