@@ -281,15 +281,24 @@ fn inject_into_a_hand_started_swarm() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(s.run_until(500, |s| {
-        s.traces["f2"]
-            .statuses
-            .iter()
-            .rev()
-            .take(400)
-            .any(|(_, st, _)| *st == BrainState::Hold)
-    }));
-    s.run_until(1500, |s| s.all_in_formation(0.05));
+    assert!(
+        s.run_until(500, |s| {
+            s.traces["f2"]
+                .statuses
+                .iter()
+                .rev()
+                .take(400)
+                .any(|(_, st, _)| *st == BrainState::Hold)
+        }),
+        "f2 never held while its leader was untracked: {:?}",
+        s.states()
+    );
+    // Tracked again, the swarm flies the formation again.
+    assert!(
+        s.run_until(1500, |s| s.all_in_formation(0.05)),
+        "not back in formation after the untracked span: {:?}",
+        s.states()
+    );
     // Stop: the restarted brain is ours to stop (by its pid).
     // SAFETY: kill(2) on the pid of the brain this test had inject start.
     unsafe {
