@@ -491,6 +491,14 @@ impl FaultSwarm {
             .collect()
     }
 
+    /// What a failed check saw: the test's frame and every brain's newest status as (frame,
+    /// state, formation error m).
+    pub fn seen(&self) -> String {
+        let last: BTreeMap<&String, Option<(u64, BrainState, f64)>> =
+            self.traces.iter().map(|(n, t)| (n, t.last())).collect();
+        format!("at frame {}: {last:?}", self.frame)
+    }
+
     /// Every brain, by a status of the last 5 frames, in formation with a generator error below
     /// `max_error_m`.
     pub fn all_in_formation(&self, max_error_m: f64) -> bool {

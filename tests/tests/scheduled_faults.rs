@@ -207,7 +207,7 @@ fn inject_into_a_hand_started_swarm() {
     let mut s = FaultSwarm::start("inj", "section-4");
     let swarm = s.swarm.name.clone();
     s.run_to(900, Duration::from_secs(120));
-    assert!(s.all_in_formation(0.05), "{:?}", s.states());
+    assert!(s.all_in_formation(0.05), "{:?}", s.seen());
     for (args, says) in [
         (&["f9/brain", "kill"][..], "no running vehicle f9's brain"),
         (&["f1", "kill"][..], "needs a process"),
@@ -270,7 +270,7 @@ fn inject_into_a_hand_started_swarm() {
     assert!(
         s.run_until(3000, |s| s.all_in_formation(0.05)),
         "not back in formation: {:?}",
-        s.states()
+        s.seen()
     );
     // A live motion-capture fault through the mocap emulator.
     // 0.5 s: the clock may run up to the observer lag (8 frames) past the test's last
@@ -290,14 +290,16 @@ fn inject_into_a_hand_started_swarm() {
                 .take(400)
                 .any(|(_, st, _)| *st == BrainState::Hold)
         }),
-        "f2 never held while its leader was untracked: {:?}",
-        s.states()
+        "f2 never held while its leader was untracked: {}; inject said {:?}; the mocap's log:\n{}",
+        s.seen(),
+        String::from_utf8_lossy(&out.stdout),
+        s.log("mocap")
     );
     // Tracked again, the swarm flies the formation again.
     assert!(
         s.run_until(1500, |s| s.all_in_formation(0.05)),
         "not back in formation after the untracked span: {:?}",
-        s.states()
+        s.seen()
     );
     // Stop: the restarted brain is ours to stop (by its pid).
     // SAFETY: kill(2) on the pid of the brain this test had inject start.
