@@ -22,6 +22,10 @@
 //!   /tmp by default); it runs a
 //!   rogue publisher itself; and it publishes the fault's events, which a recorder records.
 //!   Motion-capture faults are applied by the mocap emulator from the event in both cases.
+//!   Before it exits, `inject` waits (at most 5 s) until the clock has moved past its last
+//!   event, so that the mocap emulator and a recorder have taken it (a sample sent to a
+//!   subscriber not yet connected is lost when its publisher goes); for a motion-capture fault
+//!   a clock that does not move is an error (exit 1), else a warning.
 
 use crate::exit::RunError;
 use crate::rogue::Rogue;
@@ -344,6 +348,11 @@ pub fn run_inject(args: &InjectArgs) -> Result<(), RunError> {
         ActionKind::Untracked | ActionKind::Noise | ActionKind::Latency => {
             let o = occurrence(Phase::Applied, frame);
             publish(&mut events, &o)?;
+            if !linger(&mut clock, frame, &stop) {
+                return Err(RunError::Failed(format!(
+                    "swarm {swarm:?}: the clock did not pass frame {frame} within {LINGER:?}: the mocap emulator may not have taken the fault (is the clock paused, or a lockstep observer gone?)"
+                )));
+            }
             crate::outln!(
                 "swarm {swarm:?}: the mocap emulator applies {} to {} from frame {frame} for {} frames",
                 req.action,
@@ -376,7 +385,38 @@ pub fn run_inject(args: &InjectArgs) -> Result<(), RunError> {
             )?;
         }
     }
+    // Every event above is out; a subscriber that had not yet connected to this process's
+    // publisher when it sent would lose it if the publisher went now: stay until the clock has
+    // moved on (the recorder records the events; best effort: a paused clock only warns).
+    if let Some(t) = newest_tick(&mut clock, Duration::from_millis(100))
+        && !linger(&mut clock, t.frame + 1, &stop)
+    {
+        crate::say!(
+            "echelon inject: the clock of swarm {swarm:?} did not pass frame {} within {LINGER:?}: a recorder may not have recorded the fault's events",
+            t.frame + 1
+        );
+    }
     Ok(())
+}
+
+/// How long `inject` stays, after its last event, for the clock to move on (see [`linger`]).
+const LINGER: Duration = Duration::from_secs(5);
+
+/// Waits until the clock has published a frame after `frame` (at most [`LINGER`], or until a
+/// signal): then the mocap emulator has taken every fault event published before frame `frame`
+/// was composed (it drains them right before composing a frame), and so has every subscriber of
+/// the fault topic that keeps up with the clock. An iceoryx2 sample sent to a subscriber that
+/// has not yet connected to the sending publisher is lost when that publisher goes (seen: a
+/// hand-started swarm's mocap missed an `untracked` event of an `inject` that had exited).
+/// False when the clock did not get there.
+fn linger(clock: &mut Subscriber<Tick>, frame: u64, stop: &StopFlag) -> bool {
+    let deadline = Instant::now() + LINGER;
+    while Instant::now() < deadline && !stop.is_set() {
+        if newest_tick(clock, Duration::from_millis(50)).is_some_and(|t| t.frame > frame) {
+            return true;
+        }
+    }
+    false
 }
 
 /// The newest frame on the clock, waiting at most `timeout` for one.

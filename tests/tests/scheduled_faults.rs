@@ -275,12 +275,27 @@ fn inject_into_a_hand_started_swarm() {
     // A live motion-capture fault through the mocap emulator.
     // 0.5 s: the clock may run up to the observer lag (8 frames) past the test's last
     // acknowledgement while inject starts, and a late event acts for the rest of its span only.
-    let out = inject(&swarm, &["leader", "untracked", "--for-s", "0.5"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    // inject stays until the clock has moved past the fault's first frame (so that the mocap
+    // has taken the event): the test flies the clock meanwhile.
+    let i = s.swarm.start_exactly(
+        "inject-untracked",
+        "echelon",
+        &[
+            "inject",
+            "--swarm",
+            &swarm,
+            "leader",
+            "untracked",
+            "--for-s",
+            "0.5",
+        ],
     );
+    let st = s
+        .fly_until_exit(i, Duration::from_secs(60))
+        .expect("inject ended");
+    let said = s.swarm.log(i);
+    assert!(st.success(), "{said}");
+    assert!(said.contains("applies untracked to leader"), "{said}");
     assert!(
         s.run_until(500, |s| {
             s.traces["f2"]
@@ -290,9 +305,8 @@ fn inject_into_a_hand_started_swarm() {
                 .take(400)
                 .any(|(_, st, _)| *st == BrainState::Hold)
         }),
-        "f2 never held while its leader was untracked: {}; inject said {:?}; the mocap's log:\n{}",
+        "f2 never held while its leader was untracked: {}; inject said {said:?}; the mocap's log:\n{}",
         s.seen(),
-        String::from_utf8_lossy(&out.stdout),
         s.log("mocap")
     );
     // Tracked again, the swarm flies the formation again.
