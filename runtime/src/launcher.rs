@@ -16,6 +16,7 @@
 
 use crate::args::parse_clock;
 use crate::exit::RunError;
+use crate::external_brain::ExternalBrain;
 use crate::fault_schedule::{FaultEnv, FaultScheduler};
 use crate::placement::CpuPlacement;
 use crate::signals::StopFlag;
@@ -157,6 +158,15 @@ pub struct RunArgs {
     /// a machine so loaded that a live plant can be starved for seconds.
     #[arg(long)]
     pub barrier_timeout_ms: Option<u64>,
+    /// Lockstep: one more observer the clock waits for (repeatable): a process of your own that
+    /// reads the flight live, such as a Python tap (the `echelon` package), and acknowledges
+    /// each frame it has read by publishing a Tick with that frame number on
+    /// <swarm>/<NAME>/frame. The clock runs at most 8 frames ahead of its acknowledgement, so it
+    /// reads every frame with no gap; one silent for 10 s is no longer waited for (until it keeps
+    /// up again). Start it before the run's first frames, or within those 10 s. Ignored in real
+    /// time (nothing waits there).
+    #[arg(long = "observer", value_name = "NAME")]
+    pub observers: Vec<String>,
 }
 
 fn open_recording(path: &Path) -> Result<echelon_recorder::Recording, RunError> {
@@ -307,6 +317,16 @@ fn settle_frame(
     }
 }
 
+/// The Rust brain of a vehicle without a `brain_command`: `leader-proc` for a path, else
+/// `follower-proc`.
+fn rust_brain(v: &echelon_core::scenario::VehicleConfig) -> &'static str {
+    if v.path.is_some() {
+        "leader-proc"
+    } else {
+        "follower-proc"
+    }
+}
+
 fn bin_dir(args: &RunArgs) -> Result<PathBuf, RunError> {
     if let Some(d) = &args.bin_dir {
         return Ok(d.clone());
@@ -376,6 +396,17 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         );
     }
     let clock = args.clock.unwrap_or(scenario.clock);
+    for o in &args.observers {
+        check_name(o).map_err(|m| RunError::Usage(format!("--observer {o:?}: {m}")))?;
+        if ["launcher", "recorder"].contains(&o.as_str()) {
+            return Err(RunError::Usage(format!(
+                "--observer {o:?}: the launcher's own observers are \"launcher\" and \"recorder\"; choose another name"
+            )));
+        }
+    }
+    if clock == ClockMode::RealTime && !args.observers.is_empty() {
+        crate::say!("warning: --observer has no effect in real time: nothing waits for it");
+    }
     let stall_s = scenario.supervision.stall_timeout_s;
     if let Some(ms) = args.barrier_timeout_ms
         && ms as f64 / 1000.0 >= stall_s
@@ -462,16 +493,25 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     let mut names = std::collections::BTreeMap::new();
     names.insert(FaultTarget::Mocap, "mocap-emulator".to_string());
     names.insert(FaultTarget::Recorder, "echelon-recorder".to_string());
-    for v in &scenario.vehicles {
-        let bin = if v.path.is_some() {
-            "leader-proc"
-        } else {
-            "follower-proc"
+    // External brains (a vehicle's `brain_command`), their paths resolved once.
+    let cwd = std::env::current_dir().map_err(|e| RunError::failed("the current folder", e))?;
+    let scenario_path = Path::new(spec);
+    let scenario_path = scenario_path.is_file().then_some(scenario_path);
+    let external: Vec<Option<ExternalBrain>> = scenario
+        .vehicles
+        .iter()
+        .map(|v| {
+            v.brain_command
+                .as_ref()
+                .and_then(|c| ExternalBrain::new(&v.name, c, scenario_path, &cwd))
+        })
+        .collect();
+    for (v, e) in scenario.vehicles.iter().zip(&external) {
+        let name = match e {
+            Some(e) => e.name.clone(),
+            None => format!("{}:{}", rust_brain(v), v.name),
         };
-        names.insert(
-            FaultTarget::Brain(v.name.clone()),
-            format!("{bin}:{}", v.name),
-        );
+        names.insert(FaultTarget::Brain(v.name.clone()), name);
         names.insert(
             FaultTarget::Plant(v.name.clone()),
             format!("plant-proc:{}", v.name),
@@ -527,6 +567,7 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
             policy: scenario.restart_policy(kind, vehicle),
         };
     let mut observers = vec![observer.to_string()];
+    observers.extend(args.observers.iter().cloned());
     let recording = run_dir.join("recording.mcap");
     // The recorder's standard output after its ready line: it says there when its file could
     // not be written (a full disk) and the recording stopped.
@@ -582,12 +623,7 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         mocap_args,
         "mocap-emulator.log".into(),
     ))?;
-    for v in &scenario.vehicles {
-        let bin = if v.path.is_some() {
-            "leader-proc"
-        } else {
-            "follower-proc"
-        };
+    for (v, ext) in scenario.vehicles.iter().zip(&external) {
         // The hand-over part on the command line, so that the log shows it (the brain would
         // read the same from the scenario).
         let handover = match scenario.handover_of(&v.name) {
@@ -604,14 +640,28 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         };
         let mut args = common(&["--vehicle", &v.name]);
         args.extend(handover);
-        sup.spawn(spec(
-            format!("{bin}:{}", v.name),
-            ProcessKind::Brain,
-            Some(&v.name),
-            bin,
-            args,
-            format!("{bin}-{}.log", v.name),
-        ))?;
+        match ext {
+            // Its own arguments first, then a brain's.
+            Some(e) => sup.spawn(ProcessSpec {
+                name: e.name.clone(),
+                kind: ProcessKind::Brain,
+                bin: e.program.clone(),
+                args: e.args.iter().cloned().chain(args).collect(),
+                log: logs.join(&e.log),
+                policy: scenario.restart_policy(ProcessKind::Brain, Some(&v.name)),
+            })?,
+            None => {
+                let bin = rust_brain(v);
+                sup.spawn(spec(
+                    format!("{bin}:{}", v.name),
+                    ProcessKind::Brain,
+                    Some(&v.name),
+                    bin,
+                    args,
+                    format!("{bin}-{}.log", v.name),
+                ))?
+            }
+        }
     }
     // Plants last: in lockstep their first truths start the clock, so every brain is up by then.
     let plant_wait = plant_wait_ms.to_string();

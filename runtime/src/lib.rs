@@ -2,7 +2,8 @@
 //!
 //! The process loops of an Echelon swarm, one per binary, over the library in `echelon-core`:
 //! [`plant`] (an airframe), [`mocap`] (the emulated VICON and, in lockstep, the clock master),
-//! [`brain`] (a leader or a follower), and [`launcher`] (`echelon run`, whose processes
+//! [`brain`] (a leader or a follower; [`external_brain`] is a scenario's own brain command, such
+//! as the Python follower), and [`launcher`] (`echelon run`, whose processes
 //! [`supervisor`] starts, restarts and stops; [`campaign`] flies many runs of it), and
 //! [`rogue`], the rogue publishers of the faults `flood` and `nan`. Each binary's `main`
 //! parses its arguments with clap and calls `run` here; [`exit`] maps errors to exit codes in
@@ -26,6 +27,7 @@ pub mod barrier;
 pub mod brain;
 pub mod campaign;
 pub mod exit;
+pub mod external_brain;
 pub mod fault_schedule;
 pub mod handover;
 pub mod inject;

@@ -3,7 +3,8 @@
 //! code 3 when another live process holds it ([`RunError::NameHeld`]); it records its bus node
 //! in the claim before it creates a publisher; and it says in its log, once per publisher, when
 //! a topic it takes from an owner (commands from its brain, poses and the clock from the mocap
-//! emulator) has a foreign publisher, and at its end how many samples it ignored.
+//! emulator) has a foreign publisher, and at its end how many samples it ignored (and, for a
+//! plant's commands, how many of its owner's it refused as non-finite or stale).
 
 use crate::exit::RunError;
 use echelon_bus::{Bus, Claim, ClaimError, Message, Role, Subscriber, claim_holder};
@@ -90,5 +91,24 @@ pub fn say_foreign_total<T: Message>(who: &str, what: &str, sub: &Subscriber<T>)
     crate::say!(
         "{who}: ignored {total} {what} on {:?} from {from}",
         sub.service_name()
+    );
+}
+
+/// At the end: how many samples `sub` refused by its receive checks, by reason ("plant f1:
+/// refused 5 commands on "lab/f1/cmd" from its owner: 3 non-finite, 2 with a frame going
+/// backwards, 0 from a replaced publisher"); nothing when it refused none. Foreign samples are
+/// [`say_foreign_total`]'s.
+pub fn say_refused_total<T: Message>(who: &str, what: &str, sub: &Subscriber<T>) {
+    let c = sub.counters();
+    let total = c.rejected_nonfinite + c.rejected_backwards + c.rejected_superseded;
+    if total == 0 {
+        return;
+    }
+    crate::say!(
+        "{who}: refused {total} {what} on {:?}: {} non-finite, {} with a frame going backwards, {} from a replaced publisher",
+        sub.service_name(),
+        c.rejected_nonfinite,
+        c.rejected_backwards,
+        c.rejected_superseded
     );
 }

@@ -217,6 +217,7 @@ pub fn run_with(config: &PlantRunConfig, stop: &StopFlag) -> Result<(), RunError
         ClockMode::RealTime => real_time(config, &mut ports, &mut plant, stop),
     };
     crate::owners::say_foreign_total(&ports.who, "commands", &ports.cmd);
+    crate::owners::say_refused_total(&ports.who, "commands", &ports.cmd);
     crate::owners::say_foreign_total(&ports.who, "clock frames", &ports.tick);
     result
 }

@@ -76,7 +76,8 @@
 //! successor, and a hand-over offset with `d_x = 0` or, for followers of a path leader,
 //! `|d_x κ_L| ≥ 1` (the successor flies on along the lost leader's motion, so its curvature is
 //! taken as the lost leader's path's); in `[supervision]`, a back-off or its cap that is
-//! negative or not finite, and a stall timeout under 1 s.
+//! negative or not finite, and a stall timeout under 1 s; a vehicle's `brain_command` (an
+//! external brain, [`VehicleConfig::brain_command`]) that is empty or whose program is empty.
 
 use crate::estimator::EstimatorConfig;
 use crate::faults::FaultSpec;
@@ -282,6 +283,19 @@ pub struct VehicleConfig {
     /// precedence over `[supervision.brain]` and `[supervision.plant]`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub supervision: Option<PolicyOverride>,
+    /// An external brain: the program and its first arguments that `echelon run` starts as this
+    /// vehicle's brain instead of `leader-proc` or `follower-proc`, e.g.
+    /// `["python3", "examples/python_follower.py"]`. It gets the arguments a Rust brain gets
+    /// after these (`--swarm S --scenario FILE --clock C --vehicle V`, and the hand-over's
+    /// `--successor`, `--handover-offset` when the vehicle has one), and must follow a brain's
+    /// protocol (`runtime/src/brain.rs`: claim `brain.<vehicle>`, its status, reference and
+    /// command for every frame). Paths: an element with a `/` that is not absolute is resolved
+    /// against the folder of the scenario file when it names something there, else against
+    /// the current folder (the launcher passes it absolute); an element without a `/` is passed
+    /// as it is (a program without one is looked up on `PATH`, as a shell does). Must not be
+    /// empty, nor its program an empty string.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub brain_command: Option<Vec<String>>,
 }
 
 impl VehicleConfig {
@@ -303,6 +317,7 @@ impl VehicleConfig {
             successor: None,
             handover: None,
             supervision: None,
+            brain_command: None,
         }
     }
 }

@@ -407,3 +407,72 @@ fn the_no_inversion_bound_31_is_a_warning_naming_the_vehicle() {
         "{w}"
     );
 }
+
+/// An external brain's command (`brain_command`): parsed from TOML and kept through the
+/// scenario's TOML text (the copy a launcher gives its processes); an empty list, an empty
+/// program and a NUL byte are refused at the field, with the message naming what is wrong.
+#[test]
+fn an_external_brain_command_is_kept_and_its_errors_are_named() {
+    let text = r#"
+        name = "py"
+        [[vehicles]]
+        name = "leader"
+        initial_position_m = [0.0, 0.0, 0.0]
+        path = { kind = "hover" }
+        [[vehicles]]
+        name = "p1"
+        leader = "leader"
+        offset_m = [0.5, 1.0, 0.0]
+        initial_position_m = [1.0, -1.0, 0.0]
+        brain_command = ["python3", "examples/python_follower.py"]
+    "#;
+    let s = Scenario::parse(text, None).expect("parses");
+    s.validate().expect("valid");
+    let cmd = Some(vec![
+        "python3".to_string(),
+        "examples/python_follower.py".to_string(),
+    ]);
+    assert_eq!(s.vehicles[1].brain_command, cmd);
+    assert_eq!(s.vehicles[0].brain_command, None);
+    let again = Scenario::parse(&s.to_toml(), None).expect("its own TOML parses");
+    assert_eq!(again.vehicles[1].brain_command, cmd);
+    let cases: [(Vec<&str>, &str, &str); 4] = [
+        (vec![], "vehicles[1].brain_command", "needs a program"),
+        (vec![""], "vehicles[1].brain_command[0]", "is empty"),
+        (
+            vec!["  ", "x.py"],
+            "vehicles[1].brain_command[0]",
+            "is empty",
+        ),
+        (
+            vec!["python3", "a\0b"],
+            "vehicles[1].brain_command[1]",
+            "NUL",
+        ),
+    ];
+    for (cmd, field, says) in cases {
+        let mut bad = s.clone();
+        bad.vehicles[1].brain_command = Some(cmd.iter().map(|a| a.to_string()).collect());
+        let e = bad.validate().expect_err("refused");
+        assert_eq!(
+            (e.kind, e.field.as_str()),
+            (K::BadCommand, field),
+            "{cmd:?}: {e}"
+        );
+        assert!(e.message.contains(says), "{cmd:?}: {e}");
+    }
+    // As `echelon run` reports it: the file, the field and what is wrong.
+    let e = Scenario::parse(
+        &text.replace("\"python3\", \"examples/python_follower.py\"", ""),
+        None,
+    )
+    .expect("parses")
+    .validate()
+    .expect_err("refused")
+    .in_file("py.toml");
+    assert_eq!(
+        e.to_string(),
+        "py.toml: vehicles[1].brain_command: an external brain's command needs a program: \
+         [\"python3\", \"brain.py\"], not []"
+    );
+}

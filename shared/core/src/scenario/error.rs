@@ -68,6 +68,8 @@ pub enum ScenarioErrorKind {
     UnknownTarget,
     /// A fault (or its restart, or its end) at or after the end of the flight.
     PastEnd,
+    /// A vehicle's `brain_command` that cannot be started: empty, an empty program, a NUL byte.
+    BadCommand,
 }
 
 /// A scenario that cannot be flown: where, why, and which check refused it.

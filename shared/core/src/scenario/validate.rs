@@ -260,6 +260,32 @@ impl Scenario {
         for (k, x) in v.initial_attitude_rpy_rad.iter().enumerate() {
             finite(&at(&format!("initial_attitude_rpy_rad[{k}]")), *x)?;
         }
+        if let Some(cmd) = &v.brain_command {
+            match cmd.first() {
+                None => {
+                    return Err(err(
+                        K::BadCommand,
+                        at("brain_command"),
+                        "an external brain's command needs a program: [\"python3\", \"brain.py\"], not []",
+                    ));
+                }
+                Some(p) if p.trim().is_empty() => {
+                    return Err(err(
+                        K::BadCommand,
+                        at("brain_command[0]"),
+                        format!("the program of an external brain's command is empty ({p:?})"),
+                    ));
+                }
+                Some(_) => {}
+            }
+            if let Some(k) = cmd.iter().position(|a| a.contains('\0')) {
+                return Err(err(
+                    K::BadCommand,
+                    at(&format!("brain_command[{k}]")),
+                    format!("{:?} holds a NUL byte", cmd[k]),
+                ));
+            }
+        }
         match (&v.path, &v.leader) {
             (Some(_), Some(_)) => {
                 return Err(err(
