@@ -1,0 +1,264 @@
+"""echelon.swarm: the namespace as the Rust bus makes it, topics, receive-side checks, owners,
+claims, and layout refusals; with the Rust binaries where the other side must be Rust's."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import iceoryx2 as iox
+import numpy as np
+import pytest
+
+import echelon
+from echelon import (
+    Command,
+    LayoutMismatch,
+    NameHeld,
+    Pose,
+    Status,
+    Swarm,
+    Tick,
+    Truth,
+)
+from echelon.namespace import MAX_ROOT_DIR_LEN, namespace_prefix, qos_of
+
+
+def _nodes(swarm_name: str, root: str):
+    cfg = iox.config.default()
+    cfg.global_cfg.prefix = iox.FileName.new(namespace_prefix(swarm_name))
+    cfg.global_cfg.root_path = iox.Path.new(os.path.join(root, swarm_name) + "/")
+    return [type(n).__name__ for n in iox.Node.list(iox.ServiceType.Ipc, cfg)]
+
+
+# -- namespace ----------------------------------------------------------------------------------
+
+
+def test_a_short_name_is_readable_in_the_prefix_and_the_root_is_under_the_env(
+    swarm_name, iox_root
+):
+    with Swarm(swarm_name) as s:
+        assert s.prefix == f"e.{swarm_name}."
+        assert s.root == os.path.join(iox_root, swarm_name)
+        assert s.node_id > 0
+        assert os.path.isdir(os.path.join(s.root, "nodes"))
+        # The node's files in /dev/shm carry the swarm's prefix.
+        assert any(f.startswith(s.prefix) for f in os.listdir("/dev/shm"))
+    assert _nodes(swarm_name, iox_root) == []
+
+
+def test_bad_names_and_roots_are_refused_naming_the_value(iox_root):
+    with pytest.raises(echelon.InvalidName, match=r"'a\.b'.*'\.'"):
+        Swarm("a.b")
+    with pytest.raises(echelon.InvalidName, match="at most 32"):
+        Swarm("x" * 33)
+    with pytest.raises(echelon.RootTooLong, match=str(MAX_ROOT_DIR_LEN)):
+        Swarm("lab", root_base="/tmp/" + "d" * 60)
+    with Swarm("okname") as s:
+        with pytest.raises(echelon.InvalidName, match="unknown topic kind 'posee'"):
+            s.subscribe("v1", "posee")
+        with pytest.raises(echelon.InvalidName, match="vehicle name 'v/1'"):
+            s.publisher("v/1", "pose")
+        with pytest.raises(echelon.InvalidName, match="claim role 'pilot.f1'"):
+            s.claim("pilot.f1")
+
+
+def test_qos_is_the_rust_sizing():
+    # shared/bus/src/qos.rs
+    assert qos_of("frame") == qos_of("fault")
+    assert qos_of("frame").max_subscribers == 1024
+    assert qos_of("pose").max_subscribers == 24 and qos_of("pose").subscriber_buffer == 64
+
+
+# -- topics and checks --------------------------------------------------------------------------
+
+
+def test_publish_stamps_a_copy_and_a_subscriber_gets_copies_arrays_and_the_newest(
+    swarm_name, iox_root
+):
+    with Swarm(swarm_name, node_name="a") as a, Swarm(swarm_name, node_name="b") as b:
+        sub = b.subscribe("v1", "pose")
+        pub = a.publisher("v1", "pose")
+        assert not sub.wait(0.01)
+        msg = Pose(frame=3, time_s=0.06, position_ned_m=(1.0, 2.0, -0.5), tracked=1)
+        before = time.monotonic_ns()
+        pub.publish(msg)
+        assert msg.stamp_wall_ns == 0  # the caller's message is not changed
+        assert sub.wait(2.0)
+        got = sub.receive()
+        assert isinstance(got, Pose) and got.frame == 3
+        assert list(got.position_ned_m) == [1.0, 2.0, -0.5]
+        assert before <= got.stamp_wall_ns <= time.monotonic_ns()
+        assert sub.receive() is None
+        for f in (4, 5, 6):
+            pub.publish(Pose(frame=f, time_s=f * 0.02))
+        arr = sub.drain_array()
+        assert arr.dtype == echelon.DTYPES["pose"] and list(arr["frame"]) == [4, 5, 6]
+        np.testing.assert_allclose(arr["time_s"], [0.08, 0.10, 0.12])
+        arr["frame"][0] = 9  # writable
+        for f in (7, 8):
+            pub.publish(Pose(frame=f))
+        assert sub.latest().frame == 8
+        assert sub.counters.received == 6 and sub.counters.accepted == 6
+        with pytest.raises(TypeError, match="echelon::Pose.v1"):
+            pub.publish(Truth(frame=9))
+
+
+def test_non_finite_and_backwards_frames_are_dropped_and_counted_restarts_accepted(
+    swarm_name, iox_root
+):
+    with Swarm(swarm_name, node_name="a") as a, Swarm(swarm_name, node_name="b") as b:
+        sub = b.subscribe("v1", "status")
+        pub = a.publisher("v1", "status")
+        for f in (10, 10, 8, 11):
+            pub.publish(Status(frame=f))
+        bad = Status(frame=12)
+        bad.start_position_ned_m[2] = float("inf")
+        pub.publish(bad)
+        bad = Status(frame=12, heading_rad=float("nan"))
+        pub.publish(bad)
+        pub.publish(Status(frame=2))  # at most half the last: the frame source restarted
+        pub.publish(Status(frame=3))
+        assert [m.frame for m in sub.drain()] == [10, 10, 11, 2, 3]
+        c = sub.counters
+        assert (c.rejected_nonfinite, c.rejected_backwards, c.restarts) == (2, 1, 1)
+        assert sub.rejected == 3 and c.received == 8
+        # A new publisher (a restarted process) may start lower; the old one is superseded.
+        with Swarm(swarm_name, node_name="c") as c2:
+            pub2 = c2.publisher("v1", "status")
+            pub2.publish(Status(frame=1))
+            assert [m.frame for m in sub.drain()] == [1]
+            assert sub.counters.restarts == 2
+            pub.publish(Status(frame=50))
+            pub2.publish(Status(frame=2))
+            assert [m.frame for m in sub.drain()] == [2]
+            assert sub.counters.rejected_superseded == 1
+
+
+def test_wait_any_says_which_subscribers_were_notified(swarm_name, iox_root):
+    with Swarm(swarm_name, node_name="a") as a, Swarm(swarm_name, node_name="b") as b:
+        s1, s2 = b.subscribe("v1", "cmd"), b.subscribe("v2", "cmd")
+        p2 = a.publisher("v2", "cmd")
+        assert b.wait_any([s1, s2], 0.01) == []
+        p2.publish(Command(frame=1))
+        assert b.wait_any([s1, s2], 2.0) == [s2]
+        assert b.wait_any([s1, s2], 0.01) == []  # the notification was consumed
+        assert s2.receive().frame == 1
+
+
+def test_a_subscriber_with_an_owner_takes_only_the_claim_holders_samples(swarm_name, iox_root):
+    with Swarm(swarm_name, node_name="brain") as brain, Swarm(
+        swarm_name, node_name="rogue"
+    ) as rogue, Swarm(swarm_name, node_name="plant") as plant:
+        claim = brain.claim("brain.f1")
+        claim.record_node(brain)
+        cmds = plant.subscribe("f1", "cmd", owner="brain.f1")
+        mine, theirs = brain.publisher("f1", "cmd"), rogue.publisher("f1", "cmd")
+        mine.publish(Command(frame=1))
+        theirs.publish(Command(frame=2))
+        theirs.publish(Command(frame=3))
+        mine.publish(Command(frame=4))
+        assert [c.frame for c in cmds.drain()] == [1, 4]
+        assert cmds.foreign == 2 and cmds.rejected == 2
+        (f,) = cmds.foreign_publishers
+        assert f.pid == os.getpid() and f.ignored == 2 and f.owner_pid == os.getpid()
+        # With the claim released nobody is the owner: everything is foreign.
+        claim.release()
+        with Swarm(swarm_name, node_name="late") as late:
+            late.publisher("f1", "cmd").publish(Command(frame=5))
+            assert cmds.drain() == [] and cmds.foreign == 3
+
+
+def test_a_claim_is_refused_while_held_and_free_after_release_or_close(swarm_name, iox_root):
+    with Swarm(swarm_name) as s:
+        c = s.claim("plant.f1")
+        with pytest.raises(NameHeld) as e:
+            s.claim("plant.f1")
+        assert e.value.pid == os.getpid()
+        assert "vehicle f1's plant is already running as pid" in str(e.value)
+        assert [r for r, _h in s.held_claims()] == ["plant.f1"]
+        c.release()
+        assert not os.path.exists(c.path)
+        s.claim("plant.f1")
+        path = os.path.join(s.root, "claims", "plant.f1")
+        assert os.path.exists(path)
+    assert not os.path.exists(path)
+
+
+# -- layout refusals ----------------------------------------------------------------------------
+
+
+def _foreign_service(swarm: Swarm, service: str, cls):
+    """A topic made by another program, with its own payload type, through iceoryx2 directly."""
+    return swarm._node.service_builder(iox.ServiceName.new(service)).publish_subscribe(
+        cls
+    ).open_or_create()
+
+
+def test_a_topic_of_another_payload_type_is_refused_naming_both_types(swarm_name, iox_root):
+    import ctypes
+
+    class OldPose(ctypes.Structure):
+        # A pose of another version: same name stem, one field less.
+        _fields_ = [(n, t) for n, t in Pose._fields_ if n != "acceleration_ned_mps2"]
+
+        @staticmethod
+        def type_name():
+            return "echelon::Pose.v1"
+
+    class PoseV2(ctypes.Structure):
+        _fields_ = Pose._fields_
+
+        @staticmethod
+        def type_name():
+            return "echelon::Pose.v2"
+
+    with Swarm(swarm_name, node_name="other") as other, Swarm(swarm_name) as s:
+        keep = [
+            _foreign_service(other, f"{swarm_name}/v1/pose", Truth),
+            _foreign_service(other, f"{swarm_name}/v2/pose", OldPose),
+            _foreign_service(other, f"{swarm_name}/v3/pose", PoseV2),
+        ]
+        with pytest.raises(LayoutMismatch) as e:
+            s.subscribe("v1", "pose")
+        text = str(e.value)
+        assert "echelon::Truth.v1 (176 bytes" in text and "echelon::Pose.v1 (160 bytes" in text
+        assert f"{swarm_name}/v1/pose" in text
+        assert e.value.theirs == ("echelon::Truth.v1", 176, 8)
+        with pytest.raises(LayoutMismatch, match=r"echelon::Pose\.v1 \(136 bytes"):
+            s.publisher("v2", "pose")
+        with pytest.raises(LayoutMismatch, match=r"echelon::Pose\.v2 \(160 bytes"):
+            s.subscribe("v3", "pose")
+        assert isinstance(e.value, echelon.EchelonError)
+        del keep
+
+
+# -- signals ------------------------------------------------------------------------------------
+
+_BLOCKED = """
+import sys, echelon
+s = echelon.Swarm(sys.argv[1])
+sub = s.subscribe("v1", "pose")
+print("ready", flush=True)
+while True:
+    sub.wait(30.0)
+"""
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_ends_a_blocked_wait_and_leaves_no_node(sig, swarm_name, iox_root, procs):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    p = procs.start(
+        [sys.executable, "-c", _BLOCKED, swarm_name], "blocked", stdout=subprocess.PIPE, env=env
+    )
+    assert p.stdout.readline().strip() == b"ready", procs.log(p)
+    assert _nodes(swarm_name, iox_root) == ["Alive"]
+    p.send_signal(sig)
+    rc = p.wait(timeout=10)
+    # SIGTERM: Terminated, a quiet exit 0; SIGINT: KeyboardInterrupt, Python's own ending.
+    assert rc == (0 if sig == signal.SIGTERM else -signal.SIGINT), procs.log(p)
+    assert _nodes(swarm_name, iox_root) == []
