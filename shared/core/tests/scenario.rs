@@ -418,7 +418,7 @@ fn an_external_brain_command_is_kept_and_its_errors_are_named() {
         [[vehicles]]
         name = "leader"
         initial_position_m = [0.0, 0.0, 0.0]
-        path = { kind = "hover" }
+        path = { kind = "hover", position_m = [0.0, 0.0, -1.0] }
         [[vehicles]]
         name = "p1"
         leader = "leader"
