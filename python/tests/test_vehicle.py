@@ -44,6 +44,11 @@ RATE_HZ = 50.0
 OBSERVER = "pytap"
 # Wall-time bound of a flight: generous (a loaded machine), the pass/fail checks are sim-time.
 FLIGHT_WALL_S = 600.0
+# By hand, the barrier's waits (a plant's for its brain, the mocap's for a plant and for the
+# test's acknowledgements) are long enough that no participant is dropped on a loaded machine:
+# the flight is then the same whatever the scheduler does.
+PLANT_WAIT = ["--barrier-timeout-ms", "20000"]
+MOCAP_WAIT = ["--barrier-timeout-ms", "40000", "--observer-timeout-ms", "60000"]
 
 # The leader flies a circle of radius 3 m at 0.5 m/s, 1.5 m up (curvature 1/3 1/m); p1 follows
 # it 0.5 m behind and 1 m to its right, f2 follows p1 0.5 m behind and 0.5 m to its right (the
@@ -178,10 +183,12 @@ def test_the_python_follower_flies_by_hand_to_formation(procs, swarm_name, iox_r
     tap = Tap(swarm_name, ["leader", "p1"])
     try:
         mocap = procs.start(
-            ["mocap-emulator", *common, "--frames", str(frames), "--observers", OBSERVER], "mocap"
+            ["mocap-emulator", *common, "--frames", str(frames), "--observers", OBSERVER,
+             *MOCAP_WAIT],
+            "mocap",
         )
         for v in ("leader", "p1"):
-            procs.start(["plant-proc", *common, "--vehicle", v], f"plant-{v}")
+            procs.start(["plant-proc", *common, "--vehicle", v, *PLANT_WAIT], f"plant-{v}")
         procs.start(["leader-proc", *common, "--vehicle", "leader"], "leader")
         p1 = procs.start([sys.executable, str(FOLLOWER), *common, "--vehicle", "p1"], "p1")
         tap.follow(lambda: mocap.poll() is not None, "the flight")
@@ -228,11 +235,12 @@ def fly_p1_by_hand(procs, swarm_name, tmp_path, brain: str, frames: int) -> Tap:
     tap = Tap(swarm, ["leader", "p1"])
     try:
         mocap = procs.start(
-            ["mocap-emulator", *common, "--frames", str(frames), "--observers", OBSERVER],
+            ["mocap-emulator", *common, "--frames", str(frames), "--observers", OBSERVER,
+             *MOCAP_WAIT],
             f"mocap-{brain}",
         )
         for v in ("leader", "p1"):
-            procs.start(["plant-proc", *common, "--vehicle", v], f"plant-{v}-{brain}")
+            procs.start(["plant-proc", *common, "--vehicle", v, *PLANT_WAIT], f"plant-{v}-{brain}")
         procs.start(["leader-proc", *common, "--vehicle", "leader"], f"leader-{brain}")
         if brain == "python":
             procs.start([sys.executable, str(FOLLOWER), *common, "--vehicle", "p1"], "p1-python")

@@ -1,5 +1,6 @@
 //! `echelon run`: flies a scenario as real processes. It spawns the motion-capture emulator, one
-//! plant and one brain per vehicle, watches the bus (the clock, every truth, status and reference)
+//! plant and one brain per vehicle (`leader-proc`, `follower-proc`, or the vehicle's own
+//! `brain_command`: [`crate::external_brain`]), watches the bus (the clock, every truth, status and reference)
 //! to show a live status line and compute the run's summary ([`echelon_core::summary`]), stops
 //! everything cleanly after `--duration-s` of sim time or on Ctrl-C, and prints the summary table
 //! (and writes it as JSON with `--summary FILE`).

@@ -8,6 +8,10 @@
 //! `k + 1`. A plant that starts while the swarm flies joins at the next frame. In real time it
 //! integrates on the wall clock with the latest command held, waking on each command, and
 //! publishes its truth for the next motion-capture frame's instant (see the doc of its real-time loop, `real_time`).
+//!
+//! It takes commands from its brain's node alone (the `brain.<vehicle>` claim); of those it
+//! refuses the non-finite ones and those whose frame goes backwards, and says at its end how many
+//! it refused and why (`echelon_bus::RxCounters`).
 
 use crate::args::{FlagScenario, SwarmArgs, flag_vehicle, one_vehicle, parse_vec3};
 use crate::exit::RunError;
