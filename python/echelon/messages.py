@@ -486,7 +486,7 @@ def _dtype(cls: Type[Message]) -> np.dtype:
         offsets.append(getattr(cls, name).offset)
     return np.dtype(
         {"names": names, "formats": formats, "offsets": offsets, "itemsize": ctypes.sizeof(cls)},
-        align=False,
+        align=True,
     )
 
 

@@ -262,3 +262,98 @@ def test_a_signal_ends_a_blocked_wait_and_leaves_no_node(sig, swarm_name, iox_ro
     # SIGTERM: Terminated, a quiet exit 0; SIGINT: KeyboardInterrupt, Python's own ending.
     assert rc == (0 if sig == signal.SIGTERM else -signal.SIGINT), procs.log(p)
     assert _nodes(swarm_name, iox_root) == []
+
+
+# -- with the Rust processes ------------------------------------------------------------------
+
+LONG = "a-swarm-name-of-thirty-two-chars"
+
+
+def _clean_output(bin_dir, swarm: str) -> str:
+    out = subprocess.run(
+        [str(bin_dir / "echelon"), "clean", "--swarm", swarm],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 0, out.stderr
+    return out.stderr
+
+
+def test_a_long_name_is_hashed_into_the_prefix_the_rust_processes_use(bin_dir, iox_root, procs):
+    assert len(LONG) == 32
+    # What the Rust code says the prefix is ("... no /dev/shm/<prefix>*)").
+    said = re.search(r"/dev/shm/(\S+)\*", _clean_output(bin_dir, LONG))
+    assert said, "echelon clean named no prefix"
+    with Swarm(LONG) as s:
+        assert s.prefix == said.group(1)
+        assert not s.prefix.startswith("e.") and len(s.prefix) <= 15
+        # And a Rust plant in that swarm is seen: its first truth, at its initial position.
+        truth = s.subscribe("leader", "truth", owner="plant.leader")
+        plant = procs.start(
+            ["plant-proc", "--swarm", LONG, "--scenario", "section-4", "--clock", "lockstep"]
+            + ["--vehicle", "leader"],
+            "plant",
+        )
+        deadline = time.monotonic() + 60
+        first = None
+        while first is None and time.monotonic() < deadline and plant.poll() is None:
+            truth.wait(0.5)
+            first = truth.receive()
+        assert first is not None, procs.log(plant)
+        assert first.frame == 0 and list(first.position_ned_m) == [-1.0, 0.48, 0.0]
+        assert first.has(Truth.ON_GROUND)
+        assert any(f.startswith(s.prefix) for f in os.listdir("/dev/shm"))
+
+
+def _wait_for_claim(swarm: Swarm, role: str, proc, procs):
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        held = dict(swarm.held_claims())
+        if role in held and held[role].pid == proc.pid:
+            return held[role]
+        assert proc.poll() is None, procs.log(proc)
+        time.sleep(0.05)
+    pytest.fail(f"{role} not claimed by pid {proc.pid}: {procs.log(proc)}")
+
+
+def test_a_rust_brain_refuses_a_python_claimant_and_a_python_one_a_rust_brain(
+    swarm_name, procs
+):
+    common = ["--swarm", swarm_name, "--scenario", "section-4", "--clock", "lockstep"]
+    with Swarm(swarm_name) as s:
+        # A Rust brain holds brain.leader (it waits for a clock that never comes).
+        brain = procs.start(["leader-proc", *common, "--vehicle", "leader"], "leader")
+        holder = _wait_for_claim(s, "brain.leader", brain, procs)
+        assert holder.node is not None  # it recorded its node, as the Python side reads it
+        with pytest.raises(NameHeld) as e:
+            s.claim("brain.leader")
+        assert e.value.pid == brain.pid
+        assert f"vehicle leader's brain is already running as pid {brain.pid}" in str(e.value)
+        # A Python brain holds brain.f1: the Rust one is refused (exit 3) naming our pid.
+        mine = s.claim("brain.f1")
+        mine.record_node(s)
+        rust = procs.start(
+            ["follower-proc", *common, "--vehicle", "f1", "--leader", "leader"]
+            + ["--offset", "0.35,0.35,-0.3"],
+            "f1",
+        )
+        assert rust.wait(timeout=60) == 3, procs.log(rust)
+        assert (
+            f"vehicle f1's brain is already running as pid {os.getpid()}" in procs.log(rust)
+        ), procs.log(rust)
+        # Released, the Rust brain takes it.
+        mine.release()
+        again = procs.start(
+            ["follower-proc", *common, "--vehicle", "f1", "--leader", "leader"]
+            + ["--offset", "0.35,0.35,-0.3"],
+            "f1-again",
+        )
+        _wait_for_claim(s, "brain.f1", again, procs)
+        # A brain killed with SIGKILL frees its name: the Python claimant takes it at once.
+        brain.kill()
+        brain.wait()
+        taken = s.claim("brain.leader")
+        held = dict(s.held_claims())
+        assert taken.held and held["brain.leader"].pid == os.getpid()
+        assert held["brain.f1"].pid == again.pid

@@ -37,6 +37,7 @@ use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3};
 
+pub mod layout;
 pub mod topic;
 pub mod wire;
 
