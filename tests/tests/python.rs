@@ -97,3 +97,10 @@ fn python_swarm() {
 fn python_tap() {
     pytest("python_tap", "test_tap.py");
 }
+
+/// The Python vehicle: `examples/python_follower.py` by hand and in a cascade by `echelon run`
+/// (a scenario `brain_command`), and Python's NaN and stale frames refused by Rust receivers.
+#[test]
+fn python_vehicle() {
+    pytest("python_vehicle", "test_vehicle.py");
+}
