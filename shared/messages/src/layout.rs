@@ -50,7 +50,7 @@ pub struct TypeLayout {
     pub size: usize,
     /// `align_of`, bytes.
     pub align: usize,
-    /// Every field, in declaration (and offset) order.
+    /// Every field, in memory (offset) order.
     pub fields: Vec<FieldLayout>,
 }
 
@@ -98,20 +98,16 @@ fn describe<T, F: FieldType>(_get: fn(&T) -> &F) -> (&'static str, usize, usize)
     (F::ELEMENT, F::COUNT, size_of::<F>())
 }
 
-/// The layout of `$ty`, listing every field: the pattern in `exhaustive` does not compile when a
-/// field is missing from the list or named wrongly.
+/// The layout of `$ty`, listing every field (in any order; the layout has them in memory
+/// order): the pattern in `exhaustive` does not compile when a field is missing from the list or
+/// named wrongly.
 macro_rules! layout_of {
     ($ty:ident { $($field:ident),* $(,)? }) => {{
         #[allow(dead_code)]
         fn exhaustive(v: &$ty) {
             let $ty { $($field: _),* } = v;
         }
-        TypeLayout {
-            type_name: <$ty as Message>::TYPE_NAME,
-            kind: <$ty as Message>::KIND.as_str(),
-            size: size_of::<$ty>(),
-            align: align_of::<$ty>(),
-            fields: vec![$({
+        let mut fields = vec![$({
                 let (element, count, size) = describe(|v: &$ty| &v.$field);
                 FieldLayout {
                     name: stringify!($field),
@@ -120,7 +116,15 @@ macro_rules! layout_of {
                     element,
                     count,
                 }
-            }),*],
+            }),*];
+        // In memory order, whatever the order of the list.
+        fields.sort_by_key(|f: &FieldLayout| f.offset);
+        TypeLayout {
+            type_name: <$ty as Message>::TYPE_NAME,
+            kind: <$ty as Message>::KIND.as_str(),
+            size: size_of::<$ty>(),
+            align: align_of::<$ty>(),
+            fields,
         }
     }};
 }
