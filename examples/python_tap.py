@@ -100,7 +100,9 @@ class Tap:
         if self.fixed is not None:
             return
         found = set(self.swarm.discover_vehicles("pose"))
-        found.update(r.split(".", 1)[1] for r, _h in self.swarm.held_claims() if r.startswith("plant."))
+        for role, _holder in self.swarm.held_claims():
+            if role.startswith("plant."):
+                found.add(role.split(".", 1)[1])
         for v in sorted(found):
             self._follow(v)
 
@@ -251,7 +253,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         try:
             plot = Plot()
         except ImportError:
-            print("python_tap.py: --plot needs matplotlib (pip install matplotlib)", file=sys.stderr)
+            print(
+                "python_tap.py: --plot needs matplotlib (pip install matplotlib)", file=sys.stderr
+            )
             return 2
     os.umask(0o077)  # the swarm's files are private to their user, as the Rust processes make them
     swarm = None

@@ -69,7 +69,9 @@ def validate_name(name: str, what: str = "name") -> str:
     if not name:
         raise InvalidName(f"empty {what} (expected 1..={MAX_NAME_LEN} characters)")
     if len(name) > MAX_NAME_LEN:
-        raise InvalidName(f"{what} {name!r} is {len(name)} characters long (at most {MAX_NAME_LEN})")
+        raise InvalidName(
+            f"{what} {name!r} is {len(name)} characters long (at most {MAX_NAME_LEN})"
+        )
     for c in name:
         if not _NAME.fullmatch(c):
             raise InvalidName(

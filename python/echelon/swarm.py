@@ -38,7 +38,7 @@ import threading
 import time
 import weakref
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple, Type
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Type
 
 import iceoryx2 as iox
 import numpy as np
@@ -55,7 +55,7 @@ from .errors import (
     RootTooLong,
     Terminated,
 )
-from .messages import CLOCK_SOURCE, DTYPES, FAULT_SOURCE, MESSAGE_OF_KIND, Message
+from .messages import DTYPES, MESSAGE_OF_KIND, Message
 from .namespace import (
     EVENT_ID_MAX,
     EVENT_SUFFIX,
@@ -399,7 +399,8 @@ class Subscriber:
         qos = qos_of(kind)
         self._pubsub, self._event = swarm._open_services(self.service, self.cls, qos)
         try:
-            self._port = self._pubsub.subscriber_builder().buffer_size(qos.subscriber_buffer).create()
+            builder = self._pubsub.subscriber_builder().buffer_size(qos.subscriber_buffer)
+            self._port = builder.create()
             self._listener = self._event.listener_builder().create()
             self._waitset = swarm._waitset()
             self._guard = self._waitset.attach_notification(self._listener)
@@ -612,7 +613,9 @@ class Publisher:
         try:
             self._port.update_connections()
         except Exception as e:
-            raise BusError(f"cannot connect to the subscribers of {self.service!r}: {_words(e)}") from e
+            raise BusError(
+                f"cannot connect to the subscribers of {self.service!r}: {_words(e)}"
+            ) from e
 
     @property
     def closed(self) -> bool:
@@ -757,7 +760,9 @@ class Swarm:
                 for g in guards:
                     g.delete()
                 ws.delete()
-                raise BusError(f"cannot attach {len(subs)} listeners to a wait set: {_words(e)}") from e
+                raise BusError(
+                    f"cannot attach {len(subs)} listeners to a wait set: {_words(e)}"
+                ) from e
             entry = (ws, guards, subs)
             self._waitsets[key] = entry
             while len(self._waitsets) > 8:
@@ -995,9 +1000,12 @@ def remove_namespace(name: str, root_base: Optional[str] = None) -> List[str]:
             config = iox.config.default()
             config.global_cfg.prefix = iox.FileName.new(prefix)
             config.global_cfg.root_path = iox.Path.new(root_dir)
-            alive = [n for n in iox.Node.list(iox.ServiceType.Ipc, config) if type(n).__name__ == "Alive"]
+            nodes = iox.Node.list(iox.ServiceType.Ipc, config)
+            alive = [n for n in nodes if type(n).__name__ == "Alive"]
             if alive:
-                raise EchelonError(f"swarm {name!r} still has {len(alive)} live node(s): not removing it")
+                raise EchelonError(
+                    f"swarm {name!r} still has {len(alive)} live node(s): not removing it"
+                )
             shutil.rmtree(root)
             removed.append(root)
     finally:

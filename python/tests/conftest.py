@@ -123,9 +123,10 @@ class Procs:
         stdout: Optional[int] = None,
         env: Optional[Dict[str, str]] = None,
     ) -> subprocess.Popen:
-        """Starts ``args`` (a bare first word runs the Rust binary of that name in ``bin_dir``,
-        or a program on ``PATH`` if there is no such binary) with stdin closed and stdout and stderr in ``<log_name>.log`` (stdout elsewhere when
-        ``stdout`` is given, e.g. ``subprocess.PIPE``); returns its ``Popen``."""
+        """Starts ``args`` with stdin closed and stdout and stderr in ``<log_name>.log`` (stdout
+        elsewhere when ``stdout`` is given, e.g. ``subprocess.PIPE``); returns its ``Popen``. A
+        bare first word runs the Rust binary of that name in ``bin_dir`` (or a program on
+        ``PATH`` when there is no such binary)."""
         args = [os.fspath(a) for a in args]
         if os.sep not in args[0]:
             if (self.bin_dir / args[0]).is_file() or shutil.which(args[0]) is None:

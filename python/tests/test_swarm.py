@@ -266,7 +266,8 @@ def test_a_signal_ends_a_blocked_wait_and_leaves_no_node(sig, swarm_name, iox_ro
 
 # -- with the Rust processes ------------------------------------------------------------------
 
-LONG = "a-swarm-name-of-thirty-two-chars"
+# 32 characters, unique to this process (the /dev/shm prefix is all that separates swarms there).
+LONG = f"long-name-{os.getpid()}-".ljust(32, "z")
 
 
 def _clean_output(bin_dir, swarm: str) -> str:
@@ -290,6 +291,8 @@ def test_a_long_name_is_hashed_into_the_prefix_the_rust_processes_use(bin_dir, i
         assert not s.prefix.startswith("e.") and len(s.prefix) <= 15
         # And a Rust plant in that swarm is seen: its first truth, at its initial position.
         truth = s.subscribe("leader", "truth", owner="plant.leader")
+        # A command topic with a publisher: the plant does not wait 10 s for a brain to come.
+        s.publisher("leader", "cmd")
         plant = procs.start(
             ["plant-proc", "--swarm", LONG, "--scenario", "section-4", "--clock", "lockstep"]
             + ["--vehicle", "leader"],

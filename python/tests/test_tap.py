@@ -217,6 +217,11 @@ def test_the_tap_command_refuses_bad_flags_and_a_taken_observer_name(swarm_name,
         _tap_cmd(swarm_name, "--frames", "0"), capture_output=True, env=_env(), timeout=60
     )
     assert bad.returncode == 2 and b"--frames 0" in bad.stderr
+    if importlib.util.find_spec("matplotlib") is None:
+        plot = subprocess.run(
+            _tap_cmd(swarm_name, "--plot"), capture_output=True, env=_env(), timeout=60
+        )
+        assert plot.returncode == 2 and b"--plot needs matplotlib" in plot.stderr
     with echelon.Swarm(swarm_name) as s:
         s.claim("recorder.tap")
         taken = subprocess.run(

@@ -20,12 +20,11 @@ fn repo() -> PathBuf {
         .to_path_buf()
 }
 
-/// A `python3` with this tree's package on its path and the environment of the tests.
+/// A `python3` with this tree's package on its path and `iox_root` as `ECHELON_IOX_ROOT`.
 fn python3(iox_root: &Path) -> Command {
     let mut cmd = Command::new("python3");
     cmd.current_dir(repo())
         .env("PYTHONPATH", repo().join("python"))
-        .env("ECHELON_BIN_DIR", bin_dir())
         .env("ECHELON_IOX_ROOT", iox_root)
         .env("PYTHONDONTWRITEBYTECODE", "1")
         .stdin(Stdio::null());
@@ -64,6 +63,7 @@ fn pytest(test: &str, file: &str) {
         return;
     }
     let out = python3(iox.path())
+        .env("ECHELON_BIN_DIR", bin_dir())
         .args(["-m", "pytest", "-q", "-p", "no:cacheprovider"])
         .arg(Path::new("python/tests").join(file))
         .output()
