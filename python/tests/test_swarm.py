@@ -310,10 +310,12 @@ def test_a_long_name_is_hashed_into_the_prefix_the_rust_processes_use(bin_dir, i
 
 
 def _wait_for_claim(swarm: Swarm, role: str, proc, procs):
+    """Waits until ``proc`` holds ``role`` and its claim names its node (it records the node
+    once it has opened the bus, a moment after it claimed)."""
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         held = dict(swarm.held_claims())
-        if role in held and held[role].pid == proc.pid:
+        if role in held and held[role].pid == proc.pid and held[role].node is not None:
             return held[role]
         assert proc.poll() is None, procs.log(proc)
         time.sleep(0.05)
@@ -327,8 +329,7 @@ def test_a_rust_brain_refuses_a_python_claimant_and_a_python_one_a_rust_brain(
     with Swarm(swarm_name) as s:
         # A Rust brain holds brain.leader (it waits for a clock that never comes).
         brain = procs.start(["leader-proc", *common, "--vehicle", "leader"], "leader")
-        holder = _wait_for_claim(s, "brain.leader", brain, procs)
-        assert holder.node is not None  # it recorded its node, as the Python side reads it
+        _wait_for_claim(s, "brain.leader", brain, procs)
         with pytest.raises(NameHeld) as e:
             s.claim("brain.leader")
         assert e.value.pid == brain.pid
@@ -360,3 +361,51 @@ def test_a_rust_brain_refuses_a_python_claimant_and_a_python_one_a_rust_brain(
         held = dict(s.held_claims())
         assert taken.held and held["brain.leader"].pid == os.getpid()
         assert held["brain.f1"].pid == again.pid
+
+
+def test_rust_nan_poses_are_dropped_and_counted_and_a_foreign_publisher_ignored(
+    swarm_name, procs
+):
+    # A lockstep leader alone, paced by this test as its observer (a frame every ~5 ms), and
+    # `echelon inject ... leader nan`: its rogue publisher (not the mocap's node) sends one pose
+    # full of NaN a frame for 0.5 s (25 frames) on the leader's pose topic.
+    common = ["--swarm", swarm_name, "--scenario", "section-4", "--clock", "lockstep"]
+    with Swarm(swarm_name) as s:
+        plain = s.subscribe("leader", "pose")
+        gated = s.subscribe("leader", "pose", owner="mocap")
+        clock = s.subscribe("mocap", "frame", owner="mocap")
+        ack = s.publisher("obs", "frame")
+        procs.start(
+            ["mocap-emulator", *common, "--expect", "1", "--observers", "obs"]
+            + ["--observer-lag", "1", "--observer-timeout-ms", "60000"],
+            "mocap",
+        )
+        plant = procs.start(["plant-proc", *common, "--vehicle", "leader"], "plant-leader")
+        procs.start(["leader-proc", *common, "--vehicle", "leader"], "leader")
+        # inject refuses a vehicle whose brain and plant are not running yet.
+        _wait_for_claim(s, "plant.leader", plant, procs)
+        inject = procs.start(
+            ["echelon", "inject", "--swarm", swarm_name, "leader", "nan", "--for-s", "0.5"],
+            "inject",
+        )
+        got_plain, got_gated = [], []
+        deadline = time.monotonic() + 120
+        while inject.poll() is None and time.monotonic() < deadline:
+            clock.wait(0.05)
+            ticks = clock.drain()
+            got_plain += plain.drain()
+            got_gated += gated.drain()
+            if ticks:
+                time.sleep(0.005)
+                ack.publish(Tick(frame=ticks[-1].frame, time_s=ticks[-1].time_s))
+        assert inject.returncode == 0, procs.log(inject)
+        got_plain += plain.drain()
+        got_gated += gated.drain()
+        assert plain.counters.rejected_nonfinite > 0, (plain.counters, procs.log(inject))
+        assert all(p.is_finite() for p in got_plain) and got_plain
+        # With the owner, the rogue's poses are foreign: refused before they are looked at.
+        assert gated.foreign > 0 and gated.counters.rejected_nonfinite == 0, gated.counters
+        (rogue,) = gated.foreign_publishers
+        assert rogue.ignored == plain.counters.rejected_nonfinite
+        assert rogue.owner_pid is not None and rogue.pid != rogue.owner_pid
+        assert all(p.is_finite() for p in got_gated) and got_gated
