@@ -173,6 +173,8 @@ def place_errors(tap: Tap, leader: str, follower: str, d, frames) -> np.ndarray:
 CHECK_S = 10.0
 # A follower's true position within this distance of its formation place over those 10 s.
 PLACE_BOUND_M = 0.10
+#: The cascade's formation rms from the summary, both followers, m (measured 0.0134 and 0.0171).
+CASCADE_FORMATION_RMS_BOUND_M = 0.02
 
 
 def test_the_python_follower_flies_by_hand_to_formation(procs, swarm_name, iox_root, tmp_path):
@@ -322,7 +324,9 @@ def test_a_cascade_through_python_by_echelon_run(procs, bin_dir, swarm_name, iox
         )
         assert s["final_state"] == "formation"
         assert s["leader"] == ("leader" if v == "p1" else "p1")
-        assert s["formation_rms_m"] < 0.05 and s["formation_max_m"] < PLACE_BOUND_M
+        # The README's figures (0.013 m p1, 0.017 m f2; lockstep repeats them) with a margin.
+        assert s["formation_rms_m"] < CASCADE_FORMATION_RMS_BOUND_M, s
+        assert s["formation_max_m"] < PLACE_BOUND_M
         assert s["tracking_rms_m"] < 0.05
         assert s["frames_missed"] == 0
     # The trigger (35) fires at frame round(t f); p1 sees it one frame later, f2 one after p1.
