@@ -11,6 +11,7 @@ Schema per payload kind named after the payload's iceoryx2 type (``echelon::Trut
     truth["position_ned_m"][:, 2]                        # heights (NED z, negative up), m
     echelon.recording.units(truth)["velocity_ned_mps"]  # 'm/s'
     df = echelon.load("recording.mcap", pandas=True)["lab/f1/truth"]   # pandas.DataFrame
+    poses = echelon.load("recording.mcap", topics="*/pose")  # only the topics matching
 
 **Arrays.** One row per message. The fields are ``log_time_ns`` (the MCAP log time: the message's
 sim time ``time_s`` in ns; uint64) followed by the payload's fields in the schema's order
@@ -68,6 +69,7 @@ MCAP records are parsed by PyPI's ``mcap`` (``mcap.records``, ``mcap.stream_read
 
 from __future__ import annotations
 
+import fnmatch
 import io
 import itertools
 import json
@@ -76,7 +78,7 @@ import re
 import struct
 import warnings
 from dataclasses import dataclass
-from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
+from typing import Any, Dict, Iterable, List, Mapping, Optional, Tuple, Union
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
@@ -603,13 +605,21 @@ def _pandas() -> Any:
 
 
 def load(
-    path: Union[str, "os.PathLike[str]"], pandas: bool = False, strict: bool = False
+    path: Union[str, "os.PathLike[str]"],
+    pandas: bool = False,
+    strict: bool = False,
+    topics: Optional[Iterable[str]] = None,
 ) -> Recording:
     """Reads the recording at ``path``: a :class:`Recording` (a dict topic -> numpy structured
     array, or pandas DataFrame with ``pandas=True``). See the module doc for the fields, units,
     and what happens to a truncated file, an unknown schema (skipped with a warning; raised with
-    ``strict=True``) and bad input."""
+    ``strict=True``) and bad input. ``topics``: only the topics matching one of these names or
+    ``fnmatch`` patterns (``"*/pose"``, ``"lab/f1/*"``) are decoded (the file is still read
+    whole); ``Recording.channels`` lists every topic of the file all the same."""
     pd = _pandas() if pandas else None
+    if isinstance(topics, str):
+        topics = [topics]
+    patterns = None if topics is None else list(topics)
     path = os.fspath(path)
     with open(path, "rb") as f:
         buf = f.read()
@@ -640,6 +650,8 @@ def load(
         vehicle = ch.metadata.get("vehicle", parts[-2] if len(parts) >= 2 else "")
         kind = ch.metadata.get("kind", parts[-1])
         rec.channels[ch.topic] = ChannelInfo(ch.topic, vehicle, kind, schema_name, len(msgs))
+        if patterns is not None and not any(fnmatch.fnmatchcase(ch.topic, p) for p in patterns):
+            continue
         why = None
         if schema is None:
             why = f"its schema (id {ch.schema_id}) is not in the file"

@@ -301,6 +301,17 @@ def test_topics_frames_counts_and_log_times(flight, rec):
     assert rec.metadata[R.METADATA_NAME]["swarm"] == flight.swarm
 
 
+def test_topics_selects_what_is_decoded(flight, rec):
+    poses = echelon.load(flight.recording, topics="*/pose")
+    assert set(poses) == {f"{flight.swarm}/{v}/pose" for v in VEHICLES}
+    for topic, arr in poses.items():
+        assert np.array_equal(arr, rec[topic])
+    assert set(poses.channels) == set(rec)  # every topic of the file is still listed
+    two = echelon.load(flight.recording, topics=[f"{flight.swarm}/mocap/frame", "*/f2/cmd"])
+    assert set(two) == {f"{flight.swarm}/mocap/frame", f"{flight.swarm}/f2/cmd"}
+    assert echelon.load(flight.recording, topics=[]) == {}
+
+
 def test_dtypes_follow_the_schema_and_agree_with_echelon_messages(rec):
     kind_of = {cls.TYPE_NAME: kind for kind, cls in echelon.MESSAGE_OF_KIND.items()}
     for topic, arr in rec.items():
