@@ -276,7 +276,7 @@ def rx(bins: Path, seconds: float, out: Dict, work: Path) -> None:
     print(f"\n== rx: receive from Rust publishers (mocap: Pose; brains: Reference), lockstep section-4 ({load_now()})")
     with Root():
         swarm = f"pr{os.getpid()}"
-        cmd = [str(bins / "echelon"), "run", "section-4", "--clock", "lockstep", "--duration-s", "600",
+        cmd = [str(bins / "echelon"), "run", "section-4", "--clock", "lockstep", "--duration-s", "36000",
                "--swarm", swarm, "--run-dir", str(work / "rx-run"), "--no-record", "--quiet"]
         with Proc(cmd, work / "rx-echelon.log") as proc:
             res = _rx(swarm, seconds, proc)
@@ -458,7 +458,8 @@ def tap(bins: Path, sizes: List[int], seconds: float, out: Dict, work: Path, qui
             f"  N={n:4d}: frames {r['frames']}, poses expected {r['expected']}, tap got {r['tap_got']}, "
             f"tap missed {r['tap_missed']}, not published {r['not_published']}, clock ticks missed {r['ticks_missed']}; "
             f"per frame {fmt(r['per_frame'])}; per pose p50 {r['per_pose_p50_us']:.2f} µs; tap CPU {r['tap_cpu_pct']:.1f} %; "
-            f"brains' frames_missed {r['brains_frames_missed']}; {load_now()} (before: {load:.2f})"
+            f"brains' missed+late frames in the window {r['brains_missed_window']} ({r['brains_reporting']} brains; "
+            f"whole run, start-up included: {r['brains_frames_missed']}); {load_now()} (before: {load:.2f})"
         )
         if r["tap_missed"] > 0:
             break
@@ -483,8 +484,10 @@ def _tap_one(bins: Path, n: int, seconds: float, work: Path) -> Dict:
         with echelon.Swarm(swarm, node_name="pytap") as sw:
             clock = sw.subscribe("mocap", "frame")
             poses = {v: sw.subscribe(v, "pose") for v in names}
+            # Read at the window's start and end only: the brains' own missed and late frames.
+            statuses = {v: sw.subscribe(v, "status") for v in names}
             with Proc(cmd, d / "echelon.log") as proc:
-                r = _tap_loop(clock, poses, seconds, proc, n)
+                r = _tap_loop(clock, poses, seconds, proc, n, statuses)
                 proc.stop(60)
     # Who else got the poses: the Rust recorder of the same run.
     rec = echelon.load(d / "run" / "recording.mcap", topics="*/pose")
@@ -503,14 +506,24 @@ def _tap_one(bins: Path, n: int, seconds: float, work: Path) -> Dict:
     r.update(
         tap_missed=tap_missed,
         not_published=not_published,
-        brains_frames_missed=sum(v.get("frames_missed", 0) for v in summary.get("vehicles", [])),
+        brains_frames_missed=sum(v.get("frames_missed") or 0 for v in summary.get("vehicles", [])),
     )
     del r["seen"]
     shutil.rmtree(d / "run", ignore_errors=True)
     return r
 
 
-def _tap_loop(clock, poses, seconds: float, proc: Proc, n: int) -> Dict:
+def _brain_counts(statuses) -> Dict[str, int]:
+    """Each brain's newest ``frames_missed + frames_late`` (draining its status queue)."""
+    out = {}
+    for v, s in statuses.items():
+        st = s.latest()
+        if st is not None:
+            out[v] = st.frames_missed + st.frames_late
+    return out
+
+
+def _tap_loop(clock, poses, seconds: float, proc: Proc, n: int, statuses) -> Dict:
     """Wakes on every tick and drains every pose topic. Ready once every vehicle has a pose;
     one second later the window opens: its frames are the ticks received from the next wake
     on, for ``seconds``; every pose drained from then on counts if its frame is in the window."""
@@ -524,6 +537,8 @@ def _tap_loop(clock, poses, seconds: float, proc: Proc, n: int) -> Dict:
     per_frame: List[int] = []
     per_pose: List[float] = []
     cpu0 = wall0 = 0.0
+    max_ticks = 0
+    brains0: Dict[str, int] = {}
     while True:
         if proc.p.poll() is not None:
             raise RuntimeError(f"echelon run ended before the window did: see {proc.log}")
@@ -549,11 +564,13 @@ def _tap_loop(clock, poses, seconds: float, proc: Proc, n: int) -> Dict:
             continue
         if window_end is None:
             if now >= settle_until:
-                window_end = now + seconds
-                cpu0, wall0 = time.process_time(), now
+                brains0 = _brain_counts(statuses)
+                window_end = time.monotonic() + seconds
+                cpu0, wall0 = time.process_time(), time.monotonic()
             continue
         # From the first wake after the window opened: its ticks are the window's frames.
         ticks.extend(new_ticks)
+        max_ticks = max(max_ticks, len(new_ticks))
         per_frame.append(t1 - t0)
         if got:
             per_pose.append((t1 - t0) / got)
@@ -561,6 +578,7 @@ def _tap_loop(clock, poses, seconds: float, proc: Proc, n: int) -> Dict:
             break
     cpu = time.process_time() - cpu0
     wall = time.monotonic() - wall0
+    brains1 = _brain_counts(statuses)
     k0, k1 = min(ticks), max(ticks)
     for v in seen:
         seen[v] = {k for k in seen[v] if k0 <= k <= k1}
@@ -570,12 +588,87 @@ def _tap_loop(clock, poses, seconds: float, proc: Proc, n: int) -> Dict:
         "expected": n * (k1 - k0 + 1),
         "tap_got": sum(len(x) for x in seen.values()),
         "ticks_missed": (k1 - k0 + 1) - len(set(ticks)),
+        "max_ticks_per_wake": max_ticks,
         "per_frame": summary_us(per_frame),
         "per_pose_p50_us": pct(per_pose, 50) / 1e3,
         "tap_cpu_pct": 100.0 * cpu / wall,
+        "brains_missed_window": sum(brains1[v] - brains0.get(v, 0) for v in brains1),
+        "brains_reporting": len(brains1),
         "window": (k0, k1),
         "seen": seen,
     }
+
+
+# --- tap-mocap: the tap alone against the Rust mocap emulator ----------------------------------
+
+
+def feed(swarm: str, n: int) -> int:
+    """``feed``: the truths of N standing airframes at 50 Hz (one Python process), so that the
+    Rust mocap emulator tracks and publishes N poses a frame without N plants and brains."""
+    names = [f"v{i}" for i in range(n)]
+    with echelon.Swarm(swarm, node_name="pyfeed") as sw:
+        pubs = [sw.publisher(v, "truth") for v in names]
+        msg = echelon.Truth()
+        msg.attitude_wxyz[0] = 1.0
+        k = 0
+        next_t = time.monotonic()
+        worst = 0.0
+        try:
+            while True:
+                msg.frame = k
+                msg.time_s = k * PERIOD_S
+                for i, pub in enumerate(pubs):
+                    msg.position_ned_m[0] = float(i)
+                    pub.publish(msg)
+                k += 1
+                next_t += PERIOD_S
+                late = time.monotonic() - next_t
+                worst = max(worst, late)
+                if late < 0:
+                    time.sleep(-late)
+                elif late > 10 * PERIOD_S:
+                    next_t = time.monotonic()
+        except (KeyboardInterrupt, echelon.Terminated):
+            pass
+        print(f"feed: {k} frames of {n} truths; worst lateness {worst * 1e3:.1f} ms", flush=True)
+    return 0
+
+
+def tap_mocap(bins: Path, sizes: List[int], seconds: float, out: Dict, work: Path, quiet: float) -> None:
+    print(f"\n== tap-mocap: one Python tap, the Rust mocap emulator publishing N poses a frame (truths fed by "
+          f"one Python process), real time, {seconds:.0f} s windows")
+    rows = []
+    for n in sizes:
+        load = wait_quiet(quiet, 120)
+        d = work / f"tapm-{n}"
+        shutil.rmtree(d, ignore_errors=True)
+        d.mkdir(parents=True)
+        with Root():
+            swarm = f"pm{os.getpid()}n{n}"
+            names = [f"v{i}" for i in range(n)]
+            with echelon.Swarm(swarm, node_name="pytap") as sw:
+                clock = sw.subscribe("mocap", "frame")
+                poses = {v: sw.subscribe(v, "pose") for v in names}
+                with Proc([sys.executable, __file__, "feed", "--swarm", swarm, "--vehicles", str(n)], d / "feed.log") as feeder, \
+                        Proc([str(bins / "mocap-emulator"), "--swarm", swarm, "--clock", "real-time"], d / "mocap.log") as mocap:
+                    r = _tap_loop(clock, poses, seconds, mocap, n, {})
+                    mocap.stop(20)
+                    feeder.stop(20)
+        r.pop("window")
+        seen = r.pop("seen")
+        gaps = sum((max(f) - min(f) + 1 - len(f)) if f else r["frames"] for f in seen.values())
+        r.update(load_before=load, gaps=gaps, feed=(d / "feed.log").read_text(errors="replace").strip().splitlines()[-1:])
+        rows.append(r)
+        print(
+            f"  N={n:5d}: frames {r['frames']}, poses expected {r['expected']}, tap got {r['tap_got']}, gaps {gaps}, "
+            f"clock ticks missed {r['ticks_missed']}, most ticks in one wake {r['max_ticks_per_wake']}; per frame {fmt(r['per_frame'])}; "
+            f"per pose p50 {r['per_pose_p50_us']:.2f} µs; tap CPU {r['tap_cpu_pct']:.1f} %; {r['feed']}; {load_now()} (before: {load:.2f})"
+        )
+        if r["expected"] != r["tap_got"]:
+            break
+    ok = [r["vehicles"] for r in rows if r["expected"] == r["tap_got"]]
+    print(f"  largest N with every pose received over {seconds:.0f} s: {max(ok) if ok else None}")
+    out["tap_mocap"] = {"rows": rows, "largest_zero_missed": max(ok) if ok else None, "window_s": seconds}
 
 
 # --- main --------------------------------------------------------------------------------------
@@ -583,17 +676,22 @@ def _tap_loop(clock, poses, seconds: float, proc: Proc, n: int) -> Dict:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("part", choices=["all", "floor", "hop", "rx", "tx", "tap"])
+    ap.add_argument("part", choices=["all", "floor", "hop", "rx", "tx", "tap", "tap-mocap", "feed"])
+    ap.add_argument("--swarm", help="feed: the swarm")
+    ap.add_argument("--vehicles", type=int, help="feed: how many airframes")
     ap.add_argument("--bin-dir", type=Path, default=REPO / "target" / "release")
     ap.add_argument("--work-dir", type=Path, default=Path("/tmp/echelon-bench-python"))
     ap.add_argument("--messages", type=int, default=20000, help="hop round trips, tx messages per type")
     ap.add_argument("--floor-messages", type=int, default=100000)
     ap.add_argument("--rx-seconds", type=float, default=20.0)
     ap.add_argument("--sizes", default="16,32,48,64,96,128")
+    ap.add_argument("--mocap-sizes", default="128,256,512,1024")
     ap.add_argument("--seconds", type=float, default=25.0, help="tap window per size")
     ap.add_argument("--quiet-load", type=float, default=1.5, help="wait (up to 2 min) for a load under this")
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args()
+    if a.part == "feed":
+        return feed(a.swarm, a.vehicles)
     for b in ("echelon", "echelon-bench", "echelon-recorder", "mocap-emulator", "plant-proc", "leader-proc", "follower-proc"):
         if not (a.bin_dir / b).is_file():
             print(f"{a.bin_dir / b} does not exist: cargo build --release -p echelon-bench -p echelon-cli -p plant-proc "
@@ -603,9 +701,9 @@ def main() -> int:
     out: Dict = {"machine": machine(), "bin_dir": str(a.bin_dir)}
     m = out["machine"]
     print(f"machine: {m['nproc']} vCPU, {m['cpu']}, Linux {m['kernel']}, Python {m['python']}, {m['date_utc']} UTC, {load_now()}")
-    parts = ["floor", "hop", "rx", "tx", "tap"] if a.part == "all" else [a.part]
+    parts = ["floor", "hop", "rx", "tx", "tap", "tap-mocap"] if a.part == "all" else [a.part]
     for p in parts:
-        if p != "tap":
+        if not p.startswith("tap"):
             wait_quiet(a.quiet_load, 120)
         if p == "floor":
             floor(a.bin_dir, a.floor_messages, out)
@@ -617,6 +715,8 @@ def main() -> int:
             tx(a.bin_dir, a.messages, out, a.work_dir)
         elif p == "tap":
             tap(a.bin_dir, [int(x) for x in a.sizes.split(",")], a.seconds, out, a.work_dir, a.quiet_load)
+        elif p == "tap-mocap":
+            tap_mocap(a.bin_dir, [int(x) for x in a.mocap_sizes.split(",")], a.seconds, out, a.work_dir, a.quiet_load)
     out["machine"]["load_end"] = os.getloadavg()
     if a.json:
         a.json.write_text(json.dumps(out, indent=1, default=str))

@@ -298,7 +298,7 @@ def _layout(topic: str, schema_name: str, schema_data: bytes, bus: np.dtype) -> 
     dt: List[Any] = [(LOG_TIME_FIELD, "<u8")]
     kinds: Dict[str, str] = {}
     shapes: Dict[str, Tuple[int, ...]] = {}
-    info: Dict[str, Field] = {LOG_TIME_FIELD: Field("ns", "MCAP log time: the sim time time_s", ())}
+    info: Dict[str, Field] = {LOG_TIME_FIELD: Field("ns", "MCAP log time: the message's sim time time_s in ns", ())}
     for name in order:
         p = props[name]
         field_dt = bus.fields[name][0]
@@ -321,7 +321,7 @@ def _layout(topic: str, schema_name: str, schema_data: bytes, bus: np.dtype) -> 
             entry, kind = (name, base.str, shape), "float"
         elif jtype == "string":
             size = field_dt.itemsize
-            ok = base.kind in "uS" or field_dt.kind == "S"
+            ok = (base == np.uint8 and len(shape) == 1) or field_dt.kind == "S"
             entry, kind, shape = (name, f"<U{size}"), "str", ()
         else:
             ok = False
