@@ -469,7 +469,26 @@ def tap(bins: Path, sizes: List[int], seconds: float, out: Dict, work: Path, qui
     out["tap"] = {"rows": rows, "largest_zero_missed": best, "window_s": seconds}
 
 
-def _tap_one(bins: Path, n: int, seconds: float, work: Path) -> Dict:
+def tap_control(bins: Path, sizes: List[int], seconds: float, out: Dict, work: Path, quiet: float) -> None:
+    """Per N: the same swarm without the tap's pose subscriptions (a process reading only the
+    statuses at the window's ends), then with the tap: do the brains miss more with it?"""
+    print(f"\n== tap-control: the brains' missed+late frames over {seconds:.0f} s without and with the tap")
+    rows = []
+    for n in sizes:
+        for control in (True, False):
+            load = wait_quiet(quiet, 120)
+            r = _tap_one(bins, n, seconds, work, control=control)
+            r["load_before"] = load
+            rows.append(r)
+            print(
+                f"  N={n:4d} {'without' if control else 'with   '} the tap: brains' missed+late frames in the window "
+                f"{r['brains_missed_window']} ({r['brains_reporting']} brains, {r['frames']} frames); tap missed "
+                f"{r.get('tap_missed', '-')}; {load_now()} (before: {load:.2f})"
+            )
+    out["tap_control"] = rows
+
+
+def _tap_one(bins: Path, n: int, seconds: float, work: Path, control: bool = False) -> Dict:
     vehicles = layout(n)
     names = [v["name"] for v in vehicles]
     d = work / f"tap-{n}"
@@ -483,12 +502,17 @@ def _tap_one(bins: Path, n: int, seconds: float, work: Path) -> Dict:
                "--summary", str(d / "summary.json"), "--quiet", "--bin-dir", str(bins)]
         with echelon.Swarm(swarm, node_name="pytap") as sw:
             clock = sw.subscribe("mocap", "frame")
-            poses = {v: sw.subscribe(v, "pose") for v in names}
+            poses = {} if control else {v: sw.subscribe(v, "pose") for v in names}
             # Read at the window's start and end only: the brains' own missed and late frames.
             statuses = {v: sw.subscribe(v, "status") for v in names}
             with Proc(cmd, d / "echelon.log") as proc:
                 r = _tap_loop(clock, poses, seconds, proc, n, statuses)
                 proc.stop(60)
+    if control:
+        shutil.rmtree(d / "run", ignore_errors=True)
+        r.pop("seen")
+        r.pop("window")
+        return r
     # Who else got the poses: the Rust recorder of the same run.
     rec = echelon.load(d / "run" / "recording.mcap", topics="*/pose")
     k0, k1 = r.pop("window")
@@ -523,6 +547,14 @@ def _brain_counts(statuses) -> Dict[str, int]:
     return out
 
 
+def _all_reporting(statuses, seen: set) -> bool:
+    """Whether every brain has published a status (without a tap's poses: the swarm is up)."""
+    for v, s in statuses.items():
+        if v not in seen and s.latest() is not None:
+            seen.add(v)
+    return len(seen) == len(statuses)
+
+
 def _tap_loop(clock, poses, seconds: float, proc: Proc, n: int, statuses) -> Dict:
     """Wakes on every tick and drains every pose topic. Ready once every vehicle has a pose;
     one second later the window opens: its frames are the ticks received from the next wake
@@ -539,6 +571,7 @@ def _tap_loop(clock, poses, seconds: float, proc: Proc, n: int, statuses) -> Dic
     cpu0 = wall0 = 0.0
     max_ticks = 0
     brains0: Dict[str, int] = {}
+    seen_status: set = set()
     while True:
         if proc.p.poll() is not None:
             raise RuntimeError(f"echelon run ended before the window did: see {proc.log}")
@@ -559,7 +592,7 @@ def _tap_loop(clock, poses, seconds: float, proc: Proc, n: int, statuses) -> Dic
         t1 = pc()
         now = time.monotonic()
         if settle_until is None:
-            if all(first_pose.values()):
+            if all(first_pose.values()) if poses else _all_reporting(statuses, seen_status):
                 settle_until = now + 1.0
             continue
         if window_end is None:
@@ -585,7 +618,7 @@ def _tap_loop(clock, poses, seconds: float, proc: Proc, n: int, statuses) -> Dic
     return {
         "vehicles": n,
         "frames": k1 - k0 + 1,
-        "expected": n * (k1 - k0 + 1),
+        "expected": len(poses) * (k1 - k0 + 1),
         "tap_got": sum(len(x) for x in seen.values()),
         "ticks_missed": (k1 - k0 + 1) - len(set(ticks)),
         "max_ticks_per_wake": max_ticks,
@@ -676,7 +709,7 @@ def tap_mocap(bins: Path, sizes: List[int], seconds: float, out: Dict, work: Pat
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("part", choices=["all", "floor", "hop", "rx", "tx", "tap", "tap-mocap", "feed"])
+    ap.add_argument("part", choices=["all", "floor", "hop", "rx", "tx", "tap", "tap-mocap", "tap-control", "feed"])
     ap.add_argument("--swarm", help="feed: the swarm")
     ap.add_argument("--vehicles", type=int, help="feed: how many airframes")
     ap.add_argument("--bin-dir", type=Path, default=REPO / "target" / "release")
@@ -715,6 +748,8 @@ def main() -> int:
             tx(a.bin_dir, a.messages, out, a.work_dir)
         elif p == "tap":
             tap(a.bin_dir, [int(x) for x in a.sizes.split(",")], a.seconds, out, a.work_dir, a.quiet_load)
+        elif p == "tap-control":
+            tap_control(a.bin_dir, [int(x) for x in a.sizes.split(",")], a.seconds, out, a.work_dir, a.quiet_load)
         elif p == "tap-mocap":
             tap_mocap(a.bin_dir, [int(x) for x in a.mocap_sizes.split(",")], a.seconds, out, a.work_dir, a.quiet_load)
     out["machine"]["load_end"] = os.getloadavg()
