@@ -262,3 +262,150 @@ def test_a_signal_ends_a_blocked_wait_and_leaves_no_node(sig, swarm_name, iox_ro
     # SIGTERM: Terminated, a quiet exit 0; SIGINT: KeyboardInterrupt, Python's own ending.
     assert rc == (0 if sig == signal.SIGTERM else -signal.SIGINT), procs.log(p)
     assert _nodes(swarm_name, iox_root) == []
+
+
+# -- with the Rust processes ------------------------------------------------------------------
+
+# 32 characters, unique to this process (the /dev/shm prefix is all that separates swarms there).
+LONG = f"long-name-{os.getpid()}-".ljust(32, "z")
+
+
+def _clean_output(bin_dir, swarm: str) -> str:
+    out = subprocess.run(
+        [str(bin_dir / "echelon"), "clean", "--swarm", swarm],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 0, out.stderr
+    return out.stderr
+
+
+def test_a_long_name_is_hashed_into_the_prefix_the_rust_processes_use(bin_dir, iox_root, procs):
+    assert len(LONG) == 32
+    # What the Rust code says the prefix is ("... no /dev/shm/<prefix>*)").
+    said = re.search(r"/dev/shm/(\S+)\*", _clean_output(bin_dir, LONG))
+    assert said, "echelon clean named no prefix"
+    with Swarm(LONG) as s:
+        assert s.prefix == said.group(1)
+        assert not s.prefix.startswith("e.") and len(s.prefix) <= 15
+        # And a Rust plant in that swarm is seen: its first truth, at its initial position.
+        truth = s.subscribe("leader", "truth", owner="plant.leader")
+        # A command topic with a publisher: the plant does not wait 10 s for a brain to come.
+        s.publisher("leader", "cmd")
+        plant = procs.start(
+            ["plant-proc", "--swarm", LONG, "--scenario", "section-4", "--clock", "lockstep"]
+            + ["--vehicle", "leader"],
+            "plant",
+        )
+        deadline = time.monotonic() + 60
+        first = None
+        while first is None and time.monotonic() < deadline and plant.poll() is None:
+            truth.wait(0.5)
+            first = truth.receive()
+        assert first is not None, procs.log(plant)
+        assert first.frame == 0 and list(first.position_ned_m) == [-1.0, 0.48, 0.0]
+        assert first.has(Truth.ON_GROUND)
+        assert any(f.startswith(s.prefix) for f in os.listdir("/dev/shm"))
+
+
+def _wait_for_claim(swarm: Swarm, role: str, proc, procs):
+    """Waits until ``proc`` holds ``role`` and its claim names its node (it records the node
+    once it has opened the bus, a moment after it claimed)."""
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        held = dict(swarm.held_claims())
+        if role in held and held[role].pid == proc.pid and held[role].node is not None:
+            return held[role]
+        assert proc.poll() is None, procs.log(proc)
+        time.sleep(0.05)
+    pytest.fail(f"{role} not claimed by pid {proc.pid}: {procs.log(proc)}")
+
+
+def test_a_rust_brain_refuses_a_python_claimant_and_a_python_one_a_rust_brain(
+    swarm_name, procs
+):
+    common = ["--swarm", swarm_name, "--scenario", "section-4", "--clock", "lockstep"]
+    with Swarm(swarm_name) as s:
+        # A Rust brain holds brain.leader (it waits for a clock that never comes).
+        brain = procs.start(["leader-proc", *common, "--vehicle", "leader"], "leader")
+        _wait_for_claim(s, "brain.leader", brain, procs)
+        with pytest.raises(NameHeld) as e:
+            s.claim("brain.leader")
+        assert e.value.pid == brain.pid
+        assert f"vehicle leader's brain is already running as pid {brain.pid}" in str(e.value)
+        # A Python brain holds brain.f1: the Rust one is refused (exit 3) naming our pid.
+        mine = s.claim("brain.f1")
+        mine.record_node(s)
+        rust = procs.start(
+            ["follower-proc", *common, "--vehicle", "f1", "--leader", "leader"]
+            + ["--offset", "0.35,0.35,-0.3"],
+            "f1",
+        )
+        assert rust.wait(timeout=60) == 3, procs.log(rust)
+        assert (
+            f"vehicle f1's brain is already running as pid {os.getpid()}" in procs.log(rust)
+        ), procs.log(rust)
+        # Released, the Rust brain takes it.
+        mine.release()
+        again = procs.start(
+            ["follower-proc", *common, "--vehicle", "f1", "--leader", "leader"]
+            + ["--offset", "0.35,0.35,-0.3"],
+            "f1-again",
+        )
+        _wait_for_claim(s, "brain.f1", again, procs)
+        # A brain killed with SIGKILL frees its name: the Python claimant takes it at once.
+        brain.kill()
+        brain.wait()
+        taken = s.claim("brain.leader")
+        held = dict(s.held_claims())
+        assert taken.held and held["brain.leader"].pid == os.getpid()
+        assert held["brain.f1"].pid == again.pid
+
+
+def test_rust_nan_poses_are_dropped_and_counted_and_a_foreign_publisher_ignored(
+    swarm_name, procs
+):
+    # A lockstep leader alone, paced by this test as its observer (a frame every ~5 ms), and
+    # `echelon inject ... leader nan`: its rogue publisher (not the mocap's node) sends one pose
+    # full of NaN a frame for 0.5 s (25 frames) on the leader's pose topic.
+    common = ["--swarm", swarm_name, "--scenario", "section-4", "--clock", "lockstep"]
+    with Swarm(swarm_name) as s:
+        plain = s.subscribe("leader", "pose")
+        gated = s.subscribe("leader", "pose", owner="mocap")
+        clock = s.subscribe("mocap", "frame", owner="mocap")
+        ack = s.publisher("obs", "frame")
+        procs.start(
+            ["mocap-emulator", *common, "--expect", "1", "--observers", "obs"]
+            + ["--observer-lag", "1", "--observer-timeout-ms", "60000"],
+            "mocap",
+        )
+        plant = procs.start(["plant-proc", *common, "--vehicle", "leader"], "plant-leader")
+        procs.start(["leader-proc", *common, "--vehicle", "leader"], "leader")
+        # inject refuses a vehicle whose brain and plant are not running yet.
+        _wait_for_claim(s, "plant.leader", plant, procs)
+        inject = procs.start(
+            ["echelon", "inject", "--swarm", swarm_name, "leader", "nan", "--for-s", "0.5"],
+            "inject",
+        )
+        got_plain, got_gated = [], []
+        deadline = time.monotonic() + 120
+        while inject.poll() is None and time.monotonic() < deadline:
+            clock.wait(0.05)
+            ticks = clock.drain()
+            got_plain += plain.drain()
+            got_gated += gated.drain()
+            if ticks:
+                time.sleep(0.005)
+                ack.publish(Tick(frame=ticks[-1].frame, time_s=ticks[-1].time_s))
+        assert inject.returncode == 0, procs.log(inject)
+        got_plain += plain.drain()
+        got_gated += gated.drain()
+        assert plain.counters.rejected_nonfinite > 0, (plain.counters, procs.log(inject))
+        assert all(p.is_finite() for p in got_plain) and got_plain
+        # With the owner, the rogue's poses are foreign: refused before they are looked at.
+        assert gated.foreign > 0 and gated.counters.rejected_nonfinite == 0, gated.counters
+        (rogue,) = gated.foreign_publishers
+        assert rogue.ignored == plain.counters.rejected_nonfinite
+        assert rogue.owner_pid is not None and rogue.pid != rogue.owner_pid
+        assert all(p.is_finite() for p in got_gated) and got_gated
