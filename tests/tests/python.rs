@@ -97,3 +97,10 @@ fn python_swarm() {
 fn python_tap() {
     pytest("python_tap", "test_tap.py");
 }
+
+/// `echelon.load`: two lockstep flights' recordings (one of them a killed recorder's) against
+/// `echelon export`, the MCAP statistics and `echelon report`; cut, stopped and bad files.
+#[test]
+fn python_recording() {
+    pytest("python_recording", "test_recording.py");
+}
