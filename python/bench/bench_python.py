@@ -30,7 +30,17 @@ Parts:
   Over a window of ``--seconds`` after every vehicle's first pose: poses the tap missed (in the
   Rust recorder's recording of the same run but not seen by the tap), poses nobody got (the mocap
   did not publish: a stale plant), and the tap's time per frame. N grows until the tap misses a
-  pose; the largest N with zero missed is the answer.
+  pose; the largest N with zero missed is the answer. Also the brains' own missed and late
+  frames over the window (their statuses at its two ends).
+- ``tap-control``: per N, the same swarm without the tap's pose subscriptions, then with them:
+  the brains' missed and late frames side by side (does the tap slow the swarm?).
+- ``tap-mocap``: the tap alone against the Rust mocap emulator publishing N poses a frame (the
+  truths of N standing airframes fed at 50 Hz by one Python process, ``feed``), so that N can go
+  past what a whole swarm of plants and brains holds on the machine: gaps in each vehicle's
+  frames, the tap's largest backlog (ticks in one wake; the queues hold 64 frames).
+
+``all`` runs floor, hop, rx, tx, tap and tap-mocap. Before each part it waits (at most 2 min)
+for the 1-minute load to fall under ``--quiet-load`` (1.5) and prints the load it ran at.
 """
 
 from __future__ import annotations
