@@ -75,8 +75,14 @@ fn pytest(test: &str, file: &str) {
         "python3 -m pytest -q python/tests/{file}: {}\n{stdout}\n{stderr}",
         out.status
     );
-    // pytest's summary line ("12 passed in 3.1s"), for the test's output.
-    eprintln!("{test}: {}", stdout.lines().last().unwrap_or(""));
+    // pytest's summary line ("12 passed in 3.1s"): tests ran, and none was skipped (a skipped
+    // test checks nothing; pytest exits 5 when it collected none).
+    let summary = stdout.lines().last().unwrap_or("");
+    assert!(
+        summary.contains(" passed") && !summary.contains("skipped"),
+        "python/tests/{file}: {summary}\n{stdout}"
+    );
+    eprintln!("{test}: {summary}");
 }
 
 /// The ctypes classes and numpy dtypes against `shared/messages/layout.json`.
@@ -103,4 +109,11 @@ fn python_tap() {
 #[test]
 fn python_vehicle() {
     pytest("python_vehicle", "test_vehicle.py");
+}
+
+/// `echelon.load`: two lockstep flights' recordings (one of them a killed recorder's) against
+/// `echelon export`, the MCAP statistics and `echelon report`; cut, stopped and bad files.
+#[test]
+fn python_recording() {
+    pytest("python_recording", "test_recording.py");
 }
