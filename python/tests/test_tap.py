@@ -119,38 +119,6 @@ def test_the_tap_as_observer_sees_every_frame_and_every_pose_of_a_lockstep_swarm
         assert truth_sub.counters.rejected == 0 and tap.clock.counters.rejected == 0
 
 
-def test_a_tap_started_after_the_clock_stalled_for_it_gets_the_next_frames(swarm_name, procs):
-    """The clock runs its observer lag ahead, then waits for ``tap``; a tap that subscribes
-    only then still gets the clock's frame (the mocap updates the clock's connections while it
-    waits for an observer), so neither waits for the other until the observer timeout."""
-    n = 40
-    with echelon.Swarm(swarm_name, node_name="test") as swarm:
-        truth_sub = swarm.subscribe("leader", "truth")
-        start_swarm(procs, swarm_name, "tap", frames=n + 50)
-        # Until the swarm stalls: its plant's truth stops moving at the observer lag.
-        newest, still_since = -1, time.monotonic()
-        deadline = time.monotonic() + 120
-        while time.monotonic() - still_since < 1.0:
-            assert time.monotonic() < deadline, procs.report()
-            for t in truth_sub.drain():
-                if t.frame > newest:
-                    newest, still_since = t.frame, time.monotonic()
-            time.sleep(0.02)
-        assert 1 <= newest <= 8 + 1, f"the clock ran to frame {newest} without the tap"
-        tap = tap_mod.Tap(swarm, vehicles=["leader"], observer="tap")
-        seen = []
-        for frame in tap.frames(timeout_s=60):
-            seen.append(frame.tick.frame)
-            if len(seen) == n:
-                break
-        assert len(seen) == n, f"the late tap saw {seen}: {procs.report()}"
-        # From the frame the clock was at on: contiguous.
-        assert seen == list(range(seen[0], seen[0] + n)), seen
-        assert seen[0] <= newest + 1, f"first frame {seen[0]}, the clock was at {newest}"
-    mocap_log = procs.report()
-    assert "no longer waited for" not in mocap_log, mocap_log
-
-
 def _tap_cmd(swarm: str, *extra: str):
     return [sys.executable, str(TAP), "--swarm", swarm, *extra]
 
@@ -162,9 +130,10 @@ def _env():
 def wait_until_subscribed(swarm_name: str, observer: str, proc, procs) -> None:
     """Waits until the tap made its acknowledgement topic (it does once it is subscribed).
 
-    Started later, it would miss the first frames: a lockstep mocap runs ``--observer-lag``
-    frames before it waits for a first acknowledgement (a tap that comes later still gets
-    every frame from there on: see the test of a late tap)."""
+    Started later, it could miss the first frames: a lockstep mocap runs ``--observer-lag``
+    frames before it waits for a first acknowledgement, and a subscriber that arrives while
+    the clock waits gets no tick (iceoryx2 hands the history over on the publisher's next
+    publish), so the tap and the clock would wait for each other until the observer timeout."""
     with echelon.Swarm(swarm_name, node_name="probe") as s:
         deadline = time.monotonic() + 60
         while observer not in s.discover_vehicles("frame"):

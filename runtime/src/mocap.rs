@@ -623,15 +623,6 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
                 }
             }
             m.wait(Duration::from_millis(50))?;
-            if !observers_ready && m.fired.is_none() {
-                // An observer that subscribed to the clock after its last frame went out gets
-                // that frame (the history) only once the publisher updates its connections;
-                // without this, an observer started late waits for a frame while the clock
-                // waits for its acknowledgement, until the observer timeout.
-                m.clock
-                    .update_connections()
-                    .map_err(|e| RunError::failed("clock publisher", e))?;
-            }
         }
         for o in &mut m.observers {
             barrier.revive(&mut o.seat);
