@@ -286,11 +286,13 @@ def test_topics_frames_counts_and_log_times(flight, rec):
         for k in KINDS:
             a = rec.topic(v, k)
             f = a["frame"]
-            # From 0, contiguous, one on every clock frame (a lockstep recording holds every
-            # message; a plant may publish the truth of one frame more before it stops).
+            # From 0, contiguous, one on every frame the launcher flew (a lockstep recording
+            # holds every message of them; the clock may run a few frames past the flight
+            # before everything stops, and those last frames may lack a brain's messages; a
+            # plant may publish the truth of one frame more than the clock).
             assert f[0] == 0 and (np.diff(f) == 1).all(), (v, k)
-            assert set(frames.tolist()) <= set(f.tolist()), (v, k)
-            assert len(f) <= len(frames) + 1, (v, k, len(f), len(frames))
+            assert f[-1] >= flown - 1, (v, k, f[-1], flown)
+            assert f[-1] <= frames[-1] + 1, (v, k, f[-1], frames[-1])
             # log_time = time_s in ns (recorder/src/writer.rs)
             assert (a[R.LOG_TIME_FIELD] == np.round(a["time_s"] * 1e9).astype(np.uint64)).all()
             assert np.isfinite(a["time_s"]).all() and (a["stamp_wall_ns"] > 0).all()
