@@ -207,7 +207,7 @@ fn inject_into_a_hand_started_swarm() {
     let mut s = FaultSwarm::start("inj", "section-4");
     let swarm = s.swarm.name.clone();
     s.run_to(900, Duration::from_secs(120));
-    assert!(s.all_in_formation(0.05), "{:?}", s.states());
+    assert!(s.all_in_formation(0.05), "{:?}", s.seen());
     for (args, says) in [
         (&["f9/brain", "kill"][..], "no running vehicle f9's brain"),
         (&["f1", "kill"][..], "needs a process"),
@@ -270,26 +270,51 @@ fn inject_into_a_hand_started_swarm() {
     assert!(
         s.run_until(3000, |s| s.all_in_formation(0.05)),
         "not back in formation: {:?}",
-        s.states()
+        s.seen()
     );
     // A live motion-capture fault through the mocap emulator.
     // 0.5 s: the clock may run up to the observer lag (8 frames) past the test's last
     // acknowledgement while inject starts, and a late event acts for the rest of its span only.
-    let out = inject(&swarm, &["leader", "untracked", "--for-s", "0.5"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    // inject stays until the clock has moved past the fault's first frame (so that the mocap
+    // has taken the event): the test flies the clock meanwhile.
+    let i = s.swarm.start_exactly(
+        "inject-untracked",
+        "echelon",
+        &[
+            "inject",
+            "--swarm",
+            &swarm,
+            "leader",
+            "untracked",
+            "--for-s",
+            "0.5",
+        ],
     );
-    assert!(s.run_until(500, |s| {
-        s.traces["f2"]
-            .statuses
-            .iter()
-            .rev()
-            .take(400)
-            .any(|(_, st, _)| *st == BrainState::Hold)
-    }));
-    s.run_until(1500, |s| s.all_in_formation(0.05));
+    let st = s
+        .fly_until_exit(i, Duration::from_secs(60))
+        .expect("inject ended");
+    let said = s.swarm.log(i);
+    assert!(st.success(), "{said}");
+    assert!(said.contains("applies untracked to leader"), "{said}");
+    assert!(
+        s.run_until(500, |s| {
+            s.traces["f2"]
+                .statuses
+                .iter()
+                .rev()
+                .take(400)
+                .any(|(_, st, _)| *st == BrainState::Hold)
+        }),
+        "f2 never held while its leader was untracked: {}; inject said {said:?}; the mocap's log:\n{}",
+        s.seen(),
+        s.log("mocap")
+    );
+    // Tracked again, the swarm flies the formation again.
+    assert!(
+        s.run_until(1500, |s| s.all_in_formation(0.05)),
+        "not back in formation after the untracked span: {:?}",
+        s.seen()
+    );
     // Stop: the restarted brain is ours to stop (by its pid).
     // SAFETY: kill(2) on the pid of the brain this test had inject start.
     unsafe {
