@@ -322,6 +322,9 @@ pub fn run_inject(args: &InjectArgs) -> Result<(), RunError> {
                 wait_gone(pid, Duration::from_secs(10));
                 sleep_unless(&stop, Duration::from_secs_f64(after));
                 let new = again.spawn(pid)?;
+                if let Some(role) = role_of(&req.target, &args.recorder) {
+                    wait_claimed(swarm, &role, new, &again.log)?;
+                }
                 let frame = newest_tick(&mut clock, Duration::from_millis(100))
                     .map_or(frame, |t| t.frame + 1);
                 publish(&mut events, &occurrence(Phase::Restarted, frame))?;
@@ -417,6 +420,35 @@ fn linger(clock: &mut Subscriber<Tick>, frame: u64, stop: &StopFlag) -> bool {
         }
     }
     false
+}
+
+/// Waits until the restarted process `new` holds `role`'s claim with its own pid (at most 20 s),
+/// so that what `inject` prints is true when it exits: between taking the lock and writing its
+/// pid, a claimant's file still names its killed predecessor.
+fn wait_claimed(swarm: &str, role: &Role, new: u32, log: &std::path::Path) -> Result<(), RunError> {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        if holder_pid(swarm, role)? == Some(new) {
+            return Ok(());
+        }
+        let gone = std::fs::read_to_string(format!("/proc/{new}/stat")).map_or(true, |st| {
+            st.rsplit(')')
+                .next()
+                .is_some_and(|r| r.trim_start().starts_with('Z'))
+        });
+        if gone || Instant::now() >= deadline {
+            return Err(RunError::Failed(format!(
+                "swarm {swarm:?}: the restarted {role} (pid {new}) {} its claim; see {}",
+                if gone {
+                    "exited before it took"
+                } else {
+                    "did not take within 20 s"
+                },
+                log.display()
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
 }
 
 /// The newest frame on the clock, waiting at most `timeout` for one.

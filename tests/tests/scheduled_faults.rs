@@ -252,12 +252,20 @@ fn inject_into_a_hand_started_swarm() {
     let st = s
         .fly_until_exit(i, Duration::from_secs(60))
         .expect("inject ended");
+    // The process inject started is ours to stop, whatever the checks below find.
+    let started = s
+        .swarm
+        .log(i)
+        .split_once("started again as pid ")
+        .and_then(|(_, rest)| rest.split(' ').next()?.parse::<u32>().ok());
+    let _adopted = started.map(Adopted);
     assert!(st.success(), "{}", s.swarm.log(i));
+    // inject returns once the new brain holds the claim under its own pid.
     let holder = claim_holder(&swarm, &Role::Brain("f1".into()))
         .expect("claim")
         .and_then(|h| h.pid)
         .expect("f1's brain runs again");
-    let _adopted = Adopted(holder);
+    assert_eq!(Some(holder), started, "{}", s.swarm.log(i));
     assert_ne!(holder, old, "the same brain still holds the claim");
     let said = s.swarm.log(i);
     assert!(said.contains(&format!("pid {holder}")), "{said}");
