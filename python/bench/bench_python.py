@@ -67,7 +67,7 @@ sys.path.insert(0, str(REPO / "python"))
 import numpy as np  # noqa: E402
 
 import echelon  # noqa: E402
-from echelon.namespace import namespace_prefix  # noqa: E402
+from echelon.namespace import purge_root_base  # noqa: E402
 
 PERIOD_S = 0.02
 
@@ -141,19 +141,7 @@ class Root:
         return self.path
 
     def __exit__(self, *exc) -> None:
-        prefixes = []
-        for name in os.listdir(self.path):
-            try:
-                prefixes.append(namespace_prefix(name))
-            except Exception:
-                pass
-        shutil.rmtree(self.path, ignore_errors=True)
-        for f in os.listdir("/dev/shm"):
-            if any(f.startswith(p) for p in prefixes):
-                try:
-                    os.remove(os.path.join("/dev/shm", f))
-                except FileNotFoundError:
-                    pass
+        purge_root_base(self.path)
         if self.old is None:
             os.environ.pop("ECHELON_IOX_ROOT", None)
         else:
@@ -574,7 +562,6 @@ def _tap_loop(clock, poses, seconds: float, proc: Proc, n: int, statuses) -> Dic
     first_pose: Dict[str, bool] = {v: False for v in poses}
     start = time.monotonic()
     settle_until = window_end = None
-    counting = False
     ticks: List[int] = []
     per_frame: List[int] = []
     per_pose: List[float] = []

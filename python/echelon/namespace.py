@@ -187,3 +187,29 @@ def qos_of(kind: str) -> Qos:
     """The sizing of a kind's services: ``frame`` and ``fault`` are swarm-wide."""
     check_kind(kind)
     return QOS_CLOCK if kind in ("frame", "fault") else QOS_TOPIC
+
+
+def purge_root_base(base: str) -> None:
+    """Removes a root base folder (an ``ECHELON_IOX_ROOT``) with every swarm under it and their
+    files in /dev/shm, without asking whether anything still uses them: for tests and
+    benchmarks that made the folder themselves and stopped their processes.
+    :func:`echelon.remove_namespace` is the checked removal of one swarm."""
+    import shutil
+
+    prefixes = []
+    for name in os.listdir(base) if os.path.isdir(base) else []:
+        try:
+            prefixes.append(namespace_prefix(name))
+        except Exception:  # not a swarm's folder
+            pass
+    shutil.rmtree(base, ignore_errors=True)
+    try:
+        shm = os.listdir(SHM_DIR)
+    except OSError:
+        shm = []
+    for f in shm:
+        if any(f.startswith(p) for p in prefixes):
+            try:
+                os.remove(os.path.join(SHM_DIR, f))
+            except FileNotFoundError:
+                pass

@@ -372,6 +372,21 @@ _END = object()
 _REJECTED = object()
 
 
+def _delete_ports(owner: Any, names: Sequence[str]) -> None:
+    """Deletes the iceoryx2 objects ``owner`` holds under ``names``, in that order (each at most
+    once: a failing delete is ignored, the attribute cleared either way), then drops its
+    service factories."""
+    for name in names:
+        obj = getattr(owner, name, None)
+        if obj is not None:
+            try:
+                obj.delete()
+            except Exception:
+                pass
+        setattr(owner, name, None)
+    owner._pubsub = owner._event = None
+
+
 class Subscriber:
     """Receives one topic's messages, checks them and counts what it rejects (see the module
     doc). Opened with :meth:`Swarm.subscribe`. Every message returned is a copy."""
@@ -530,15 +545,7 @@ class Subscriber:
             raise EchelonError(f"subscriber of {self.service!r} is closed")
 
     def _release(self) -> None:
-        for name in ("_guard", "_waitset", "_listener", "_port"):
-            obj = getattr(self, name, None)
-            if obj is not None:
-                try:
-                    obj.delete()
-                except Exception:
-                    pass
-            setattr(self, name, None)
-        self._pubsub = self._event = None
+        _delete_ports(self, ("_guard", "_waitset", "_listener", "_port"))
 
     def close(self) -> None:
         """Drops its ports (its swarm's ``close()`` does it too)."""
@@ -623,15 +630,7 @@ class Publisher:
         return self._port is None
 
     def _release(self) -> None:
-        for name in ("_notifier", "_port"):
-            obj = getattr(self, name, None)
-            if obj is not None:
-                try:
-                    obj.delete()
-                except Exception:
-                    pass
-            setattr(self, name, None)
-        self._pubsub = self._event = None
+        _delete_ports(self, ("_notifier", "_port"))
 
     def close(self) -> None:
         """Drops its ports (its swarm's ``close()`` does it too)."""

@@ -27,10 +27,11 @@ from typing import Dict, List, Optional, Sequence, Union
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
-SHM_DIR = "/dev/shm"
 
 # The checkout's package first, whatever is installed: the tests test this tree.
 sys.path.insert(0, str(REPO / "python"))
+
+from echelon.namespace import purge_root_base  # noqa: E402  (the path above first)
 
 _counter = itertools.count()
 
@@ -75,15 +76,6 @@ def swarm_name() -> str:
     return f"p{os.getpid()}x{next(_counter)}"
 
 
-def _prefix_of(name: str) -> Optional[str]:
-    try:
-        from echelon.namespace import namespace_prefix
-
-        return namespace_prefix(name)
-    except Exception:
-        return None
-
-
 @pytest.fixture
 def iox_root(monkeypatch) -> str:
     """A fresh, short ``ECHELON_IOX_ROOT`` (``/tmp/ei<8 chars>``: a 32-character swarm name
@@ -92,18 +84,7 @@ def iox_root(monkeypatch) -> str:
     root = tempfile.mkdtemp(prefix="ei", dir="/tmp")
     monkeypatch.setenv("ECHELON_IOX_ROOT", root)
     yield root
-    prefixes = [p for p in (_prefix_of(n) for n in os.listdir(root)) if p]
-    shutil.rmtree(root, ignore_errors=True)
-    try:
-        shm = os.listdir(SHM_DIR)
-    except OSError:
-        shm = []
-    for f in shm:
-        if any(f.startswith(p) for p in prefixes):
-            try:
-                os.remove(os.path.join(SHM_DIR, f))
-            except FileNotFoundError:
-                pass
+    purge_root_base(root)
 
 
 class Procs:

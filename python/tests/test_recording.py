@@ -22,7 +22,6 @@ import csv
 import json
 import os
 import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -37,6 +36,7 @@ import pytest
 import echelon
 import echelon.recording as R
 from echelon.messages import DTYPES
+from echelon.namespace import purge_root_base
 
 REPO = Path(__file__).resolve().parents[2]
 BIN_DIR = Path(os.environ.get("ECHELON_BIN_DIR") or REPO / "target" / "debug")
@@ -47,25 +47,6 @@ SUFFIXES = {2: ("x", "y"), 3: ("x", "y", "z"), 4: ("w", "x", "y", "z")}
 
 
 # --- flying the recordings ---------------------------------------------------------------------
-
-
-def _remove_namespace(root: str) -> None:
-    """Removes an ECHELON_IOX_ROOT and the /dev/shm files of every swarm under it."""
-    from echelon.namespace import namespace_prefix
-
-    prefixes = []
-    for name in os.listdir(root) if os.path.isdir(root) else []:
-        try:
-            prefixes.append(namespace_prefix(name))
-        except Exception:
-            pass
-    shutil.rmtree(root, ignore_errors=True)
-    for f in os.listdir("/dev/shm"):
-        if any(f.startswith(p) for p in prefixes):
-            try:
-                os.remove(os.path.join("/dev/shm", f))
-            except FileNotFoundError:
-                pass
 
 
 def _run(args: List[str], env: Dict[str, str], timeout_s: float, log: Path) -> int:
@@ -113,7 +94,7 @@ class Flight:
                 env, 600, self.dir / "echelon-run.log",
             )
         finally:
-            _remove_namespace(root)
+            purge_root_base(root)
         assert status == 0, (self.dir / "echelon-run.log").read_text(errors="replace")
         self.recording = self.dir / "run" / "recording.mcap"
         self.summary = json.loads(self.summary_path.read_text())

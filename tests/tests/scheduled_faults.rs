@@ -9,7 +9,7 @@ use echelon_messages::BrainState;
 use echelon_recorder::Recording;
 use echelon_tests::faults::FaultSwarm;
 use echelon_tests::{assert_matches_reference, bin_dir, echelon_start};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// The brain state of `vehicle` in each recorded status frame.
@@ -178,6 +178,22 @@ fn inject(swarm: &str, args: &[&str]) -> Output {
         .expect("echelon inject")
 }
 
+/// Runs `echelon inject --swarm <the swarm> ARGS...` while the test flies the lockstep clock (by
+/// hand, the test is an observer and inject waits for the clock to move), as process
+/// `inject-<label>`; its exit status and output.
+fn inject_flying(s: &mut FaultSwarm, label: &str, args: &[&str]) -> (ExitStatus, String) {
+    let swarm = s.swarm.name.clone();
+    let mut all = vec!["inject", "--swarm", swarm.as_str()];
+    all.extend_from_slice(args);
+    let i = s
+        .swarm
+        .start_exactly(&format!("inject-{label}"), "echelon", &all);
+    let st = s
+        .fly_until_exit(i, Duration::from_secs(60))
+        .expect("inject ended");
+    (st, s.swarm.log(i))
+}
+
 /// A process started by `echelon inject` (not by the test): SIGKILLed when dropped, so that a
 /// failing test leaves nothing running.
 struct Adopted(u32);
@@ -236,38 +252,24 @@ fn inject_into_a_hand_started_swarm() {
     }
     // Kill f1's brain; inject starts it again after 1 s (the test flies the clock meanwhile).
     let old = s.pid("brain:f1");
-    let i = s.swarm.start_exactly(
-        "inject-kill",
-        "echelon",
-        &[
-            "inject",
-            "--swarm",
-            &swarm,
-            "f1/brain",
-            "kill",
-            "--restart-after-s",
-            "1",
-        ],
+    let (st, said) = inject_flying(
+        &mut s,
+        "kill",
+        &["f1/brain", "kill", "--restart-after-s", "1"],
     );
-    let st = s
-        .fly_until_exit(i, Duration::from_secs(60))
-        .expect("inject ended");
     // The process inject started is ours to stop, whatever the checks below find.
-    let started = s
-        .swarm
-        .log(i)
+    let started = said
         .split_once("started again as pid ")
         .and_then(|(_, rest)| rest.split(' ').next()?.parse::<u32>().ok());
     let _adopted = started.map(Adopted);
-    assert!(st.success(), "{}", s.swarm.log(i));
+    assert!(st.success(), "{said}");
     // inject returns once the new brain holds the claim under its own pid.
     let holder = claim_holder(&swarm, &Role::Brain("f1".into()))
         .expect("claim")
         .and_then(|h| h.pid)
         .expect("f1's brain runs again");
-    assert_eq!(Some(holder), started, "{}", s.swarm.log(i));
+    assert_eq!(Some(holder), started, "{said}");
     assert_ne!(holder, old, "the same brain still holds the claim");
-    let said = s.swarm.log(i);
     assert!(said.contains(&format!("pid {holder}")), "{said}");
     let cmdline = std::fs::read(format!("/proc/{holder}/cmdline")).expect("cmdline");
     assert!(
@@ -285,23 +287,11 @@ fn inject_into_a_hand_started_swarm() {
     // acknowledgement while inject starts, and a late event acts for the rest of its span only.
     // inject stays until the clock has moved past the fault's first frame (so that the mocap
     // has taken the event): the test flies the clock meanwhile.
-    let i = s.swarm.start_exactly(
-        "inject-untracked",
-        "echelon",
-        &[
-            "inject",
-            "--swarm",
-            &swarm,
-            "leader",
-            "untracked",
-            "--for-s",
-            "0.5",
-        ],
+    let (st, said) = inject_flying(
+        &mut s,
+        "untracked",
+        &["leader", "untracked", "--for-s", "0.5"],
     );
-    let st = s
-        .fly_until_exit(i, Duration::from_secs(60))
-        .expect("inject ended");
-    let said = s.swarm.log(i);
     assert!(st.success(), "{said}");
     assert!(said.contains("applies untracked to leader"), "{said}");
     assert!(
