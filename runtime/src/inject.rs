@@ -431,11 +431,7 @@ fn wait_claimed(swarm: &str, role: &Role, new: u32, log: &std::path::Path) -> Re
         if holder_pid(swarm, role)? == Some(new) {
             return Ok(());
         }
-        let gone = std::fs::read_to_string(format!("/proc/{new}/stat")).map_or(true, |st| {
-            st.rsplit(')')
-                .next()
-                .is_some_and(|r| r.trim_start().starts_with('Z'))
-        });
+        let gone = !running(new);
         if gone || Instant::now() >= deadline {
             return Err(RunError::Failed(format!(
                 "swarm {swarm:?}: the restarted {role} (pid {new}) {} its claim; see {}",
@@ -489,18 +485,15 @@ fn signal(pid: u32, sig: i32) -> Result<(), RunError> {
     }
 }
 
+/// Whether process `pid` exists and is neither a zombie nor dead.
+fn running(pid: u32) -> bool {
+    crate::supervisor::proc_state(pid).is_some_and(|c| c != 'Z' && c != 'X')
+}
+
 /// Waits until process `pid` is gone or a zombie (its parent, not us, reaps it).
 fn wait_gone(pid: u32, timeout: Duration) {
     let deadline = Instant::now() + timeout;
-    let alive = || {
-        std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| {
-            // The state follows the command name's closing parenthesis.
-            s.rsplit_once(')')
-                .and_then(|(_, rest)| rest.trim_start().chars().next())
-                .is_some_and(|c| c != 'Z' && c != 'X')
-        })
-    };
-    while alive() && Instant::now() < deadline {
+    while running(pid) && Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(5));
     }
 }

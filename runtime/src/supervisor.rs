@@ -121,8 +121,9 @@ fn plural(n: u32) -> &'static str {
     if n == 1 { "" } else { "s" }
 }
 
-/// The state letter of `/proc/<pid>/stat` (`R`, `S`, `T` for stopped, ...).
-fn proc_state(pid: u32) -> Option<char> {
+/// The state letter of `/proc/<pid>/stat` (`R`, `S`, `T` for stopped, `Z` a zombie, ...);
+/// `None` when there is no such process.
+pub(crate) fn proc_state(pid: u32) -> Option<char> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     stat.rsplit(')')
         .next()?
