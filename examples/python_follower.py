@@ -589,8 +589,11 @@ class Generator:
 
 
 def track(gains: dict, params: dict, p, v, rot, ref: Sample):
-    """The body-rate variant of Section 3.2 / 4 (``tracking.rs``): (thrust N, body rates rad/s,
-    ‖p - p_d‖)."""
+    """The body-rate variant of Section 3.2 / 4 (``tracking.rs``): e1 = p - p_d, e2 = v - ṗ_d
+    (43), (44) (v in NED); s = k1 e1 + k2 e2, u* = -σ(s) (49); f = g u3 - p̈_d - u* with f_z
+    bounded below, T_d = m ‖f‖ and r3d = f / ‖f‖ (47), (48); T = r3dᵀ r3 T_d (57); body rates
+    Rᵀ S(r3d) ṙ3d + k3 S(u3) Rᵀ r3d, (66) without its (T_d/m) δ term, z rate 0, scaled down to
+    max_body_rate_radps. Returns (thrust N, body rates rad/s, ‖p - p_d‖)."""
     k1, k2, k3 = float(gains["k1"]), float(gains["k2"]), float(gains["k3"])
     kk = float(gains["saturation_limit"])
     f_min = float(gains["min_vertical_thrust_mps2"])
