@@ -189,6 +189,38 @@ def qos_of(kind: str) -> Qos:
     return QOS_CLOCK if kind in ("frame", "fault") else QOS_TOPIC
 
 
+#: How old a shared-memory file of size zero must be before it counts as half made (Rust's
+#: ``HALF_MADE_MIN_AGE``).
+HALF_MADE_MIN_AGE_S = 2.0
+
+
+def remove_half_made_segments(prefix: str) -> int:
+    """Removes the /dev/shm files of ``prefix`` with size zero, last changed at least
+    :data:`HALF_MADE_MIN_AGE_S` ago: segments whose creator was killed between creating and
+    sizing them, on which iceoryx2's clean-up of dead nodes (run by node creation) waits
+    forever. What Rust's ``echelon_bus::remove_half_made_segments`` does; returns the count."""
+    import time
+
+    try:
+        names = os.listdir(SHM_DIR)
+    except OSError:
+        return 0
+    now = time.time()
+    removed = 0
+    for name in names:
+        if not name.startswith(prefix):
+            continue
+        path = os.path.join(SHM_DIR, name)
+        try:
+            st = os.stat(path)
+            if st.st_size == 0 and now - st.st_mtime >= HALF_MADE_MIN_AGE_S:
+                os.remove(path)
+                removed += 1
+        except OSError:
+            pass
+    return removed
+
+
 def purge_root_base(base: str) -> None:
     """Removes a root base folder (an ``ECHELON_IOX_ROOT``) with every swarm under it and their
     files in /dev/shm, without asking whether anything still uses them: for tests and

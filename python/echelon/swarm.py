@@ -67,6 +67,7 @@ from .namespace import (
     namespace_prefix,
     namespace_root_in,
     qos_of,
+    remove_half_made_segments,
     root_base_from_env,
     root_dir_of,
     service_name,
@@ -696,6 +697,9 @@ class Swarm:
         except Exception as e:
             raise InvalidName(f"invalid node name {self.node_name!r}") from e
         _install_sigterm_handler()
+        # Node creation cleans up dead nodes; a segment a killed process left half made would
+        # make it wait forever (as in Rust's Bus::open).
+        remove_half_made_segments(self.prefix)
         try:
             self._node = (
                 iox.NodeBuilder.new()

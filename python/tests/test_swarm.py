@@ -409,3 +409,25 @@ def test_rust_nan_poses_are_dropped_and_counted_and_a_foreign_publisher_ignored(
         assert rogue.ignored == plain.counters.rejected_nonfinite
         assert rogue.owner_pid is not None and rogue.pid != rogue.owner_pid
         assert all(p.is_finite() for p in got_gated) and got_gated
+
+
+def test_a_half_made_segment_of_a_killed_process_is_swept_before_the_node_is_made(
+    swarm_name, iox_root
+):
+    # Size zero and old: a creator killed between shm_open and ftruncate (iceoryx2's clean-up of
+    # dead nodes waits forever on it). Size zero and new: a creator at work, left alone.
+    prefix = namespace_prefix(swarm_name)
+    old = os.path.join("/dev/shm", prefix + ".half_made_old.connection")
+    new = os.path.join("/dev/shm", prefix + ".half_made_new.connection")
+    try:
+        for path in (old, new):
+            open(path, "wb").close()
+        long_ago = time.time() - 60
+        os.utime(old, (long_ago, long_ago))
+        with Swarm(swarm_name):
+            assert not os.path.exists(old)
+            assert os.path.exists(new)
+    finally:
+        for path in (old, new):
+            if os.path.exists(path):
+                os.remove(path)

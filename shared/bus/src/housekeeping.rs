@@ -223,11 +223,18 @@ pub struct CleanupReport {
     pub cleaned: u64,
     /// Dead nodes that could not be cleaned up (permissions, or another process is on it).
     pub failed: u64,
+    /// Segments a killed process left half made (size zero), removed first
+    /// ([`remove_half_made_segments`](crate::remove_half_made_segments)).
+    pub half_made_removed: u64,
 }
 
 /// Removes the stale resources of every dead node in the namespace of `iox`.
 pub(crate) fn cleanup_dead_nodes(iox: &Config) -> CleanupReport {
-    let mut report = CleanupReport::default();
+    let mut report = CleanupReport {
+        half_made_removed: crate::namespace::remove_half_made_segments(iox.global.prefix.as_str())
+            as u64,
+        ..CleanupReport::default()
+    };
     let _ = Node::<ipc::Service>::list(iox, |state| {
         if let NodeState::Dead(dead) = state {
             match dead.try_remove_stale_resources() {

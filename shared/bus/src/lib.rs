@@ -91,8 +91,9 @@ pub use claim::{CLAIMS_DIR, Claim, ClaimError, Holder, Role, claim_holder, claim
 pub use discovery::DiscoverError;
 pub use housekeeping::{CleanupReport, Housekeeping, HousekeepingConfig, HousekeepingUpdate};
 pub use namespace::{
-    DEFAULT_ROOT_BASE, MAX_ROOT_DIR_LEN, READABLE_PREFIX_MAX, ROOT_ENV, SHM_DIR, namespace_prefix,
-    namespace_root_in, root_base_from_env, shm_files_of,
+    DEFAULT_ROOT_BASE, HALF_MADE_MIN_AGE, MAX_ROOT_DIR_LEN, READABLE_PREFIX_MAX, ROOT_ENV, SHM_DIR,
+    namespace_prefix, namespace_root_in, remove_half_made_segments, root_base_from_env,
+    shm_files_of,
 };
 pub use node::{Bus, BusOpenError};
 pub use owner::{ForeignPublisher, MAX_FOREIGN};

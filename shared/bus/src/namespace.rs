@@ -133,6 +133,48 @@ pub(crate) fn swarm_config(
     Ok((config, root, prefix))
 }
 
+/// How old a shared-memory file of size zero must be before [`remove_half_made_segments`] takes it
+/// for the leftover of a killed creator: iceoryx2 sizes a segment (ftruncate) right after creating
+/// it (shm_open), microseconds apart.
+pub const HALF_MADE_MIN_AGE: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// Removes the shared-memory files of `prefix` in `/dev/shm` that have size zero and were last
+/// changed at least [`HALF_MADE_MIN_AGE`] ago: segments whose creator was killed between creating
+/// and sizing them. iceoryx2 0.10 retries opening such a file without a deadline (as root, who
+/// may open it despite its write-only mode), so the clean-up of a dead node that opens its
+/// connections, which node creation runs, hung on one for good. Returns how many it removed.
+pub fn remove_half_made_segments(prefix: &str) -> usize {
+    let Ok(entries) = std::fs::read_dir(SHM_DIR) else {
+        return 0;
+    };
+    let now = std::time::SystemTime::now();
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let Some(name) = entry.file_name().to_str().map(str::to_string) else {
+            continue;
+        };
+        if !name.starts_with(prefix) {
+            continue;
+        }
+        let Ok(meta) = entry.metadata() else {
+            continue;
+        };
+        let old_enough = meta
+            .modified()
+            .ok()
+            .and_then(|m| now.duration_since(m).ok())
+            .is_some_and(|age| age >= HALF_MADE_MIN_AGE);
+        if meta.is_file()
+            && meta.len() == 0
+            && old_enough
+            && std::fs::remove_file(entry.path()).is_ok()
+        {
+            removed += 1;
+        }
+    }
+    removed
+}
+
 /// Names of the files of `swarm`'s prefix in `/dev/shm` (for checks and tests).
 pub fn shm_files_of(swarm: &str) -> Result<Vec<String>, NameError> {
     let prefix = namespace_prefix(swarm)?;

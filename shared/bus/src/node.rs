@@ -139,6 +139,9 @@ impl Bus {
         let name = NodeName::new(node_name).map_err(|_| BusOpenError::InvalidNodeName {
             name: node_name.to_string(),
         })?;
+        // Node creation cleans up the dead nodes' ports, which opens their connections: first
+        // remove the segments a killed process left half made, or that clean-up waits forever.
+        crate::namespace::remove_half_made_segments(&prefix);
         let node = NodeBuilder::new()
             .name(&name)
             .config(&config)

@@ -704,3 +704,115 @@ fn longest_swarm_name_fits_under_the_default_root() -> TestResult {
     );
     Ok(())
 }
+
+// ---------------------------------------------------------------------------------------------
+// A segment half made by a killed process
+// ---------------------------------------------------------------------------------------------
+
+const HALF_MADE_ENV: &str = "ECHELON_BUS_TEST_HALF_MADE";
+
+/// The victim's side: a publisher and a subscriber of its own topic, connected (a sample goes
+/// through), then "ready" on stdout and a long sleep until the parent kills it.
+fn half_made_victim(swarm: &str) -> TestResult {
+    let bus = Bus::open(swarm, "victim")?;
+    let mut tx = bus.publisher::<Pose>("victim", TopicKind::Pose)?;
+    let mut rx = bus.subscriber::<Pose>("victim", TopicKind::Pose)?;
+    let deadline = Instant::now() + WAIT;
+    while rx.latest().is_none() {
+        if Instant::now() > deadline {
+            return Err("the victim's own sample never arrived".into());
+        }
+        tx.publish(&Pose::default())?;
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    println!("ready");
+    std::thread::sleep(Duration::from_secs(120));
+    Ok(())
+}
+
+/// A process killed between creating a shared-memory segment and sizing it leaves a file of
+/// size zero. iceoryx2 0.10's opener retries such a file without a deadline (as root, who may
+/// open it despite its write-only mode), and a new node's clean-up of the dead node opens every
+/// connection of its ports: before the bus swept half-made segments, `Bus::open` hung there for
+/// good (a restarted brain in `fifty_fast_restarts` stalled over 30 s, #17).
+#[test]
+fn a_segment_half_made_by_a_killed_process_does_not_hang_the_next_node() -> TestResult {
+    use std::io::{BufRead, BufReader};
+    if let Ok(mode) = std::env::var(HALF_MADE_ENV) {
+        let swarm = std::env::var(CHILD_SWARM_ENV)?;
+        return match mode.as_str() {
+            "victim" => half_made_victim(&swarm),
+            _ => Bus::open(&swarm, "opener").map(drop).map_err(Into::into),
+        };
+    }
+    let swarm = swarm_name("halfmade");
+    let _ns = Namespace(swarm.clone());
+    let child = |mode: &str, stdout: Stdio| -> std::io::Result<Child> {
+        Process::new(std::env::current_exe()?)
+            .args([
+                "a_segment_half_made_by_a_killed_process_does_not_hang_the_next_node",
+                "--exact",
+                "--test-threads=1",
+                "--nocapture",
+            ])
+            .env(HALF_MADE_ENV, mode)
+            .env(CHILD_SWARM_ENV, &swarm)
+            .env(echelon_bus::ROOT_ENV, base())
+            .stdin(Stdio::null())
+            .stdout(stdout)
+            .stderr(Stdio::inherit())
+            .spawn()
+    };
+    let mut victim = ChildGuard(child("victim", Stdio::piped())?);
+    let out = victim.0.stdout.take().ok_or("no stdout")?;
+    let mut saw_ready = false;
+    for line in BufReader::new(out).lines() {
+        if line?.contains("ready") {
+            saw_ready = true;
+            break;
+        }
+    }
+    assert!(saw_ready, "the victim never connected its own ports");
+    victim.0.kill()?;
+    victim.0.wait()?;
+
+    // Make its connection segments look half made: size zero, as between shm_open and ftruncate.
+    let connections: Vec<String> = echelon_bus::shm_files_of(&swarm)?
+        .into_iter()
+        .filter(|f| f.contains("connection"))
+        .collect();
+    assert!(
+        !connections.is_empty(),
+        "the victim left no connection segment in {}: {:?}",
+        echelon_bus::SHM_DIR,
+        echelon_bus::shm_files_of(&swarm)?
+    );
+    let long_ago = std::time::SystemTime::now() - Duration::from_secs(60);
+    for name in &connections {
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .open(std::path::Path::new(echelon_bus::SHM_DIR).join(name))?;
+        file.set_len(0)?;
+        file.set_modified(long_ago)?;
+    }
+
+    let mut opener = ChildGuard(child("opener", Stdio::null())?);
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let status = loop {
+        if let Some(status) = opener.0.try_wait()? {
+            break status;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "Bus::open hung for 30 s on the half-made segments {connections:?}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(status.success(), "the opener failed: {status}");
+    let left: Vec<String> = echelon_bus::shm_files_of(&swarm)?
+        .into_iter()
+        .filter(|f| connections.contains(f))
+        .collect();
+    assert!(left.is_empty(), "half-made segments left behind: {left:?}");
+    Ok(())
+}
