@@ -198,6 +198,9 @@ impl Swarm {
         let file = std::fs::File::create(&log).expect("log file");
         let mut cmd = Command::new(bin_dir().join(bin));
         cmd.args(args);
+        // What a process writes to its temporary folder (inject's restart logs) goes with the
+        // swarm's folder, removed at the end.
+        cmd.env("TMPDIR", self.dir.path());
         cmd.stdin(Stdio::null())
             .stdout(file.try_clone().expect("log"))
             .stderr(stderr.unwrap_or_else(|| file.into()));
