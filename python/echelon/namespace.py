@@ -149,7 +149,8 @@ def service_name(swarm: str, vehicle: str, kind: str) -> str:
 
 @dataclass(frozen=True)
 class Qos:
-    """The sizing of a topic's publish-subscribe service and its event service (``qos.rs``):
+    """The sizing of a topic's publish-subscribe service and its event service (``qos.rs``, checked
+    against ``shared/bus/namespace.json`` by the tests):
     whoever creates a service fixes these, so every opener uses the same."""
 
     history: int

@@ -67,11 +67,25 @@ def test_bad_names_and_roots_are_refused_naming_the_value(iox_root):
             s.claim("pilot.f1")
 
 
-def test_qos_is_the_rust_sizing():
-    # shared/bus/src/qos.rs
-    assert qos_of("frame") == qos_of("fault")
-    assert qos_of("frame").max_subscribers == 1024
-    assert qos_of("pose").max_subscribers == 24 and qos_of("pose").subscriber_buffer == 64
+def test_qos_and_namespace_constants_are_the_rust_ones():
+    # shared/bus/namespace.json is generated from shared/bus/src/qos.rs and namespace.rs (a Rust
+    # test fails when they differ from it): the creator's sizing of a service is final, so a
+    # Python opener with other values would fail at run time.
+    import dataclasses
+    import json
+    from pathlib import Path
+
+    from echelon import namespace
+
+    path = Path(__file__).resolve().parents[2] / "shared" / "bus" / "namespace.json"
+    rust = json.loads(path.read_text())
+    assert namespace.EVENT_SUFFIX == rust["event_suffix"]
+    assert namespace.EVENT_ID_MAX == rust["event_id_max"]
+    assert namespace.READABLE_PREFIX_MAX == rust["readable_prefix_max"]
+    assert namespace.MAX_ROOT_DIR_LEN == rust["max_root_dir_len"]
+    assert len(rust["qos"]) == 7
+    for kind, qos in rust["qos"].items():
+        assert dataclasses.asdict(qos_of(kind)) == qos, kind
 
 
 # -- topics and checks --------------------------------------------------------------------------

@@ -99,7 +99,7 @@ pub use node::{Bus, BusOpenError};
 pub use owner::{ForeignPublisher, MAX_FOREIGN};
 pub use permissions::private_files;
 pub use publisher::{PublishError, Publisher, PublisherOpenError};
-pub use qos::{Qos, qos_of};
+pub use qos::{Qos, namespace_json, qos_of};
 pub use removal::{
     NamespaceRemoval, NamespaceRemoveError, remove_namespace_in, remove_swarm_namespace,
 };

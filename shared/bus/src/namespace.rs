@@ -35,7 +35,7 @@ pub const DEFAULT_ROOT_BASE: &str = "/tmp/echelon";
 /// bytes plus its NUL. With the default base, every valid swarm name fits.
 pub const MAX_ROOT_DIR_LEN: usize = 107 - 15 - 39 - EVENT_SUFFIX.len();
 /// Suffix of the listeners' Unix sockets (iceoryx2's default `.event`, shortened).
-const EVENT_SUFFIX: &str = ".ev";
+pub(crate) const EVENT_SUFFIX: &str = ".ev";
 /// Where POSIX shared memory lives on Linux (flat: only the prefix separates swarms there).
 pub const SHM_DIR: &str = "/dev/shm";
 

@@ -71,3 +71,61 @@ impl Qos {
 /// sample"). iceoryx2's default, 255, makes every listener drain visit 256 atomic counters:
 /// measured, a third of the receiving process's time in a bus hop (`perf`, `echelon-bench hop`).
 pub(crate) const EVENT_ID_MAX: usize = 0;
+
+/// The namespace constants and every kind's [`Qos`] as JSON, committed as
+/// `shared/bus/namespace.json`: the Python package (`python/echelon/namespace.py`) must open the
+/// swarm's services exactly as Rust does (the creator's sizing is final), and its tests compare
+/// its copy with this file (`python/tests/test_swarm.py`). A test here fails when the code and
+/// the file differ (`ECHELON_BLESS=1 cargo test -p echelon-bus namespace_json` rewrites it).
+pub fn namespace_json() -> String {
+    let mut out = String::from("{\n");
+    out.push_str(&format!(
+        "  \"event_suffix\": \"{}\",\n  \"event_id_max\": {EVENT_ID_MAX},\n  \
+         \"readable_prefix_max\": {},\n  \"max_root_dir_len\": {},\n  \"qos\": {{\n",
+        crate::namespace::EVENT_SUFFIX,
+        crate::READABLE_PREFIX_MAX,
+        crate::MAX_ROOT_DIR_LEN,
+    ));
+    let kinds = TopicKind::ALL;
+    for (i, kind) in kinds.iter().enumerate() {
+        let q = qos_of(*kind);
+        out.push_str(&format!(
+            "    \"{}\": {{\"history\": {}, \"subscriber_buffer\": {}, \"max_publishers\": {}, \
+             \"max_subscribers\": {}, \"max_nodes\": {}, \"max_notifiers\": {}, \
+             \"max_listeners\": {}}}{}\n",
+            kind.as_str(),
+            q.history,
+            q.subscriber_buffer,
+            q.max_publishers,
+            q.max_subscribers,
+            q.max_nodes,
+            q.max_notifiers,
+            q.max_listeners,
+            if i + 1 < kinds.len() { "," } else { "" }
+        ));
+    }
+    out.push_str("  }\n}\n");
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::namespace_json;
+
+    #[test]
+    fn namespace_json_is_the_committed_file() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("namespace.json");
+        let now = namespace_json();
+        if std::env::var_os("ECHELON_BLESS").is_some() {
+            std::fs::write(&path, &now).unwrap();
+        }
+        let committed = std::fs::read_to_string(&path).unwrap_or_default();
+        assert_eq!(
+            committed,
+            now,
+            "{} differs from the code: run ECHELON_BLESS=1 cargo test -p echelon-bus \
+             namespace_json, and change python/echelon/namespace.py to match",
+            path.display()
+        );
+    }
+}
