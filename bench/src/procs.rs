@@ -153,18 +153,9 @@ pub fn unpin() -> std::io::Result<()> {
     echelon_runtime::placement::pin(&(0..n).collect::<Vec<_>>())
 }
 
-/// CPU time (user + system) of a process so far, s, from `/proc/<pid>/stat` (clock ticks).
+/// CPU time (user + system) of a process so far, s, from `/proc/<pid>/stat`.
 pub fn cpu_seconds(pid: u32) -> Option<f64> {
-    let s = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // the command name is in parentheses and may hold spaces: split after the last ')'
-    let rest = &s[s.rfind(')')? + 2..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    // fields 14 (utime) and 15 (stime) of stat(5); `rest` starts at field 3
-    let utime: f64 = f.get(11)?.parse().ok()?;
-    let stime: f64 = f.get(12)?.parse().ok()?;
-    // SAFETY: sysconf has no preconditions.
-    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
-    Some((utime + stime) / if hz > 0.0 { hz } else { 100.0 })
+    echelon_runtime::procfs::ProcStat::of(pid).map(|s| s.cpu_s())
 }
 
 /// Memory of a process from `/proc/<pid>/status`, KiB: (VmRSS, RssAnon, RssShmem).

@@ -487,7 +487,7 @@ fn signal(pid: u32, sig: i32) -> Result<(), RunError> {
 
 /// Whether process `pid` exists and is neither a zombie nor dead.
 fn running(pid: u32) -> bool {
-    crate::supervisor::proc_state(pid).is_some_and(|c| c != 'Z' && c != 'X')
+    crate::procfs::is_running(pid)
 }
 
 /// Waits until process `pid` is gone or a zombie (its parent, not us, reaps it).

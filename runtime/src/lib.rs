@@ -37,6 +37,7 @@ pub mod output;
 pub mod owners;
 pub mod placement;
 pub mod plant;
+pub mod procfs;
 pub mod rogue;
 pub mod signals;
 pub mod supervisor;

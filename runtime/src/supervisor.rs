@@ -121,18 +121,6 @@ fn plural(n: u32) -> &'static str {
     if n == 1 { "" } else { "s" }
 }
 
-/// The state letter of `/proc/<pid>/stat` (`R`, `S`, `T` for stopped, `Z` a zombie, ...);
-/// `None` when there is no such process.
-pub(crate) fn proc_state(pid: u32) -> Option<char> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    stat.rsplit(')')
-        .next()?
-        .split_whitespace()
-        .next()?
-        .chars()
-        .next()
-}
-
 impl Proc {
     fn pid(&self) -> Option<u32> {
         match &self.life {
@@ -503,7 +491,8 @@ impl Supervisor {
             .iter()
             .filter_map(|p| {
                 let pid = p.pid()?;
-                matches!(proc_state(pid), Some('T' | 't'))
+                crate::procfs::ProcStat::of(pid)
+                    .is_some_and(|s| s.is_stopped())
                     .then(|| format!("{} (pid {pid})", p.spec.name))
             })
             .collect()

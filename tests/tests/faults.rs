@@ -7,6 +7,7 @@
 
 use echelon_messages::BrainState;
 use echelon_recorder::Recording;
+use echelon_runtime::procfs::ProcStat;
 use echelon_tests::bin_dir;
 use echelon_tests::faults::{CASCADE_15, FaultSwarm, SECTION_4, WINDOW, assert_truly_in_formation};
 use std::collections::BTreeMap;
@@ -454,17 +455,7 @@ fn the_launchers_children_stop_when_it_dies() {
             .flatten()
             .flatten()
             .filter_map(|e| e.file_name().to_str().and_then(|n| n.parse::<u32>().ok()))
-            .filter(|p| {
-                std::fs::read_to_string(format!("/proc/{p}/stat"))
-                    .ok()
-                    .and_then(|s| s.rsplit(')').next().map(str::to_string))
-                    .and_then(|rest| {
-                        rest.split_whitespace()
-                            .nth(1)
-                            .and_then(|x| x.parse::<u32>().ok())
-                    })
-                    == Some(ppid)
-            })
+            .filter(|p| ProcStat::of(*p).map(|s| s.ppid) == Some(ppid))
             .collect()
     };
     let deadline = std::time::Instant::now() + Duration::from_secs(30);
@@ -481,16 +472,7 @@ fn the_launchers_children_stop_when_it_dies() {
     std::thread::sleep(Duration::from_secs(1));
     launcher.kill().expect("SIGKILL the launcher");
     launcher.wait().expect("reap the launcher");
-    let alive = |p: &u32| {
-        std::fs::read_to_string(format!("/proc/{p}/stat"))
-            .ok()
-            .and_then(|s| {
-                s.rsplit(')')
-                    .next()
-                    .map(|r| r.split_whitespace().next() != Some("Z"))
-            })
-            .unwrap_or(false)
-    };
+    let alive = |p: &u32| echelon_runtime::procfs::is_running(*p);
     let deadline = std::time::Instant::now() + Duration::from_secs(5);
     while kids.iter().any(alive) && std::time::Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(50));

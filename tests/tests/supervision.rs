@@ -663,7 +663,7 @@ fn ctrl_c_to_the_whole_process_group_exits_0() {
         left.is_empty(),
         "processes outlived the launcher: {:?}",
         left.iter()
-            .map(|p| (argv(*p), std::fs::read_to_string(format!("/proc/{p}/stat"))))
+            .map(|p| (argv(*p), echelon_runtime::procfs::ProcStat::of(*p)))
             .collect::<Vec<_>>()
     );
     drop(group);
