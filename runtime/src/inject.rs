@@ -472,17 +472,8 @@ fn signame(sig: i32) -> &'static str {
 }
 
 fn signal(pid: u32, sig: i32) -> Result<(), RunError> {
-    let p = libc::pid_t::try_from(pid)
-        .map_err(|_| RunError::Failed(format!("pid {pid} is out of range")))?;
-    // SAFETY: kill(2) with a pid read from the target's claim file and a valid signal.
-    if unsafe { libc::kill(p, sig) } == 0 {
-        Ok(())
-    } else {
-        Err(RunError::failed(
-            &format!("sending {} to pid {pid}", signame(sig)),
-            std::io::Error::last_os_error(),
-        ))
-    }
+    crate::signals::send(pid, sig)
+        .map_err(|e| RunError::failed(&format!("sending {} to pid {pid}", signame(sig)), e))
 }
 
 /// Whether process `pid` exists and is neither a zombie nor dead.

@@ -36,3 +36,21 @@ impl StopFlag {
         self.0.store(true, Ordering::Relaxed);
     }
 }
+
+/// Sends signal `sig` to process `pid` (kill(2)): the one place Echelon signals another process
+/// (the supervisor its children, `echelon inject` a claim's holder). The caller names the
+/// process: a pid it spawned and has not reaped, or one a claim file holds under its lock.
+pub fn send(pid: u32, sig: i32) -> std::io::Result<()> {
+    let p = libc::pid_t::try_from(pid).map_err(|_| {
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!("pid {pid} is out of range"),
+        )
+    })?;
+    // SAFETY: kill(2) has no memory effects; the pid is the caller's (see above).
+    if unsafe { libc::kill(p, sig) } == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}

@@ -84,10 +84,9 @@ pub struct Supervisor {
 }
 
 fn send(pid: u32, sig: i32) {
-    // SAFETY: kill(2) with a pid we spawned and have not reaped, so it cannot name another process.
-    unsafe {
-        libc::kill(pid as i32, sig);
-    }
+    // A pid we spawned and have not reaped, so it cannot name another process; it may have
+    // exited already (not yet reaped), which the caller sees when it reaps.
+    let _ = crate::signals::send(pid, sig);
 }
 
 /// A command for a supervised child: no stdin, and SIGTERM from the kernel when the launcher
