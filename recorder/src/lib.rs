@@ -42,6 +42,7 @@
 pub mod codec;
 pub mod error;
 pub mod export;
+pub mod foxglove;
 mod frames;
 pub mod plot;
 pub mod reader;

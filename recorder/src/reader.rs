@@ -98,8 +98,12 @@ pub struct Recording {
     pub faults: Vec<FaultEvent>,
     /// Per vehicle, by name.
     pub vehicles: BTreeMap<String, VehicleTrack>,
-    /// Channels in the order they appeared.
+    /// Echelon's channels in the order they appeared.
     pub channels: Vec<ChannelInfo>,
+    /// The Foxglove channels (`foxglove.*` schemas: [`crate::foxglove`]) in the order they
+    /// appeared: listed, not decoded, not counted in [`Self::channels`] or
+    /// [`Self::message_count`].
+    pub foxglove_channels: Vec<ChannelInfo>,
     /// True when the file has its summary section and footer (the recorder finished it).
     pub complete: bool,
     /// Where reading stopped early (a truncated file): what `mcap` said, or, for a recording
@@ -186,8 +190,17 @@ impl Recording {
                 }
             };
             let ch = &message.channel;
+            let foxglove = ch
+                .schema
+                .as_ref()
+                .is_some_and(|s| crate::foxglove::is_foxglove_schema(&s.name));
             let index = *channel_index.entry(ch.id).or_insert_with(|| {
-                rec.channels.push(ChannelInfo {
+                let list = if foxglove {
+                    &mut rec.foxglove_channels
+                } else {
+                    &mut rec.channels
+                };
+                list.push(ChannelInfo {
                     topic: ch.topic.clone(),
                     schema_name: ch
                         .schema
@@ -202,8 +215,12 @@ impl Recording {
                     message_encoding: ch.message_encoding.clone(),
                     messages: 0,
                 });
-                rec.channels.len() - 1
+                list.len() - 1
             });
+            if foxglove {
+                rec.foxglove_channels[index].messages += 1;
+                continue;
+            }
             rec.channels[index].messages += 1;
             if !rec.decode(&ch.topic, &message.data) {
                 rec.undecodable += 1;

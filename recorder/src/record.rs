@@ -283,6 +283,35 @@ fn drain_into<T: Payload>(
     sub.drain(|m| write_one(writer, vehicle, &m, first_error));
 }
 
+/// The Foxglove channels of one pass ([`RecordingWriter::end_frame`]): the warnings of the
+/// pass on `/log` (at the newest frame's time `at`), then, when a clock tick arrived in the
+/// pass, the end of its frame with every sample drained so far.
+fn foxglove_pass(
+    writer: &mut Sink,
+    newest: Option<Tick>,
+    at: Option<Tick>,
+    warnings: &mut Vec<String>,
+    first_error: &mut Option<RecordingError>,
+) {
+    let Some(w) = writer else {
+        warnings.clear();
+        return;
+    };
+    for message in warnings.drain(..) {
+        if first_error.is_none()
+            && let Err(e) = w.warning(at.map(|t| t.time_s), &message)
+        {
+            *first_error = Some(e);
+        }
+    }
+    if first_error.is_none()
+        && let Some(t) = newest
+        && let Err(e) = w.end_frame(&t)
+    {
+        *first_error = Some(e);
+    }
+}
+
 /// Gives the file up after `error` (module doc), ends it cleanly ([`seal`]) and says when and
 /// why.
 fn stop_recording(
@@ -387,17 +416,22 @@ fn bus_err(what: &str, e: impl std::fmt::Display) -> RecordingError {
 /// bus and, when the scenario is known, every one of its vehicles' topics at once, before they
 /// exist (opening creates the service), so that nothing a late-starting process publishes from
 /// its first frame on is missed.
+///
+/// Every warning it prints is also handed to `warnings` (for the Foxglove log).
 fn discover(
     bus: &Bus,
     scenario: Option<&Scenario>,
     topics: &mut Vec<Topic>,
     warned: &mut Vec<String>,
+    warnings: &mut Vec<String>,
 ) {
     // One listing of the swarm's services for every kind.
     let listed = match bus.discover_topics(&RECORDED_KINDS) {
         Ok(v) => v,
         Err(e) => {
-            say!("echelon-recorder: cannot list the swarm's topics: {e}");
+            let w = format!("cannot list the swarm's topics: {e}");
+            say!("echelon-recorder: {w}");
+            warnings.push(w);
             Vec::new()
         }
     };
@@ -422,7 +456,9 @@ fn discover(
                 Err(e) => {
                     let key = format!("{vehicle}/{kind}");
                     if !warned.contains(&key) {
-                        say!("echelon-recorder: cannot subscribe to {key} (will retry): {e}");
+                        let w = format!("cannot subscribe to {key} (will retry): {e}");
+                        say!("echelon-recorder: {w}");
+                        warnings.push(w);
                         warned.push(key);
                     }
                 }
@@ -485,7 +521,14 @@ pub fn run_recorder_with(
         .map_err(|e| bus_err("fault topic", e))?;
     let mut topics: Vec<Topic> = Vec::new();
     let mut warned = Vec::new();
-    discover(&bus, config.scenario.as_ref(), &mut topics, &mut warned);
+    let mut warnings = Vec::new();
+    discover(
+        &bus,
+        config.scenario.as_ref(),
+        &mut topics,
+        &mut warned,
+        &mut warnings,
+    );
     // The acknowledgement topic exists only once the initial subscriptions do: a flow-
     // controlled clock can wait for it before its first frame.
     let mut ack = match &config.observer_name {
@@ -534,6 +577,13 @@ pub fn run_recorder_with(
         for topic in &mut topics {
             topic.drain(&mut writer, &mut first_error);
         }
+        foxglove_pass(
+            &mut writer,
+            newest,
+            newest.or(last_tick),
+            &mut warnings,
+            &mut first_error,
+        );
         if let Some(e) = first_error.take() {
             let s = stop_recording(
                 &mut writer,
@@ -580,7 +630,13 @@ pub fn run_recorder_with(
             break StopReason::ClockSilent;
         }
         if now.duration_since(last_discover) >= config.discover_every {
-            discover(&bus, config.scenario.as_ref(), &mut topics, &mut warned);
+            discover(
+                &bus,
+                config.scenario.as_ref(),
+                &mut topics,
+                &mut warned,
+                &mut warnings,
+            );
             discoveries += 1;
             if discoveries.is_multiple_of(20) {
                 bus.cleanup_dead_nodes();
@@ -597,14 +653,25 @@ pub fn run_recorder_with(
         }
     };
     // Whatever arrived since the last pass.
+    let mut newest: Option<Tick> = None;
     clock.drain(|t| {
         write_one(&mut writer, CLOCK_SOURCE, &t, &mut first_error);
-        last_tick = Some(t);
+        newest = Some(t);
     });
+    if newest.is_some() {
+        last_tick = newest;
+    }
     drain_into(&mut faults, FAULT_SOURCE, &mut writer, &mut first_error);
     for topic in &mut topics {
         topic.drain(&mut writer, &mut first_error);
     }
+    foxglove_pass(
+        &mut writer,
+        newest,
+        last_tick,
+        &mut warnings,
+        &mut first_error,
+    );
     if let Some(e) = first_error.take() {
         let s = stop_recording(&mut writer, &mut written, &e, last_tick, &config.out);
         on_event(RecorderEvent::Stopped(&s));

@@ -48,6 +48,7 @@ use mcap::records::MessageHeader;
 
 use crate::codec::{self, Payload};
 use crate::error::RecordingError;
+use crate::foxglove::{FoxgloveBuilder, FoxgloveMessage};
 
 /// Name of the scenario attachment.
 pub const SCENARIO_ATTACHMENT: &str = "scenario.toml";
@@ -111,6 +112,9 @@ pub struct WriteStats {
     pub messages: u64,
     /// Chunks closed by [`RecordingWriter::flush`] (size-triggered ones not counted).
     pub flushes: u64,
+    /// Messages on the `foxglove.*` channels ([`crate::foxglove`]; not in `per_topic` or
+    /// `messages`).
+    pub foxglove_messages: u64,
 }
 
 /// Writes one recording (see the module doc).
@@ -122,6 +126,9 @@ pub struct RecordingWriter<W: Write + Seek = BufWriter<File>> {
     channels: HashMap<(String, TopicKind), u16>,
     sequences: HashMap<u16, u32>,
     stats: WriteStats,
+    foxglove: FoxgloveBuilder,
+    foxglove_schemas: HashMap<&'static str, u16>,
+    foxglove_channels: HashMap<String, u16>,
 }
 
 impl<W: Write + Seek> std::fmt::Debug for RecordingWriter<W> {
@@ -205,6 +212,14 @@ impl<W: Write + Seek> RecordingWriter<W> {
             channels: HashMap::new(),
             sequences: HashMap::new(),
             stats: WriteStats::default(),
+            foxglove: FoxgloveBuilder::new(
+                info.scenario_toml
+                    .as_deref()
+                    .and_then(|t| Scenario::parse(t, None).ok())
+                    .as_ref(),
+            ),
+            foxglove_schemas: HashMap::new(),
+            foxglove_channels: HashMap::new(),
         })
     }
 
@@ -249,8 +264,92 @@ impl<W: Write + Seek> RecordingWriter<W> {
         Ok(id)
     }
 
-    /// Writes one message of `vehicle`'s topic `T::KIND` (the clock: vehicle [`CLOCK_SOURCE`]).
+    /// Writes one message of `vehicle`'s topic `T::KIND` (the clock: vehicle [`CLOCK_SOURCE`]);
+    /// truths, statuses, references and faults also feed the Foxglove channels
+    /// ([`RecordingWriter::end_frame`]).
     pub fn write<T: Payload>(&mut self, vehicle: &str, msg: &T) -> Result<(), RecordingError> {
+        self.write_echelon(vehicle, msg)?;
+        let any: &dyn std::any::Any = msg;
+        if let Some(m) = any.downcast_ref::<echelon_messages::Truth>() {
+            self.foxglove.truth(vehicle, m);
+        } else if let Some(m) = any.downcast_ref::<echelon_messages::Status>() {
+            self.foxglove.status(vehicle, m);
+        } else if let Some(m) = any.downcast_ref::<echelon_messages::Reference>() {
+            self.foxglove.reference(vehicle, m);
+        } else if let Some(m) = any.downcast_ref::<echelon_messages::FaultEvent>() {
+            self.foxglove.fault(m);
+        }
+        Ok(())
+    }
+
+    /// Ends the frame of `tick` on the Foxglove channels: writes what
+    /// [`FoxgloveBuilder::end_frame`] gives for the samples written so far (transforms, logs,
+    /// and at the scene rate the scene and reference trajectories). [`Self::write_frame`] calls
+    /// it after each frame; the recorder after each pass, with the newest clock tick.
+    pub fn end_frame(&mut self, tick: &Tick) -> Result<(), RecordingError> {
+        let out = self.foxglove.end_frame(tick);
+        self.write_foxglove(&out)
+    }
+
+    /// Logs a warning on the Foxglove log (`/log`, name `recorder`) at sim time `time_s`
+    /// (written at once).
+    pub fn warning(&mut self, time_s: Option<f64>, message: &str) -> Result<(), RecordingError> {
+        self.foxglove.warning(time_s, message);
+        let out = self.foxglove.take_logs();
+        self.write_foxglove(&out)
+    }
+
+    /// The Foxglove builder fed by this writer.
+    pub fn foxglove(&mut self) -> &mut FoxgloveBuilder {
+        &mut self.foxglove
+    }
+
+    /// Writes Foxglove messages, registering their schema and channel on first use.
+    pub fn write_foxglove(&mut self, msgs: &[FoxgloveMessage]) -> Result<(), RecordingError> {
+        for m in msgs {
+            let channel_id = match self.foxglove_channels.get(&m.topic) {
+                Some(id) => *id,
+                None => {
+                    let schema = match self.foxglove_schemas.get(m.schema_name) {
+                        Some(id) => *id,
+                        None => {
+                            let id = self
+                                .inner()?
+                                .add_schema(
+                                    m.schema_name,
+                                    codec::SCHEMA_ENCODING,
+                                    m.schema.as_bytes(),
+                                )
+                                .map_err(|e| self.mcap_err(e))?;
+                            self.foxglove_schemas.insert(m.schema_name, id);
+                            id
+                        }
+                    };
+                    let id = self
+                        .inner()?
+                        .add_channel(schema, &m.topic, codec::MESSAGE_ENCODING, &BTreeMap::new())
+                        .map_err(|e| self.mcap_err(e))?;
+                    self.foxglove_channels.insert(m.topic.clone(), id);
+                    id
+                }
+            };
+            let seq = self.sequences.entry(channel_id).or_insert(0);
+            let sequence = *seq;
+            *seq = seq.wrapping_add(1);
+            let header = MessageHeader {
+                channel_id,
+                sequence,
+                log_time: m.log_time_ns,
+                publish_time: m.log_time_ns,
+            };
+            let result = self.inner()?.write_to_known_channel(&header, &m.json);
+            result.map_err(|e| self.mcap_err(e))?;
+            self.stats.foxglove_messages += 1;
+        }
+        Ok(())
+    }
+
+    fn write_echelon<T: Payload>(&mut self, vehicle: &str, msg: &T) -> Result<(), RecordingError> {
         let channel_id = self.channel(vehicle, T::KIND)?;
         let seq = self.sequences.entry(channel_id).or_insert(0);
         let sequence = *seq;
@@ -371,7 +470,8 @@ impl<W: Write + Seek> RecordingWriter<W> {
             lockstep: 1,
             ..Tick::default()
         };
-        self.write(CLOCK_SOURCE, &tick)
+        self.write(CLOCK_SOURCE, &tick)?;
+        self.end_frame(&tick)
     }
 }
 
@@ -433,10 +533,54 @@ fn end_of_complete_records(file: &mut File, len: u64) -> std::io::Result<u64> {
     Ok(pos)
 }
 
+/// Schema and channel id of the `/log` message [`seal_stopped`] appends (ids the writer, which
+/// counts up from 1, does not reach).
+const STOPPED_LOG_ID: u16 = u16::MAX;
+
+/// Appends a schema, a channel and one `foxglove.Log` message on `/log` (level warning, name
+/// `recorder`): "recording stopped at t = ... s (frame ...): REASON", at `why`'s `time_s`.
+fn put_stopped_log(out: &mut Vec<u8>, why: &BTreeMap<String, String>) {
+    use crate::foxglove;
+    let stopped = crate::RecordingStopped::from_metadata(why);
+    let message = stopped.as_ref().map_or_else(
+        || "recording stopped".to_string(),
+        std::string::ToString::to_string,
+    );
+    let time_s = stopped.as_ref().and_then(|s| s.time_s);
+    let mut b = foxglove::FoxgloveBuilder::new(None);
+    b.warning(time_s, &message);
+    let Some(log) = b.take_logs().pop() else {
+        return;
+    };
+    let mut schema = Vec::new();
+    schema.extend_from_slice(&STOPPED_LOG_ID.to_le_bytes());
+    put_string(&mut schema, log.schema_name);
+    put_string(&mut schema, codec::SCHEMA_ENCODING);
+    schema.extend_from_slice(&(log.schema.len() as u32).to_le_bytes());
+    schema.extend_from_slice(log.schema.as_bytes());
+    put_record(out, mcap::records::op::SCHEMA, &schema);
+    let mut channel = Vec::new();
+    channel.extend_from_slice(&STOPPED_LOG_ID.to_le_bytes());
+    channel.extend_from_slice(&STOPPED_LOG_ID.to_le_bytes());
+    put_string(&mut channel, &log.topic);
+    put_string(&mut channel, codec::MESSAGE_ENCODING);
+    channel.extend_from_slice(&0u32.to_le_bytes());
+    put_record(out, mcap::records::op::CHANNEL, &channel);
+    let mut msg = Vec::new();
+    msg.extend_from_slice(&STOPPED_LOG_ID.to_le_bytes());
+    msg.extend_from_slice(&0u32.to_le_bytes());
+    msg.extend_from_slice(&log.log_time_ns.to_le_bytes());
+    msg.extend_from_slice(&log.log_time_ns.to_le_bytes());
+    msg.extend_from_slice(&log.json);
+    put_record(out, mcap::records::op::MESSAGE, &msg);
+}
+
 /// Ends the file of a recording whose writing failed (after [`RecordingWriter::abandon`], or a
 /// failed [`RecordingWriter::finish`]) as a valid MCAP file: cuts off what follows its last
 /// complete record (the half-written chunk), then appends a metadata record
-/// [`STOPPED_METADATA_NAME`] holding `why`, a Data End record, a footer without a summary
+/// [`STOPPED_METADATA_NAME`] holding `why`, a `foxglove.Log` warning on `/log` saying it
+/// (Foxglove's Log panel shows it; its own schema and channel records, ids 65535), a Data End
+/// record, a footer without a summary
 /// section and the closing magic (a few hundred bytes). Every MCAP reader then opens it and
 /// reads its complete chunks linearly; [`crate::Recording::open`] sees the metadata as
 /// [`crate::Recording::stopped_early`]. Returns the length kept before the appended end.
@@ -462,6 +606,7 @@ pub fn seal_stopped(path: &Path, why: &BTreeMap<String, String>) -> std::io::Res
     meta.extend_from_slice(&map);
     let mut end = Vec::new();
     put_record(&mut end, mcap::records::op::METADATA, &meta);
+    put_stopped_log(&mut end, why);
     // A data section CRC of 0: not computed.
     put_record(&mut end, mcap::records::op::DATA_END, &0u32.to_le_bytes());
     // No summary section: summary_start, summary_offset_start and summary_crc all 0.
@@ -662,7 +807,8 @@ mod tests {
             .collect();
         assert_eq!(
             strict.len(),
-            rec.channels.iter().map(|c| c.messages).sum::<u64>() as usize
+            rec.channels.iter().map(|c| c.messages).sum::<u64>() as usize + 1,
+            "every message, and the seal's log"
         );
         let again = Recording::from_bytes(&sealed, Path::new("full.mcap")).expect("opens");
         assert_eq!(again.clock, rec.clock);
@@ -670,6 +816,14 @@ mod tests {
         assert!(!again.complete, "no summary section");
         assert_eq!(again.stopped_early.as_ref(), Some(&stopped));
         assert_eq!(again.stopped_at, Some(stopped.to_string()));
+        // Foxglove's log says it too.
+        let logs: Vec<_> = again
+            .foxglove_channels
+            .iter()
+            .filter(|c| c.topic == "/log" && c.schema_name == "foxglove.Log")
+            .collect();
+        assert_eq!(logs.len(), 1);
+        assert_eq!(logs[0].messages, 1);
     }
 
     #[test]
