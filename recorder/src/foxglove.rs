@@ -21,7 +21,7 @@
 //!
 //! | topic | schema | rate |
 //! |---|---|---|
-//! | [`TF_TOPIC`] `/tf` | `foxglove.FrameTransforms` | every frame |
+//! | [`TF_TOPIC`] `/tf` | `foxglove.FrameTransforms` | every frame with a truth |
 //! | [`SCENE_TOPIC`] `/scene` | `foxglove.SceneUpdate` | every [`FoxgloveConfig::scene_period_s`] |
 //! | `/<vehicle>/reference_path` ([`reference_path_topic`]) | `foxglove.PosesInFrame` | same, followers |
 //! | [`LOG_TOPIC`] `/log` | `foxglove.Log` | per event |
@@ -183,6 +183,8 @@ struct Vehicle {
     truth: Option<Truth>,
     status: Option<Status>,
     reference: Option<Reference>,
+    /// Truths since the last end of frame (their transforms are not out yet).
+    pending: Vec<Truth>,
     /// (time_s, position NED) at scene times.
     trail: VecDeque<(f64, [f64; 3])>,
     /// (time_s, ref position NED, heading) at scene times.
@@ -380,6 +382,7 @@ impl FoxgloveBuilder {
     pub fn truth(&mut self, vehicle: &str, truth: &Truth) {
         let v = self.vehicle(vehicle);
         v.truth = Some(*truth);
+        v.pending.push(*truth);
         v.gone = false;
     }
 
@@ -503,7 +506,8 @@ impl FoxgloveBuilder {
             .collect()
     }
 
-    /// Ends the frame of `tick`: the transforms of every vehicle with a truth, the pending logs,
+    /// Ends the frame of `tick`: the transforms of the truths fed since the last call (one
+    /// `/tf` message per frame), the pending logs,
     /// and, when [`FoxgloveConfig::scene_period_s`] has passed since the last one, the scene
     /// and the reference trajectories.
     pub fn end_frame(&mut self, tick: &Tick) -> Vec<FoxgloveMessage> {
@@ -517,16 +521,7 @@ impl FoxgloveBuilder {
                 self.deletions.push(name.clone());
             }
         }
-        let transforms = self.transforms(t);
-        if !transforms.is_empty() {
-            out.push(FoxgloveMessage {
-                topic: TF_TOPIC.to_string(),
-                schema_name: FRAME_TRANSFORMS,
-                schema: schema_text(FRAME_TRANSFORMS).unwrap_or_default(),
-                log_time_ns: time_ns(t),
-                json: to_bytes(&json!({ "transforms": transforms })),
-            });
-        }
+        out.extend(self.transforms());
         out.extend(self.take_logs());
         let due = self
             .last_scene_s
@@ -546,45 +541,54 @@ impl FoxgloveBuilder {
         out
     }
 
-    /// The transforms at frame time `t`.
-    fn transforms(&self, t: f64) -> Vec<Value> {
-        let mut out = Vec::new();
-        let live: Vec<(&String, &Truth)> = self
-            .order
-            .iter()
-            .filter_map(|n| {
-                let v = self.vehicles.get(n)?;
-                if v.gone {
-                    return None;
-                }
-                Some((n, v.truth.as_ref()?))
-            })
-            .collect();
-        if live.is_empty() {
-            return out;
-        }
-        out.push(json!({
-            "timestamp": stamp(t),
-            "parent_frame_id": WORLD_FRAME,
-            "child_frame_id": NED_FRAME,
-            "translation": { "x": 0.0, "y": 0.0, "z": 0.0 },
-            "rotation": { "x": 1.0, "y": 0.0, "z": 0.0, "w": 0.0 },
-        }));
-        for (name, tr) in live {
-            let p = tr.position_ned_m;
-            let q = tr.attitude_wxyz;
-            if !p.iter().chain(q.iter()).all(|x| x.is_finite()) {
+    /// One `/tf` message per frame of the truths since the last end of frame (a recorder pass
+    /// may hold several frames; a real-time plant several truths per frame: the last one of
+    /// each vehicle counts), at that frame's truth time: `world` -> `ned` and `ned` -> each
+    /// vehicle of the frame.
+    fn transforms(&mut self) -> Vec<FoxgloveMessage> {
+        let mut frames: BTreeMap<u64, BTreeMap<usize, Truth>> = BTreeMap::new();
+        for (i, name) in self.order.iter().enumerate() {
+            let Some(v) = self.vehicles.get_mut(name) else {
                 continue;
+            };
+            for tr in v.pending.drain(..) {
+                frames.entry(tr.frame).or_default().insert(i, tr);
             }
-            out.push(json!({
-                "timestamp": stamp(tr.time_s),
-                "parent_frame_id": NED_FRAME,
-                "child_frame_id": name,
-                "translation": { "x": p[0], "y": p[1], "z": p[2] },
-                "rotation": { "x": q[1], "y": q[2], "z": q[3], "w": q[0] },
-            }));
         }
-        out
+        frames
+            .values()
+            .filter_map(|truths| {
+                let t = truths.values().map(|tr| tr.time_s).fold(f64::NAN, f64::max);
+                let mut transforms = vec![json!({
+                    "timestamp": stamp(t),
+                    "parent_frame_id": WORLD_FRAME,
+                    "child_frame_id": NED_FRAME,
+                    "translation": { "x": 0.0, "y": 0.0, "z": 0.0 },
+                    "rotation": { "x": 1.0, "y": 0.0, "z": 0.0, "w": 0.0 },
+                })];
+                for (i, tr) in truths {
+                    let p = tr.position_ned_m;
+                    let q = tr.attitude_wxyz;
+                    if !p.iter().chain(q.iter()).all(|x| x.is_finite()) {
+                        continue;
+                    }
+                    transforms.push(json!({
+                        "timestamp": stamp(tr.time_s),
+                        "parent_frame_id": NED_FRAME,
+                        "child_frame_id": self.order[*i],
+                        "translation": { "x": p[0], "y": p[1], "z": p[2] },
+                        "rotation": { "x": q[1], "y": q[2], "z": q[3], "w": q[0] },
+                    }));
+                }
+                (transforms.len() > 1).then(|| FoxgloveMessage {
+                    topic: TF_TOPIC.to_string(),
+                    schema_name: FRAME_TRANSFORMS,
+                    schema: schema_text(FRAME_TRANSFORMS).unwrap_or_default(),
+                    log_time_ns: time_ns(t),
+                    json: to_bytes(&json!({ "transforms": transforms })),
+                })
+            })
+            .collect()
     }
 
     /// Adds the current positions to the trails and reference trajectories, dropping what is

@@ -45,8 +45,27 @@ fn records_every_message_and_sigterm_finishes_the_file() {
     let summary = mcap::Summary::read(&bytes).expect("summary readable");
     let summary = summary.expect("SIGTERM left a summary section");
     let stats = summary.stats.as_ref().expect("statistics");
-    // 3 truth + 3 pose + 3 cmd + 2 reference + 3 status + 1 clock per frame.
-    assert_eq!(stats.message_count, FRAMES * 15, "{stats:?}");
+    // 3 truth + 3 pose + 3 cmd + 2 reference + 3 status + 1 clock per frame, on Echelon's
+    // channels (the foxglove.* ones beside them: echelon_recorder::foxglove).
+    let echelon: u64 = stats
+        .channel_message_counts
+        .iter()
+        .filter(|(id, _)| {
+            summary.channels[*id]
+                .schema
+                .as_ref()
+                .is_some_and(|s| !s.name.starts_with("foxglove."))
+        })
+        .map(|(_, n)| n)
+        .sum();
+    assert_eq!(echelon, FRAMES * 15, "{stats:?}");
+    // A transform per frame.
+    let tf = summary
+        .channels
+        .values()
+        .find(|c| c.topic == "/tf")
+        .expect("/tf");
+    assert_eq!(stats.channel_message_counts[&tf.id], FRAMES, "{stats:?}");
     assert!(!summary.chunk_indexes.is_empty());
     assert_eq!(summary.attachment_indexes.len(), 1);
     assert_eq!(summary.metadata_indexes.len(), 1);

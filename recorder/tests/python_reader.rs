@@ -35,21 +35,24 @@ fn has_pypi_mcap(test: &str) -> bool {
 /// Has the PyPI reader check `file` against what our reader reads of it.
 fn check_with_pypi(dir: &std::path::Path, file: &std::path::Path, require_summary: bool) {
     let rec = Recording::open(file).expect("read");
-    let channels: serde_json::Map<String, serde_json::Value> = rec
-        .channels
-        .iter()
-        .map(|c| {
-            (
-                c.topic.clone(),
-                serde_json::json!({
-                    "schema_name": c.schema_name,
-                    "schema_encoding": "jsonschema",
-                    "message_encoding": "json",
-                    "count": c.messages,
-                }),
-            )
-        })
-        .collect();
+    // Echelon's channels and the Foxglove ones (echelon_recorder::foxglove); a topic on two
+    // channels (a stopped recording's `/log`: the seal adds its own) counted once, in sum.
+    let mut channels = serde_json::Map::new();
+    for c in rec.channels.iter().chain(&rec.foxglove_channels) {
+        let before = channels
+            .get(&c.topic)
+            .and_then(|v| v["count"].as_u64())
+            .unwrap_or(0);
+        channels.insert(
+            c.topic.clone(),
+            serde_json::json!({
+                "schema_name": c.schema_name,
+                "schema_encoding": "jsonschema",
+                "message_encoding": "json",
+                "count": before + c.messages,
+            }),
+        );
+    }
     assert!(channels.len() >= 10, "{channels:?}");
     let sidecar = dir.join("py.expected.json");
     let expected = serde_json::json!({ "channels": channels, "require_summary": require_summary });

@@ -8,7 +8,7 @@ EXPECTED.json: {"channels": {"<topic>": {"schema_name": "...", "schema_encoding"
 
 Checks: every expected topic is there with that schema name and encodings and exactly `count`
 messages, no other topic, every message decodes as JSON with `frame` and `time_s`, log_time is
-time_s in ns; with require_summary, the summary's statistics agree. Exit 0 when all hold.
+time_s in ns (a `foxglove.*` message: log_time is its `{sec, nsec}` timestamp); with require_summary, the summary's statistics agree. Exit 0 when all hold.
 Needs: python3 -m pip install mcap   (pulls in zstandard and lz4 for compressed chunks)
 """
 import json
@@ -43,7 +43,18 @@ def main() -> int:
             except ValueError as e:
                 errors.append(f"{topic}: message {counts[topic]} is not JSON: {e}")
                 continue
-            if "frame" not in body or "time_s" not in body:
+            if schema is not None and schema.name.startswith("foxglove."):
+                # Foxglove's well-known schemas: log_time is the message's {sec, nsec} stamp.
+                stamp = body.get("timestamp") or next(
+                    (body[k][0]["timestamp"] for k in ("transforms", "entities", "deletions")
+                     if body.get(k)),
+                    None,
+                )
+                if stamp is None:
+                    errors.append(f"{topic}: foxglove message without a timestamp")
+                elif message.log_time != stamp["sec"] * 1_000_000_000 + stamp["nsec"]:
+                    errors.append(f"{topic}: log_time {message.log_time} != timestamp {stamp}")
+            elif "frame" not in body or "time_s" not in body:
                 errors.append(f"{topic}: message without frame/time_s")
             elif abs(message.log_time - round(body["time_s"] * 1e9)) > 1:
                 errors.append(f"{topic}: log_time {message.log_time} != time_s {body['time_s']}")
