@@ -51,6 +51,10 @@ topic in ``df.attrs["schema"]``, ``df.attrs["topic"]``.
   (:class:`UnknownSchemaWarning`, naming the topic and the schema): the other topics load, and
   ``Recording.skipped`` maps each skipped topic to why. With ``strict=True`` it raises
   :class:`UnknownSchema` instead.
+- Channels of **Foxglove's well-known schemas** (``foxglove.FrameTransforms``,
+  ``foxglove.SceneUpdate``, ``foxglove.PosesInFrame``, ``foxglove.Log``: the recorder writes them
+  for Foxglove's 3D and Log panels) are not Echelon payloads: they are listed in
+  ``Recording.foxglove`` (topic -> :class:`ChannelInfo`), not decoded, without a warning.
 - A **truncated file** (a killed recorder: no summary, no footer, a half-written last chunk whose
   length is still the writer's placeholder; see ``recorder/src/writer.rs``) loads every complete
   chunk, warns once (:class:`TruncatedRecordingWarning`, saying where and why reading stopped),
@@ -115,6 +119,7 @@ __all__ = [
     "SCENARIO_ATTACHMENT",
     "METADATA_NAME",
     "STOPPED_METADATA_NAME",
+    "FOXGLOVE_SCHEMA_PREFIX",
 ]
 
 #: The field every array starts with: the MCAP log time (sim time ``time_s`` in ns).
@@ -128,6 +133,9 @@ STOPPED_METADATA_NAME = "echelon-stopped"
 
 _MAGIC = b"\x89MCAP0\r\n"
 _SCHEMA_ENCODING = "jsonschema"
+#: Schema names of Foxglove's well-known schemas start with it: such channels are listed in
+#: ``Recording.foxglove``, not decoded, without a warning.
+FOXGLOVE_SCHEMA_PREFIX = "foxglove."
 _MESSAGE_ENCODING = "json"
 _PLACEHOLDER_LENGTH = (1 << 64) - 1
 _UNIT = re.compile(r"^(.*) \[([^\[\]]+)\]$", re.S)
@@ -199,7 +207,11 @@ class Recording(dict):
     its recorder ended after a failed write, or None); ``metadata`` (name -> dict);
     ``scenario_toml`` (the scenario attachment's text, or None); ``channels`` (topic ->
     :class:`ChannelInfo`, every channel with a message, skipped ones included); ``fields``
-    (topic -> {field: :class:`Field`}); ``skipped`` (topic -> why, unknown schemas).
+    (topic -> {field: :class:`Field`}); ``skipped`` (topic -> why, unknown schemas);
+    ``foxglove`` (topic -> :class:`ChannelInfo`: the channels of Foxglove's well-known schemas,
+    ``foxglove.*``, which the recorder writes for Foxglove's 3D and Log panels: ``/tf``,
+    ``/scene``, ``/log``, ``/<vehicle>/reference_path``; listed, not decoded, not in
+    ``channels``).
     """
 
     def __init__(self, path: str):
@@ -214,6 +226,7 @@ class Recording(dict):
         self.channels: Dict[str, ChannelInfo] = {}
         self.fields: Dict[str, Dict[str, Field]] = {}
         self.skipped: Dict[str, str] = {}
+        self.foxglove: Dict[str, ChannelInfo] = {}
 
     def topic(self, vehicle: str, kind: str):
         """The array of ``<swarm>/<vehicle>/<kind>`` (``KeyError`` naming what there is)."""
@@ -646,6 +659,13 @@ def load(
             continue
         schema = raw.schemas.get(ch.schema_id)
         schema_name = schema.name if schema is not None else f"(schema id {ch.schema_id}, not in the file)"
+        if schema is not None and schema.name.startswith(FOXGLOVE_SCHEMA_PREFIX):
+            # Foxglove's well-known schemas (the recorder's 3-D scene, transforms and log):
+            # listed apart, not decoded, no warning.
+            info = rec.foxglove.get(ch.topic)
+            n = len(msgs) + (info.messages if info is not None else 0)
+            rec.foxglove[ch.topic] = ChannelInfo(ch.topic, "", "", schema_name, n)
+            continue
         parts = ch.topic.rsplit("/", 2)
         vehicle = ch.metadata.get("vehicle", parts[-2] if len(parts) >= 2 else "")
         kind = ch.metadata.get("kind", parts[-1])

@@ -228,9 +228,11 @@ def summary_counts(path: Path) -> Dict[str, int]:
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
     assert summary is not None and summary.statistics is not None
+    # Echelon's channels (the foxglove.* ones beside them are listed in Recording.foxglove).
     return {
         summary.channels[cid].topic: n
         for cid, n in summary.statistics.channel_message_counts.items()
+        if not summary.schemas[summary.channels[cid].schema_id].name.startswith("foxglove.")
     }
 
 
@@ -245,6 +247,10 @@ def test_every_topic_equals_the_csv_export_cell_by_cell(flight, rec):
 
 def test_topics_frames_counts_and_log_times(flight, rec):
     assert rec.complete and rec.stopped_at is None and not rec.skipped
+    # Foxglove's channels: listed apart, quietly (the simplefilter("error") load above).
+    assert {"/tf", "/scene", "/log"} <= set(rec.foxglove), rec.foxglove
+    assert all(c.messages > 0 and c.schema.startswith("foxglove.") for c in rec.foxglove.values())
+    assert not set(rec.foxglove) & set(rec.channels)
     assert rec.swarm == flight.swarm
     want = {f"{flight.swarm}/{v}/{k}" for v in VEHICLES for k in KINDS}
     want.add(f"{flight.swarm}/mocap/frame")

@@ -23,7 +23,7 @@
 //! |---|---|---|
 //! | [`TF_TOPIC`] `/tf` | `foxglove.FrameTransforms` | every frame with a truth |
 //! | [`SCENE_TOPIC`] `/scene` | `foxglove.SceneUpdate` | every [`FoxgloveConfig::scene_period_s`] |
-//! | `/<vehicle>/reference_path` ([`reference_path_topic`]) | `foxglove.PosesInFrame` | same, followers |
+//! | `/<vehicle>/reference_path` ([`reference_path_topic`]) | `foxglove.PosesInFrame` | every [`FoxgloveConfig::trail_step_s`], followers |
 //! | [`LOG_TOPIC`] `/log` | `foxglove.Log` | per event |
 //!
 //! The scene holds, per vehicle: a quadrotor model (four arms, four rotors, a label) in its body
@@ -149,6 +149,10 @@ pub struct FoxgloveConfig {
     pub scene_period_s: f64,
     /// Length of a vehicle's trail and of a follower's reference trajectory, s.
     pub trail_s: f64,
+    /// Sim time between two points of a trail or poses of a reference trajectory, s; the
+    /// reference trajectories are sent at this period too (a trail's last point is the newest
+    /// position, at every scene).
+    pub trail_step_s: f64,
     /// How far ahead a leader's path is drawn, s of path time.
     pub path_ahead_s: f64,
     /// Path time between two drawn points of the path ahead, s.
@@ -162,14 +166,15 @@ pub struct FoxgloveConfig {
 }
 
 impl Default for FoxgloveConfig {
-    /// 10 Hz scene, 10 s trails, 10 s of path ahead every 0.1 s, 0.5 s lifetimes, gone after
-    /// 1 s, [`ARM_LENGTH_M`].
+    /// 10 Hz scene, 10 s trails with a point every 0.5 s (reference trajectories at 2 Hz),
+    /// 10 s of path ahead every 0.25 s, 0.5 s lifetimes, gone after 1 s, [`ARM_LENGTH_M`].
     fn default() -> Self {
         Self {
             scene_period_s: 0.1,
             trail_s: 10.0,
+            trail_step_s: 0.5,
             path_ahead_s: 10.0,
-            path_step_s: 0.1,
+            path_step_s: 0.25,
             entity_lifetime_s: 0.5,
             gone_after_s: 1.0,
             arm_length_m: ARM_LENGTH_M,
@@ -211,6 +216,7 @@ pub struct FoxgloveBuilder {
     /// Vehicles to delete from the scene at the next scene message.
     deletions: Vec<String>,
     last_scene_s: Option<f64>,
+    last_trail_s: Option<f64>,
 }
 
 impl std::fmt::Debug for FoxgloveBuilder {
@@ -350,6 +356,7 @@ impl FoxgloveBuilder {
             logs: Vec::new(),
             deletions: Vec::new(),
             last_scene_s: None,
+            last_trail_s: None,
         };
         if let Some(s) = scenario {
             for (f, l) in s.leaders() {
@@ -528,7 +535,13 @@ impl FoxgloveBuilder {
             .is_none_or(|last| t >= last + self.config.scene_period_s - 1e-9 || t < last);
         if due && (!self.vehicles.is_empty() || !self.deletions.is_empty()) {
             self.last_scene_s = Some(t);
-            self.sample_trails(t);
+            let step = self
+                .last_trail_s
+                .is_none_or(|last| t >= last + self.config.trail_step_s - 1e-9 || t < last);
+            if step {
+                self.last_trail_s = Some(t);
+                self.sample_trails(t);
+            }
             out.push(FoxgloveMessage {
                 topic: SCENE_TOPIC.to_string(),
                 schema_name: SCENE_UPDATE,
@@ -536,7 +549,9 @@ impl FoxgloveBuilder {
                 log_time_ns: time_ns(t),
                 json: to_bytes(&self.scene(t)),
             });
-            out.extend(self.reference_paths(t));
+            if step {
+                out.extend(self.reference_paths(t));
+            }
         }
         out
     }
@@ -626,7 +641,8 @@ impl FoxgloveBuilder {
         }
     }
 
-    /// The number of points in `vehicle`'s trail (at most trail_s / scene_period_s + 1).
+    /// The number of points kept in `vehicle`'s trail (at most trail_s / trail_step_s + 1; the
+    /// scene draws one more, the newest position).
     pub fn trail_len(&self, vehicle: &str) -> usize {
         self.vehicles.get(vehicle).map_or(0, |v| v.trail.len())
     }
@@ -654,9 +670,15 @@ impl FoxgloveBuilder {
             }
             if v.truth.is_some() {
                 entities.push(self.model(t, name, v));
-                if v.trail.len() >= 2 {
+                let mut pts: Vec<[f64; 3]> = v.trail.iter().map(|(_, p)| *p).collect();
+                if let Some(tr) = v.truth
+                    && tr.position_ned_m.iter().all(|x| x.is_finite())
+                    && v.trail.back().is_none_or(|(s, _)| *s < t)
+                {
+                    pts.push(tr.position_ned_m);
+                }
+                if pts.len() >= 2 {
                     let mut e = entity(t, NED_FRAME, &trail_id(name), life, false);
-                    let pts: Vec<[f64; 3]> = v.trail.iter().map(|(_, p)| *p).collect();
                     let mut c = state_color(v.status.and_then(|s| s.brain_state().ok()));
                     c[3] = 0.8;
                     e["lines"] = json!([line(0, &pts, 2.0, c)]);
@@ -1217,7 +1239,7 @@ mod tests {
     fn entity_ids_are_stable_trails_bounded_and_gone_vehicles_deleted() {
         let mut b = FoxgloveBuilder::new(None);
         let cfg = b.config().clone();
-        let bound = (cfg.trail_s / cfg.scene_period_s).round() as usize + 1;
+        let bound = (cfg.trail_s / cfg.trail_step_s).round() as usize + 1;
         let mut ids_seen: Option<Vec<String>> = None;
         let mut scenes = 0;
         for k in 0..2000u64 {

@@ -48,7 +48,7 @@ use mcap::records::MessageHeader;
 
 use crate::codec::{self, Payload};
 use crate::error::RecordingError;
-use crate::foxglove::{FoxgloveBuilder, FoxgloveMessage};
+use crate::foxglove::{FoxgloveBuilder, FoxgloveConfig, FoxgloveMessage};
 
 /// Name of the scenario attachment.
 pub const SCENARIO_ATTACHMENT: &str = "scenario.toml";
@@ -79,6 +79,9 @@ pub struct RecordingInfo {
     /// (`flight_duration_s`), so that the report and the figures end where the flight's own
     /// summary does ([`crate::Recording::flight_duration_s`]).
     pub flight_duration_s: Option<f64>,
+    /// The Foxglove channels' rates and spans ([`crate::foxglove`]); `None`: no Foxglove
+    /// channels (Echelon's own only). Default: [`FoxgloveConfig::default`].
+    pub foxglove: Option<FoxgloveConfig>,
 }
 
 impl RecordingInfo {
@@ -90,6 +93,7 @@ impl RecordingInfo {
             scenario_toml: None,
             chunk_size: DEFAULT_CHUNK_SIZE,
             flight_duration_s: None,
+            foxglove: Some(FoxgloveConfig::default()),
         }
     }
 
@@ -126,7 +130,7 @@ pub struct RecordingWriter<W: Write + Seek = BufWriter<File>> {
     channels: HashMap<(String, TopicKind), u16>,
     sequences: HashMap<u16, u32>,
     stats: WriteStats,
-    foxglove: FoxgloveBuilder,
+    foxglove: Option<FoxgloveBuilder>,
     foxglove_schemas: HashMap<&'static str, u16>,
     foxglove_channels: HashMap<String, u16>,
 }
@@ -212,12 +216,13 @@ impl<W: Write + Seek> RecordingWriter<W> {
             channels: HashMap::new(),
             sequences: HashMap::new(),
             stats: WriteStats::default(),
-            foxglove: FoxgloveBuilder::new(
-                info.scenario_toml
+            foxglove: info.foxglove.clone().map(|config| {
+                let scenario = info
+                    .scenario_toml
                     .as_deref()
-                    .and_then(|t| Scenario::parse(t, None).ok())
-                    .as_ref(),
-            ),
+                    .and_then(|t| Scenario::parse(t, None).ok());
+                FoxgloveBuilder::with_config(scenario.as_ref(), config)
+            }),
             foxglove_schemas: HashMap::new(),
             foxglove_channels: HashMap::new(),
         })
@@ -269,15 +274,18 @@ impl<W: Write + Seek> RecordingWriter<W> {
     /// ([`RecordingWriter::end_frame`]).
     pub fn write<T: Payload>(&mut self, vehicle: &str, msg: &T) -> Result<(), RecordingError> {
         self.write_echelon(vehicle, msg)?;
+        let Some(fox) = self.foxglove.as_mut() else {
+            return Ok(());
+        };
         let any: &dyn std::any::Any = msg;
         if let Some(m) = any.downcast_ref::<echelon_messages::Truth>() {
-            self.foxglove.truth(vehicle, m);
+            fox.truth(vehicle, m);
         } else if let Some(m) = any.downcast_ref::<echelon_messages::Status>() {
-            self.foxglove.status(vehicle, m);
+            fox.status(vehicle, m);
         } else if let Some(m) = any.downcast_ref::<echelon_messages::Reference>() {
-            self.foxglove.reference(vehicle, m);
+            fox.reference(vehicle, m);
         } else if let Some(m) = any.downcast_ref::<echelon_messages::FaultEvent>() {
-            self.foxglove.fault(m);
+            fox.fault(m);
         }
         Ok(())
     }
@@ -287,21 +295,30 @@ impl<W: Write + Seek> RecordingWriter<W> {
     /// and at the scene rate the scene and reference trajectories). [`Self::write_frame`] calls
     /// it after each frame; the recorder after each pass, with the newest clock tick.
     pub fn end_frame(&mut self, tick: &Tick) -> Result<(), RecordingError> {
-        let out = self.foxglove.end_frame(tick);
+        let out = match self.foxglove.as_mut() {
+            Some(f) => f.end_frame(tick),
+            None => return Ok(()),
+        };
         self.write_foxglove(&out)
     }
 
     /// Logs a warning on the Foxglove log (`/log`, name `recorder`) at sim time `time_s`
     /// (written at once).
     pub fn warning(&mut self, time_s: Option<f64>, message: &str) -> Result<(), RecordingError> {
-        self.foxglove.warning(time_s, message);
-        let out = self.foxglove.take_logs();
+        let out = match self.foxglove.as_mut() {
+            Some(f) => {
+                f.warning(time_s, message);
+                f.take_logs()
+            }
+            None => return Ok(()),
+        };
         self.write_foxglove(&out)
     }
 
-    /// The Foxglove builder fed by this writer.
-    pub fn foxglove(&mut self) -> &mut FoxgloveBuilder {
-        &mut self.foxglove
+    /// The Foxglove builder fed by this writer (`None` without Foxglove channels:
+    /// [`RecordingInfo::foxglove`]).
+    pub fn foxglove(&mut self) -> Option<&mut FoxgloveBuilder> {
+        self.foxglove.as_mut()
     }
 
     /// Writes Foxglove messages, registering their schema and channel on first use.

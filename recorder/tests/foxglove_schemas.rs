@@ -93,8 +93,10 @@ fn faults_recording(path: &Path) {
                 "cannot subscribe to f3/truth (will retry): test",
             );
         }
-        if r.frame == 700 {
-            w.foxglove().remove_vehicle("f2");
+        if r.frame == 700
+            && let Some(f) = w.foxglove()
+        {
+            f.remove_vehicle("f2");
         }
         if result.is_ok() {
             result = w.write_frame(&names, r);
