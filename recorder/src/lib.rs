@@ -11,7 +11,9 @@
 //!   A file that cannot be written (a full disk) stops the recording, not the recorder
 //!   ([`RecordingStopped`]): it goes on acknowledging the clock, so the flight goes on.
 //! - [`RecordingWriter`]: the file format, also fed from the single-process simulator
-//!   ([`record_simulation`]).
+//!   ([`record_simulation`]). Beside Echelon's channels, every recording holds Foxglove's
+//!   well-known schemas ([`foxglove`]: `/tf`, `/scene`, `/<vehicle>/reference_path`, `/log`),
+//!   so that Foxglove's 3D and Log panels show the flight (`docs/foxglove-layout.json`).
 //! - [`Recording::open`]: reads a recording back into the bus payload types, also from a file
 //!   whose recorder was killed (up to its last complete chunk).
 //! - [`plot()`]: the paper's figures (x-y paths, height, generator errors, tracking errors,
