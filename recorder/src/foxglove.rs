@@ -23,7 +23,7 @@
 //! |---|---|---|
 //! | [`TF_TOPIC`] `/tf` | `foxglove.FrameTransforms` | every frame with a truth |
 //! | [`SCENE_TOPIC`] `/scene` | `foxglove.SceneUpdate` | every [`FoxgloveConfig::scene_period_s`] |
-//! | `/<vehicle>/reference_path` ([`reference_path_topic`]) | `foxglove.PosesInFrame` | every [`FoxgloveConfig::trail_step_s`], followers |
+//! | `/<vehicle>/reference_path` ([`reference_path_topic`]) | `foxglove.PosesInFrame` | every [`FoxgloveConfig::trail_step_s`], per vehicle with references (followers; a process flight's leader too: its path reference) |
 //! | [`LOG_TOPIC`] `/log` | `foxglove.Log` | per event |
 //!
 //! The scene holds, per vehicle: a quadrotor model (four arms, four rotors, a label) in its body
