@@ -45,6 +45,7 @@ pub mod codec;
 pub mod error;
 pub mod export;
 pub mod foxglove;
+pub mod foxglove_layout;
 mod frames;
 pub mod plot;
 pub mod reader;

@@ -23,6 +23,7 @@ use echelon_core::scenario::Scenario;
 use echelon_core::sim::Simulation;
 use echelon_messages::FaultEvent;
 use echelon_recorder::foxglove::is_foxglove_schema;
+use echelon_recorder::foxglove_layout::layout_json;
 use echelon_recorder::{Recording, RecordingInfo, RecordingWriter, record_simulation};
 use serde_json::{Value, json};
 
@@ -329,14 +330,12 @@ fn path_topic(path: &str) -> String {
     }
 }
 
-#[test]
-fn the_foxglove_layout_names_only_topics_a_recording_has() {
-    let text = std::fs::read_to_string(repo().join("docs/foxglove-layout.json")).expect("layout");
-    let layout: Value = serde_json::from_str(&text).expect("docs/foxglove-layout.json is JSON");
+/// The layout's topics (the 3D panel's topic settings, the Log panel's topic, and each plot
+/// series' message path) all exist in a recording of `scenario` flown as swarm `swarm`.
+fn check_layout_topics(layout_text: &str, swarm: &str, scenario: &Scenario) {
+    let layout: Value = serde_json::from_str(layout_text).expect("the layout is JSON");
     let config = layout["configById"].as_object().expect("configById");
     assert!(layout["layout"].is_object(), "a layout tree");
-    // The topics it names: the 3D panel's topic settings, the Log panel's topic, and each plot
-    // series' message path.
     let mut topics = BTreeSet::new();
     for (id, panel) in config {
         if let Some(t) = panel["topics"].as_object() {
@@ -352,11 +351,21 @@ fn the_foxglove_layout_names_only_topics_a_recording_has() {
             topics.insert(path_topic(path));
         }
     }
-    assert!(topics.len() >= 10, "{topics:?}");
-    let dir = common::temp_dir("fglayout");
-    let path = dir.join("section-4.mcap");
-    let scenario = Scenario::builtin("section-4").expect("scenario");
-    record_simulation(&scenario, 2.0, "section-4", &path).expect("recorded");
+    // /tf, /scene, /log, a reference path and a tracking series per vehicle, and a formation
+    // and e_z series per follower.
+    let followers = scenario
+        .vehicles
+        .iter()
+        .filter(|v| v.leader.is_some())
+        .count();
+    assert_eq!(
+        topics.len(),
+        3 + 2 * scenario.vehicles.len() + followers,
+        "{topics:?}"
+    );
+    let dir = common::temp_dir(&format!("fglayout-{swarm}"));
+    let path = dir.join(format!("{}.mcap", scenario.name));
+    record_simulation(scenario, 2.0, swarm, &path).expect("recorded");
     let bytes = std::fs::read(&path).expect("read");
     let _ = std::fs::remove_dir_all(&dir);
     let summary = mcap::Summary::read(&bytes)
@@ -380,5 +389,32 @@ fn the_foxglove_layout_names_only_topics_a_recording_has() {
     assert!(
         config.keys().any(|k| k.starts_with("RosOut!")),
         "a Log panel"
+    );
+}
+
+#[test]
+fn the_committed_foxglove_layout_is_the_generated_one_for_section_4() {
+    let path = repo().join("docs/foxglove-layout.json");
+    let scenario = Scenario::builtin("section-4").expect("scenario");
+    let generated = layout_json("section-4", &scenario);
+    if std::env::var_os("ECHELON_BLESS").is_some() {
+        std::fs::write(&path, &generated).expect("bless");
+    }
+    let text = std::fs::read_to_string(&path).expect("layout");
+    assert_eq!(
+        text, generated,
+        "docs/foxglove-layout.json differs from layout_json(\"section-4\", section-4): \
+         ECHELON_BLESS=1 cargo test -p echelon-recorder --test foxglove_schemas layout"
+    );
+    check_layout_topics(&text, "section-4", &scenario);
+}
+
+#[test]
+fn a_generated_layout_names_only_topics_its_recording_has() {
+    let scenario = Scenario::builtin("cascade-15").expect("scenario");
+    check_layout_topics(
+        &layout_json("cascade-run-7", &scenario),
+        "cascade-run-7",
+        &scenario,
     );
 }
