@@ -104,6 +104,10 @@ pub enum EchelonCommand {
         #[arg(long)]
         swarm: String,
     },
+    /// Serve a running swarm live to Foxglove over WebSocket (open ws://ADDR in Foxglove): every
+    /// vehicle's truth, pose, command, reference and status, the clock and the faults, as a
+    /// recording carries them. Runs `echelon-foxglove` until Ctrl-C.
+    Foxglove(crate::foxglove::FoxgloveArgs),
 }
 
 /// `echelon watch`.
@@ -168,6 +172,12 @@ pub struct RunArgs {
     /// time (nothing waits there).
     #[arg(long = "observer", value_name = "NAME")]
     pub observers: Vec<String>,
+    /// Serve the flight live to Foxglove over WebSocket on ADDR (default 127.0.0.1:8765; port 0:
+    /// any free port, printed) with `echelon-foxglove`, stopped at the end. Outside the lockstep
+    /// barrier: a slow, vanished or killed server never changes the flight. Give the scenario
+    /// before it (or write --foxglove=ADDR).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = crate::foxglove::DEFAULT_LISTEN)]
+    pub foxglove: Option<String>,
 }
 
 fn open_recording(path: &Path) -> Result<echelon_recorder::Recording, RunError> {
@@ -198,6 +208,7 @@ pub fn run(args: EchelonArgs) -> Result<(), RunError> {
             crate::out!("{}", s.to_toml())
         }
         EchelonCommand::Watch(w) => watch(&w),
+        EchelonCommand::Foxglove(f) => crate::foxglove::exec(&f),
         EchelonCommand::Inject(i) => crate::inject::run_inject(&i),
         EchelonCommand::Plot { recording, out } => {
             let rec = open_recording(&recording)?;
@@ -408,6 +419,11 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     if clock == ClockMode::RealTime && !args.observers.is_empty() {
         crate::say!("warning: --observer has no effect in real time: nothing waits for it");
     }
+    let foxglove_addr = args
+        .foxglove
+        .as_deref()
+        .map(|a| crate::foxglove::parse_listen("--foxglove", a))
+        .transpose()?;
     let stall_s = scenario.supervision.stall_timeout_s;
     if let Some(ms) = args.barrier_timeout_ms
         && ms as f64 / 1000.0 >= stall_s
@@ -598,6 +614,25 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         observers.push("recorder".into());
         crate::say!("echelon: recording into {}", recording.display());
     }
+    // Beside the flight, not in it: outside the barrier and not supervised (module doc of
+    // crate::foxglove). Started before the mocap, so that a client sees the flight's first frame.
+    let mut foxglove = match foxglove_addr {
+        Some(addr) => {
+            let s = crate::foxglove::LiveServer::start(
+                &bins,
+                &swarm,
+                addr,
+                &logs.join("foxglove.log"),
+            )?;
+            crate::say!(
+                "echelon: Foxglove live on {} (echelon-foxglove pid {}): open it in Foxglove",
+                s.url,
+                s.pid()
+            );
+            Some(s)
+        }
+        None => None,
+    };
     let mut mocap_args = common(&[]);
     // A plant waits its brain's command at most T; the mocap waits a plant 2T, so a brain's
     // absence never makes the mocap drop its plant (which would depend on which wait ends first).
@@ -718,6 +753,12 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         }
         if no_progress.is_some() {
             break;
+        }
+        if let Some(line) = foxglove
+            .as_mut()
+            .and_then(crate::foxglove::LiveServer::poll)
+        {
+            crate::say!("{}echelon: {line}", if tty { "\n" } else { "" });
         }
         if let Some(rx) = &recorder_lines {
             while let Ok(line) = rx.try_recv() {
@@ -896,6 +937,13 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         crate::say!();
     }
     let killed = sup.stop_all(Duration::from_secs(5));
+    if let Some(mut f) = foxglove.take()
+        && f.poll().is_none()
+        && let Some(status) = f.stop(Duration::from_secs(5))
+        && !status.success()
+    {
+        crate::say!("echelon: the Foxglove server stopped: {status}");
+    }
     for k in &killed {
         crate::say!("echelon: {k} ignored SIGTERM for 5 s and was killed");
     }

@@ -29,6 +29,7 @@ pub mod campaign;
 pub mod exit;
 pub mod external_brain;
 pub mod fault_schedule;
+pub mod foxglove;
 pub mod handover;
 pub mod inject;
 pub mod launcher;

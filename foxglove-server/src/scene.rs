@@ -1,0 +1,143 @@
+//! The seam for channels beyond the swarm's own topics: Foxglove's well-known schemas (a 3D
+//! scene of the swarm: `FrameTransforms`, `SceneUpdate`, `PosesInFrame`, `Log`), built from the
+//! same samples.
+//!
+//! Every sample the server takes from the bus is handed, after its own channel's message, to one
+//! [`SceneChannels`] ([`default_scene`]), on the WebSocket side of the bridge queue (its cost never
+//! slows the bus side). What it returns is published on channels the server creates on first use,
+//! one per [`ExtraMessage::topic`], with JSON messages and the message's JSON Schema. Today
+//! [`default_scene`] returns [`NoScene`], which adds nothing: a transport-free builder of
+//! Foxglove messages plugs in there, and only there.
+//!
+//! ```
+//! use echelon_foxglove::scene::{ExtraMessage, Sample, SceneChannels};
+//! use echelon_messages::Truth;
+//!
+//! /// One message per truth, on `/<vehicle>/height`.
+//! struct Heights;
+//! impl SceneChannels for Heights {
+//!     fn messages(&mut self, vehicle: &str, sample: &Sample) -> Vec<ExtraMessage> {
+//!         let Sample::Truth(t) = sample else { return Vec::new() };
+//!         vec![ExtraMessage {
+//!             topic: format!("/{vehicle}/height"),
+//!             schema_name: "Height".into(),
+//!             schema: r#"{"type":"object","properties":{"m":{"type":"number"}}}"#.into(),
+//!             json: format!("{{\"m\":{}}}", -t.position_ned_m[2]).into_bytes(),
+//!             log_time_ns: sample.log_time_ns(),
+//!         }]
+//!     }
+//! }
+//! let t = Truth { position_ned_m: [0.0, 0.0, -1.5], time_s: 0.02, ..Truth::default() };
+//! let out = Heights.messages("v1", &Sample::Truth(t));
+//! assert_eq!(out[0].json, b"{\"m\":1.5}");
+//! assert_eq!(out[0].log_time_ns, 20_000_000);
+//! ```
+
+use echelon_bus::TopicKind;
+use echelon_messages::{Command, FaultEvent, Message, Pose, Reference, Status, Tick, Truth};
+
+/// One sample taken from the bus, of any kind.
+#[derive(Debug, Clone, Copy)]
+pub enum Sample {
+    /// A plant's true state (`<swarm>/<vehicle>/truth`).
+    Truth(Truth),
+    /// A motion-capture pose (`<swarm>/<vehicle>/pose`).
+    Pose(Pose),
+    /// A brain's command (`<swarm>/<vehicle>/cmd`).
+    Command(Command),
+    /// A follower's reference (`<swarm>/<vehicle>/reference`).
+    Reference(Reference),
+    /// A brain's status (`<swarm>/<vehicle>/status`).
+    Status(Status),
+    /// The clock (`<swarm>/mocap/frame`).
+    Tick(Tick),
+    /// A fault event (`<swarm>/faults/fault`).
+    Fault(FaultEvent),
+}
+
+impl Sample {
+    /// Its topic kind.
+    pub fn kind(&self) -> TopicKind {
+        match self {
+            Self::Truth(_) => TopicKind::Truth,
+            Self::Pose(_) => TopicKind::Pose,
+            Self::Command(_) => TopicKind::Cmd,
+            Self::Reference(_) => TopicKind::Reference,
+            Self::Status(_) => TopicKind::Status,
+            Self::Tick(_) => TopicKind::Frame,
+            Self::Fault(_) => TopicKind::Fault,
+        }
+    }
+
+    /// Its sim time `time_s` in ns (0 when not positive and finite): the message's log time, as
+    /// in a recording.
+    pub fn log_time_ns(&self) -> u64 {
+        let t = match self {
+            Self::Truth(m) => m.time_s(),
+            Self::Pose(m) => m.time_s(),
+            Self::Command(m) => m.time_s(),
+            Self::Reference(m) => m.time_s(),
+            Self::Status(m) => m.time_s(),
+            Self::Tick(m) => m.time_s(),
+            Self::Fault(m) => m.time_s(),
+        };
+        if t.is_finite() && t > 0.0 {
+            (t * 1e9).round() as u64
+        } else {
+            0
+        }
+    }
+
+    /// Its `stamp_wall_ns`: `CLOCK_MONOTONIC` when it was published.
+    pub fn stamp_wall_ns(&self) -> u64 {
+        match self {
+            Self::Truth(m) => m.stamp_wall_ns(),
+            Self::Pose(m) => m.stamp_wall_ns(),
+            Self::Command(m) => m.stamp_wall_ns(),
+            Self::Reference(m) => m.stamp_wall_ns(),
+            Self::Status(m) => m.stamp_wall_ns(),
+            Self::Tick(m) => m.stamp_wall_ns(),
+            Self::Fault(m) => m.stamp_wall_ns(),
+        }
+    }
+}
+
+/// One message for a channel beyond the swarm's own topics.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ExtraMessage {
+    /// Its channel's topic (e.g. `/tf`, `/scene`); the channel is created on its first message
+    /// with this message's schema name and schema (later messages keep the first's).
+    pub topic: String,
+    /// The schema's name (e.g. `foxglove.FrameTransforms`).
+    pub schema_name: String,
+    /// The JSON Schema (encoding `jsonschema`) of [`Self::json`], as JSON text.
+    pub schema: String,
+    /// The message, JSON (message encoding `json`).
+    pub json: Vec<u8>,
+    /// Its log time, ns (the sim time, as [`Sample::log_time_ns`]).
+    pub log_time_ns: u64,
+}
+
+/// Extra channels built from the samples (module doc).
+pub trait SceneChannels: Send {
+    /// The extra messages for `sample` of `vehicle` (`mocap` for the clock, `faults` for a fault
+    /// event), after it was published on its own channel. Called on the WebSocket side, in the
+    /// bus's order, for every sample the bridge queue delivered (not those it dropped).
+    fn messages(&mut self, vehicle: &str, sample: &Sample) -> Vec<ExtraMessage>;
+}
+
+/// Adds no channel.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoScene;
+
+impl SceneChannels for NoScene {
+    fn messages(&mut self, _vehicle: &str, _sample: &Sample) -> Vec<ExtraMessage> {
+        Vec::new()
+    }
+}
+
+/// The extra channels the `echelon-foxglove` binary serves: the one place where the scene
+/// channels (Foxglove's well-known schemas) plug in. Today none ([`NoScene`]).
+pub fn default_scene() -> Box<dyn SceneChannels> {
+    Box::new(NoScene)
+}
