@@ -13,6 +13,7 @@
 //! Every process a benchmark starts is reaped when its guard ([`procs::Procs`]) drops, also on
 //! panic, and every swarm's iceoryx2 namespace is removed afterwards.
 
+pub mod foxglove;
 pub mod hop;
 pub mod procs;
 pub mod report;

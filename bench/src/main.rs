@@ -81,6 +81,20 @@ enum Cmd {
         #[arg(long, default_value_t = 20.0)]
         seconds: f64,
     },
+    /// The live Foxglove server (echelon-foxglove) beside N vehicles in real time, one client
+    /// (Foxglove's own, node) subscribed to every channel: the server's CPU and the latency from
+    /// a sample's publication to its WebSocket frame in the client; the futex floor beside.
+    Foxglove {
+        /// Swarm sizes, comma-separated.
+        #[arg(value_delimiter = ',', default_value = "16,64")]
+        vehicles: Vec<usize>,
+        /// Measured window, wall seconds (after start-up; the client measures 3 s longer).
+        #[arg(long, default_value_t = 30.0)]
+        seconds: f64,
+        /// The client script (`npm ci --prefix tests/node` first).
+        #[arg(long, default_value = "tests/node/foxglove_client.mjs")]
+        client: PathBuf,
+    },
     /// The largest swarm that holds 50 Hz for the window with zero missed and late frames.
     Scale {
         /// Sizes to try, in order (going up stops at the first failure).
@@ -263,6 +277,38 @@ fn run(cli: Cli) -> Result<(), String> {
                 report::real_time_table("mocap frame to command, real time, 50 Hz", &rs)
             );
             out!("{}", report::cost_table(&rs));
+            Ok(())
+        }
+        Cmd::Foxglove {
+            vehicles,
+            seconds,
+            client,
+        } => {
+            let mut runs = Vec::new();
+            for n in vehicles {
+                runs.push(echelon_bench::foxglove::live(
+                    &env,
+                    n,
+                    Duration::from_secs_f64(seconds),
+                    &client,
+                )?);
+            }
+            // The day's floor, as the other figures have it: after the swarms (it pins this
+            // process, which the swarms' processes would inherit), then unpinned.
+            let floor = hop::run_one(
+                &exe,
+                Transport::Futex,
+                hop::Placement {
+                    ping_cpu: 0,
+                    peer_cpu: 1,
+                },
+                20_000,
+            );
+            let _ = echelon_bench::procs::unpin();
+            out!(
+                "{}",
+                echelon_bench::foxglove::table(&runs, floor.as_ref().ok())
+            );
             Ok(())
         }
         Cmd::Scale { sizes, seconds } => {
