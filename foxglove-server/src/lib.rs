@@ -14,7 +14,8 @@
 //!
 //! **Never slows the swarm.** Two threads with a bounded queue between them (the *bridge*,
 //! [`ServerConfig::queue`] samples):
-//! - the *bus side* (the calling thread) waits on the clock, drains every subscriber (iceoryx2
+//! - the *bus side* (the calling thread) waits on every topic (one wait set, woken by each
+//!   publication, so a sample is on its way as soon as it is published), drains every subscriber (iceoryx2
 //!   queues of 64 samples, overwritten oldest first: a publisher never waits for it) and offers
 //!   each sample to the bridge without blocking; a full bridge drops the sample and counts it
 //!   ([`ServerStats::dropped`]). With [`ServerConfig::observer`] it also acknowledges each clock
@@ -52,11 +53,12 @@ use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use echelon_bus::{
-    Bus, CLAIMS_DIR, CLOCK_SOURCE, Claim, ClaimError, FAULT_SOURCE, Role, Subscriber, TopicKind,
-    WaitOutcome, Waiter, claim_holder, namespace_root_in, root_base_from_env, say, service_name,
+    Bus, CLAIMS_DIR, CLOCK_SOURCE, Claim, ClaimError, FAULT_SOURCE, Housekeeping,
+    HousekeepingConfig, HousekeepingUpdate, Role, Subscriber, TopicKind, WaitOutcome, Waiter,
+    claim_holder, namespace_root_in, root_base_from_env, say, service_name,
 };
 use echelon_messages::{Command, FaultEvent, Pose, Reference, Status, Tick, Truth};
 use echelon_recorder::codec::{self, MESSAGE_ENCODING, Payload, SCHEMA_ENCODING};
@@ -87,7 +89,7 @@ pub struct ServerConfig {
     pub backlog: usize,
     /// Longest wait for the clock per pass.
     pub poll: Duration,
-    /// How often to look for new vehicles.
+    /// How often to look for new vehicles (on a thread of its own: [`Housekeeping`]).
     pub discover_every: Duration,
     /// The iceoryx2 node name.
     pub node_name: String,
@@ -326,6 +328,24 @@ impl Topic {
         })
     }
 
+    /// Has `waiter` wake on its samples (a live viewer sees each one as soon as it is
+    /// published, not at the next clock frame). A full waiter is said once per topic: that topic
+    /// is then drained on the clock's wake-ups.
+    fn attach(&self, waiter: &mut Waiter) {
+        let r = match &self.sub {
+            AnySubscriber::Truth(s) => waiter.attach(s).map(drop),
+            AnySubscriber::Pose(s) => waiter.attach(s).map(drop),
+            AnySubscriber::Cmd(s) => waiter.attach(s).map(drop),
+            AnySubscriber::Reference(s) => waiter.attach(s).map(drop),
+            AnySubscriber::Status(s) => waiter.attach(s).map(drop),
+            AnySubscriber::Tick(s) => waiter.attach(s).map(drop),
+            AnySubscriber::Fault(s) => waiter.attach(s).map(drop),
+        };
+        if let Err(e) = r {
+            say!("echelon-foxglove: {e}; drained on the clock's frames instead");
+        }
+    }
+
     /// Offers every queued sample to the bridge; returns the newest clock tick drained.
     fn drain(&mut self, bridge: &mut Bridge<'_>) -> Option<Tick> {
         let (v, c) = (&self.vehicle, &self.channel);
@@ -484,7 +504,13 @@ fn check_swarm(swarm: &str) -> Result<(), ServerError> {
 }
 
 /// Subscribes to every vehicle topic not yet subscribed to (the recorder's discovery).
-fn discover(bus: &Bus, ctx: &Arc<Context>, topics: &mut Vec<Topic>, warned: &mut Vec<String>) {
+fn discover(
+    bus: &Bus,
+    ctx: &Arc<Context>,
+    waiter: &mut Waiter,
+    topics: &mut Vec<Topic>,
+    warned: &mut Vec<String>,
+) {
     let listed = match bus.discover_topics(&RECORDED_KINDS) {
         Ok(v) => v,
         Err(e) => {
@@ -493,20 +519,36 @@ fn discover(bus: &Bus, ctx: &Arc<Context>, topics: &mut Vec<Topic>, warned: &mut
         }
     };
     for (kind, vehicle) in listed {
-        if topics
-            .iter()
-            .any(|t| t.kind == kind && *t.vehicle == *vehicle)
-        {
-            continue;
+        add_topic(bus, ctx, waiter, topics, warned, kind, &vehicle);
+    }
+}
+
+/// Subscribes to `vehicle`'s `kind` topic unless subscribed already.
+fn add_topic(
+    bus: &Bus,
+    ctx: &Arc<Context>,
+    waiter: &mut Waiter,
+    topics: &mut Vec<Topic>,
+    warned: &mut Vec<String>,
+    kind: TopicKind,
+    vehicle: &str,
+) {
+    if topics
+        .iter()
+        .any(|t| t.kind == kind && *t.vehicle == *vehicle)
+    {
+        return;
+    }
+    match Topic::open(bus, ctx, vehicle, kind) {
+        Ok(t) => {
+            t.attach(waiter);
+            topics.push(t);
         }
-        match Topic::open(bus, ctx, &vehicle, kind) {
-            Ok(t) => topics.push(t),
-            Err(e) => {
-                let key = format!("{vehicle}/{kind}");
-                if !warned.contains(&key) {
-                    say!("echelon-foxglove: cannot subscribe to {key} (will retry): {e}");
-                    warned.push(key);
-                }
+        Err(e) => {
+            let key = format!("{vehicle}/{kind}");
+            if !warned.contains(&key) {
+                say!("echelon-foxglove: cannot subscribe to {key}: {e}");
+                warned.push(key);
             }
         }
     }
@@ -551,9 +593,12 @@ pub fn run_server(
     }
     let mut clock = Topic::open(&bus, &ctx, CLOCK_SOURCE, TopicKind::Frame)?;
     let mut faults = Topic::open(&bus, &ctx, FAULT_SOURCE, TopicKind::Fault)?;
+    let mut waiter = Waiter::new().map_err(|e| bus_err("waiter", e))?;
+    clock.attach(&mut waiter);
+    faults.attach(&mut waiter);
     let mut topics: Vec<Topic> = Vec::new();
     let mut warned = Vec::new();
-    discover(&bus, &ctx, &mut topics, &mut warned);
+    discover(&bus, &ctx, &mut waiter, &mut topics, &mut warned);
     let mut ack = match &config.observer {
         Some(name) => Some(
             bus.publisher::<Tick>(name, TopicKind::Frame)
@@ -561,10 +606,15 @@ pub fn run_server(
         ),
         None => None,
     };
-    let mut waiter = Waiter::new().map_err(|e| bus_err("waiter", e))?;
-    if let AnySubscriber::Tick(s) = &clock.sub {
-        waiter.attach(s).map_err(|e| bus_err("waiter", e))?;
-    }
+    let housekeeping = Housekeeping::start(
+        &bus,
+        HousekeepingConfig {
+            discover: RECORDED_KINDS.to_vec(),
+            discover_every: config.discover_every,
+            cleanup_every: Some(Duration::from_secs(10)),
+        },
+    )
+    .map_err(|e| bus_err("starting the discovery thread", e))?;
     let (tx, rx) = std::sync::mpsc::sync_channel::<Item>(config.queue.max(1));
     let ws_ctx = Arc::clone(&ctx);
     let ws = std::thread::Builder::new()
@@ -584,8 +634,6 @@ pub fn run_server(
     };
     let mut acked: Option<u64> = None;
     let mut acks = 0u64;
-    let mut last_discover = Instant::now();
-    let mut discoveries = 0u64;
     let mut failure = None;
     while !stop.load(Ordering::Relaxed) && !bridge.broken {
         match waiter.wait(config.poll) {
@@ -619,17 +667,27 @@ pub fn run_server(
             acked = Some(t.frame);
             acks += 1;
         }
-        if last_discover.elapsed() >= config.discover_every {
-            discover(&bus, &ctx, &mut topics, &mut warned);
-            discoveries += 1;
-            if discoveries.is_multiple_of(20) {
-                bus.cleanup_dead_nodes();
+        // Late joiners, listed off this thread (a listing walks iceoryx2's registry: tens of ms
+        // at 16 vehicles, which would hold every sample back).
+        housekeeping.poll(|u| match u {
+            HousekeepingUpdate::Discovered { kind, vehicle } => add_topic(
+                &bus,
+                &ctx,
+                &mut waiter,
+                &mut topics,
+                &mut warned,
+                kind,
+                &vehicle,
+            ),
+            HousekeepingUpdate::DiscoverFailed(e) => {
+                say!("echelon-foxglove: cannot list the swarm's topics: {e}");
             }
-            last_discover = Instant::now();
-        }
+            HousekeepingUpdate::Cleaned(_) => {}
+        });
     }
     let (received, dropped) = (bridge.received, bridge.dropped);
     let topic_count = topics.len() + 2;
+    drop(housekeeping);
     drop(tx);
     let sent = ws.join().unwrap_or_default();
     drop(waiter);
