@@ -717,3 +717,86 @@ pub fn run_server(
             .unwrap_or_default(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_unknown_swarm_is_refused_naming_the_flag_and_the_value() {
+        let stop = AtomicBool::new(false);
+        let config = ServerConfig::new(
+            &format!("nosuch{}", std::process::id()),
+            "127.0.0.1:0".parse().unwrap(),
+        );
+        let e = run_server(&config, &stop, Box::new(scene::NoScene), |_| {
+            panic!("ready for a swarm that does not run")
+        })
+        .unwrap_err();
+        assert!(matches!(e, ServerError::UnknownSwarm { .. }), "{e:?}");
+        let text = e.to_string();
+        assert!(
+            text.starts_with(&format!(
+                "--swarm {}: no such swarm is running",
+                config.swarm
+            )),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn errors_name_their_flag() {
+        let addr: SocketAddr = "127.0.0.1:8765".parse().unwrap();
+        let e = ServerError::Listen {
+            addr,
+            why: "Address in use (os error 98)".into(),
+        };
+        assert_eq!(
+            e.to_string(),
+            "--listen 127.0.0.1:8765: cannot listen: Address in use (os error 98)"
+        );
+        let e = ServerError::BadSwarm {
+            swarm: "a/b".into(),
+            why: "bad".into(),
+        };
+        assert_eq!(e.to_string(), "--swarm \"a/b\": bad");
+    }
+
+    #[test]
+    fn a_sample_encodes_as_its_recording_message() {
+        let t = Truth {
+            frame: 7,
+            time_s: 0.14,
+            stamp_wall_ns: 42,
+            ..Truth::default()
+        };
+        let s = Sample::Truth(t);
+        assert_eq!(to_json(&s), t.to_json());
+        assert_eq!(s.log_time_ns(), 140_000_000);
+        assert_eq!(s.stamp_wall_ns(), 42);
+        assert_eq!(s.kind(), TopicKind::Truth);
+        let nan = Sample::Tick(Tick {
+            time_s: f64::NAN,
+            ..Tick::default()
+        });
+        assert_eq!(nan.log_time_ns(), 0);
+    }
+
+    #[test]
+    fn the_counts_say_what_was_dropped() {
+        let s = ServerStats {
+            received: 10,
+            dropped: 3,
+            forwarded: 7,
+            sent: 7,
+            topics: 17,
+            clients: 1,
+            ..ServerStats::default()
+        };
+        assert!(
+            s.to_string()
+                .starts_with("10 samples from the bus on 17 topics; 3 dropped (bridge queue full); 7 forwarded, 7 sent to clients"),
+            "{s}"
+        );
+    }
+}
