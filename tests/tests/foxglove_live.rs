@@ -523,3 +523,163 @@ fn killing_the_server_mid_flight_leaves_the_flight_untouched() {
     assert_eq!(killed.summary_json, alone.summary_json);
     assert!(!killed.summary.vehicles.is_empty());
 }
+
+/// A client that stops reading (SIGSTOP, its socket left open) does not slow the swarm, even
+/// with the server in the lockstep barrier: the clock waits for the server without a timeout
+/// (a patient observer), and 1500 frames (about 25 000 messages on the client's 17
+/// subscriptions, more than its backlog of 16384) still fly to the end; the server then stops
+/// cleanly on SIGTERM with its counts.
+#[test]
+fn a_stalled_client_does_not_slow_a_lockstep_swarm_with_the_server_in_its_barrier() {
+    if let Some(why) = missing_node() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI is set but {why} (.ci/run runs npm ci --prefix tests/node)"
+        );
+        eprintln!("SKIPPED a_stalled_client_does_not_slow_a_lockstep_swarm: {why}");
+        return;
+    }
+    let mut p = Procs::new("fgstall");
+    let swarm = p.swarm.clone();
+    let common = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = [
+            "--swarm",
+            &swarm,
+            "--scenario",
+            "section-4",
+            "--clock",
+            "lockstep",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let run = |p: &mut Procs, label: &str, bin: &str, args: Vec<String>| -> usize {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        p.start(label, bin, &a)
+    };
+    let mocap = run(
+        &mut p,
+        "mocap",
+        "mocap-emulator",
+        common(&[
+            "--expect",
+            "3",
+            "--frames",
+            "1500",
+            "--observers",
+            "foxglove,recorder",
+            "--patient-observers",
+            "foxglove,recorder",
+        ]),
+    );
+    let base = p.root.path().to_path_buf();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while claim_holder_in(&base, &swarm, &Role::Mocap)
+        .ok()
+        .flatten()
+        .is_none()
+    {
+        assert!(
+            Instant::now() < deadline,
+            "the mocap did not take its claim"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // The recorder makes every vehicle's topics at once: the client subscribes to all 17.
+    let mcap = p.dir.path().join("recording.mcap").display().to_string();
+    let recorder = p.start(
+        "recorder",
+        "echelon-recorder",
+        &[
+            "--swarm",
+            &swarm,
+            "--out",
+            &mcap,
+            "--scenario",
+            "section-4",
+            "--observer-name",
+            "recorder",
+        ],
+    );
+    p.wait_for(recorder, "recording swarm");
+    let listen = format!("127.0.0.1:{}", free_port());
+    let server = p.start(
+        "server",
+        "echelon-foxglove",
+        &["--swarm", &swarm, "--listen", &listen, "--observer"],
+    );
+    p.wait_for(server, &format!("serving swarm {swarm} on ws://{listen}"));
+    let out = p.dir.path().join("client.json");
+    let out_arg = out.display().to_string();
+    let url = format!("ws://{listen}");
+    let client = p.start(
+        "client",
+        "node",
+        &[
+            "tests/node/foxglove_client.mjs",
+            "--url",
+            &url,
+            "--out",
+            &out_arg,
+            "--until-frame",
+            "1499",
+        ],
+    );
+    p.wait_for(client, &format!("subscribed {swarm}/mocap/frame"));
+    for v in ["leader", "f1", "f2"] {
+        p.wait_for(client, &format!("subscribed {swarm}/{v}/status"));
+    }
+    // Its subscriptions reach the server before it stops reading.
+    std::thread::sleep(Duration::from_millis(500));
+    // SAFETY: kill(2) on our own child, not yet reaped; continued below and reaped by Procs.
+    unsafe {
+        libc::kill(p.procs[client].1.id() as i32, libc::SIGSTOP);
+    }
+    for v in ["leader", "f1", "f2"] {
+        run(
+            &mut p,
+            &format!("plant-{v}"),
+            "plant-proc",
+            common(&["--vehicle", v]),
+        );
+    }
+    run(
+        &mut p,
+        "leader",
+        "leader-proc",
+        common(&["--vehicle", "leader"]),
+    );
+    run(&mut p, "f1", "follower-proc", common(&["--vehicle", "f1"]));
+    run(&mut p, "f2", "follower-proc", common(&["--vehicle", "f2"]));
+    let st = p.wait(mocap, Duration::from_secs(300));
+    // SAFETY: as above.
+    unsafe {
+        libc::kill(p.procs[client].1.id() as i32, libc::SIGCONT);
+    }
+    assert!(
+        st.is_some_and(|s| s.success()),
+        "the mocap did not fly its 1500 frames with the client stalled: {st:?}\n{}",
+        p.log(mocap)
+    );
+    assert!(
+        p.terminate(server).is_some_and(|s| s.success()),
+        "the server on SIGTERM"
+    );
+    let log = p.log(server);
+    let line = log
+        .lines()
+        .find(|l| l.contains("samples from the bus"))
+        .unwrap_or_else(|| panic!("no counts: {log}"));
+    let sent: u64 = line
+        .split_once(" forwarded, ")
+        .and_then(|(_, rest)| rest.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{line}"));
+    // Handed to the SDK for the stopped client (every topic, 1500 frames): more than its
+    // backlog, so its oldest were dropped there while the swarm flew on.
+    assert!(sent > 16_384, "{line}");
+    assert!(line.contains(" 0 dropped (bridge queue full)"), "{line}");
+}
