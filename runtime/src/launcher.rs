@@ -937,12 +937,18 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         crate::say!();
     }
     let killed = sup.stop_all(Duration::from_secs(5));
-    if let Some(mut f) = foxglove.take()
-        && f.poll().is_none()
-        && let Some(status) = f.stop(Duration::from_secs(5))
-        && !status.success()
-    {
-        crate::say!("echelon: the Foxglove server stopped: {status}");
+    if let Some(mut f) = foxglove.take() {
+        match f.poll() {
+            // It died during the last wait: said now.
+            Some(line) => crate::say!("echelon: {line}"),
+            None => {
+                if let Some(status) = f.stop(Duration::from_secs(5))
+                    && !status.success()
+                {
+                    crate::say!("echelon: the Foxglove server stopped: {status}");
+                }
+            }
+        }
     }
     for k in &killed {
         crate::say!("echelon: {k} ignored SIGTERM for 5 s and was killed");

@@ -683,3 +683,105 @@ fn a_stalled_client_does_not_slow_a_lockstep_swarm_with_the_server_in_its_barrie
     assert!(sent > 16_384, "{line}");
     assert!(line.contains(" 0 dropped (bridge queue full)"), "{line}");
 }
+
+/// Vehicles that join after the server started are discovered and advertised to a connected
+/// client: the server starts on a swarm of only its mocap emulator (2 topics), then the three
+/// vehicles' processes start, and the client is offered each of their 15 topics.
+#[test]
+fn late_joining_vehicles_are_advertised_to_a_connected_client() {
+    if let Some(why) = missing_node() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI is set but {why} (.ci/run runs npm ci --prefix tests/node)"
+        );
+        eprintln!("SKIPPED late_joining_vehicles_are_advertised_to_a_connected_client: {why}");
+        return;
+    }
+    let mut p = Procs::new("fglate");
+    let swarm = p.swarm.clone();
+    let common = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = [
+            "--swarm",
+            &swarm,
+            "--scenario",
+            "section-4",
+            "--clock",
+            "lockstep",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let run = |p: &mut Procs, label: &str, bin: &str, args: Vec<String>| -> usize {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        p.start(label, bin, &a)
+    };
+    run(
+        &mut p,
+        "mocap",
+        "mocap-emulator",
+        common(&["--expect", "3"]),
+    );
+    let base = p.root.path().to_path_buf();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while claim_holder_in(&base, &swarm, &Role::Mocap)
+        .ok()
+        .flatten()
+        .is_none()
+    {
+        assert!(
+            Instant::now() < deadline,
+            "the mocap did not take its claim"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let listen = format!("127.0.0.1:{}", free_port());
+    let server = p.start(
+        "server",
+        "echelon-foxglove",
+        &["--swarm", &swarm, "--listen", &listen],
+    );
+    p.wait_for(
+        server,
+        &format!("serving swarm {swarm} on ws://{listen} (2 topics)"),
+    );
+    let out = p.dir.path().join("client.json").display().to_string();
+    let url = format!("ws://{listen}");
+    let client = p.start(
+        "client",
+        "node",
+        &[
+            "tests/node/foxglove_client.mjs",
+            "--url",
+            &url,
+            "--out",
+            &out,
+            "--until-frame",
+            "100000000",
+        ],
+    );
+    p.wait_for(client, &format!("subscribed {swarm}/mocap/frame"));
+    for v in ["leader", "f1", "f2"] {
+        run(
+            &mut p,
+            &format!("plant-{v}"),
+            "plant-proc",
+            common(&["--vehicle", v]),
+        );
+    }
+    run(
+        &mut p,
+        "leader",
+        "leader-proc",
+        common(&["--vehicle", "leader"]),
+    );
+    run(&mut p, "f1", "follower-proc", common(&["--vehicle", "f1"]));
+    run(&mut p, "f2", "follower-proc", common(&["--vehicle", "f2"]));
+    for v in ["leader", "f1", "f2"] {
+        for k in ["truth", "pose", "cmd", "reference", "status"] {
+            p.wait_for(client, &format!("subscribed {swarm}/{v}/{k}"));
+        }
+    }
+}
