@@ -6,6 +6,9 @@
 //!   handoff between the same two processes (the floor), pinned to one vCPU and to two.
 //! - [`swarm`]: whole swarms of the real binaries: mocap frame to command in real time, the
 //!   largest swarm that holds 50 Hz, CPU per vehicle and memory per process, lockstep speed.
+//! - [`foxglove`]: the live Foxglove server (`echelon-foxglove`) beside a real-time swarm, one
+//!   Foxglove client (node) subscribed to everything: the server's CPU and the latency from a
+//!   sample's publication to its WebSocket frame in the client.
 //! - [`report`]: the table, the JSON and the PNG of cost against swarm size.
 //! - [`soak`]: a real-time swarm flown for half an hour, sampled every minute for what grows
 //!   (memory, fds, threads, files in /dev/shm and the root folder) and for missed frames.
