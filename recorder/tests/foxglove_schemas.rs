@@ -1,5 +1,5 @@
 //! The Foxglove channels of real recordings, validated by an independent checker: Node.js runs
-//! `tests/node/validate.js`, which checks sampled messages of every kind against the official
+//! `tests/node/validate.cjs`, which checks sampled messages of every kind against the official
 //! JSON Schemas of the npm package `@foxglove/schemas` (pinned in `tests/node/package.json`,
 //! installed with `npm ci --prefix tests/node`) with Ajv (strict mode), and against the schema
 //! the recording registered. The recordings: `record_simulation` of section-4 and cascade-15,
@@ -302,7 +302,7 @@ fn foxglove_messages_of_real_recordings_are_valid_under_the_official_schemas() {
     let file = dir.join("samples.json");
     std::fs::write(&file, serde_json::to_vec(&samples).expect("JSON")).expect("write");
     let out = Command::new("node")
-        .arg(node_dir.join("validate.js"))
+        .arg(node_dir.join("validate.cjs"))
         .arg(&file)
         .output()
         .expect("node runs");
@@ -311,7 +311,7 @@ fn foxglove_messages_of_real_recordings_are_valid_under_the_official_schemas() {
     let _ = std::fs::remove_dir_all(&dir);
     assert!(
         out.status.success(),
-        "validate.js: {}\n{stdout}\n{stderr}",
+        "validate.cjs: {}\n{stdout}\n{stderr}",
         out.status
     );
     assert!(

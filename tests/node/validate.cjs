@@ -4,7 +4,7 @@
 // them as objects, draft-07: no `$schema` keyword, so Ajv's default draft-07 class), and against
 // the schema the recording registered for them (ours, draft-07 too).
 //
-// Usage: node validate.js SAMPLES.json
+// Usage: node validate.cjs SAMPLES.json
 //   SAMPLES.json: [{ "topic", "schema_name", "schema" (our JSON Schema text), "message" }]
 // Prints one line per schema with the number of valid messages; exits 1 when any message is
 // invalid (printing Ajv's errors), when there are no samples, or when a schema name is not an
@@ -16,7 +16,7 @@ const official = require("@foxglove/schemas/jsonschema");
 
 const file = process.argv[2];
 if (!file) {
-  console.error("usage: node validate.js SAMPLES.json");
+  console.error("usage: node validate.cjs SAMPLES.json");
   process.exit(2);
 }
 const samples = JSON.parse(fs.readFileSync(file, "utf8"));
