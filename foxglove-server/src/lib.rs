@@ -66,7 +66,7 @@ use echelon_recorder::record::RECORDED_KINDS;
 use foxglove::websocket::{Client, ServerListener};
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
 
-use crate::scene::{ExtraMessage, Sample, SceneChannels};
+use crate::scene::{ExtraChannel, Sample, SceneChannels};
 
 /// The default listening address.
 pub const DEFAULT_LISTEN: &str = "127.0.0.1:8765";
@@ -420,8 +420,20 @@ struct Sent {
 fn forward(rx: Receiver<Item>, ctx: Arc<Context>, mut scene: Box<dyn SceneChannels>) -> Sent {
     let mut counts = Sent::default();
     let mut extra_channels: HashMap<String, Option<Arc<RawChannel>>> = HashMap::new();
+    // The scene's channels exist before their first message, so that a client subscribed to
+    // them gets that message (a vehicle's first state change, say).
+    for c in scene.channels(None) {
+        extra_channel(&ctx, &mut extra_channels, &c);
+    }
+    let mut seen = std::collections::HashSet::new();
     while let Ok(item) = rx.recv() {
         counts.forwarded += 1;
+        if !seen.contains(&item.vehicle) {
+            for c in scene.channels(Some(&item.vehicle)) {
+                extra_channel(&ctx, &mut extra_channels, &c);
+            }
+            seen.insert(item.vehicle.clone());
+        }
         let log_time = item.sample.log_time_ns();
         if item.channel.has_sinks() {
             item.channel.log_with_meta(
@@ -433,7 +445,12 @@ fn forward(rx: Receiver<Item>, ctx: Arc<Context>, mut scene: Box<dyn SceneChanne
             counts.sent += 1;
         }
         for m in scene.messages(&item.vehicle, &item.sample) {
-            if let Some(c) = extra_channel(&ctx, &mut extra_channels, &m) {
+            let channel = ExtraChannel {
+                topic: m.topic.clone(),
+                schema_name: m.schema_name.clone(),
+                schema: m.schema.clone(),
+            };
+            if let Some(c) = extra_channel(&ctx, &mut extra_channels, &channel) {
                 c.log_with_meta(
                     &m.json,
                     PartialMetadata {
@@ -447,12 +464,12 @@ fn forward(rx: Receiver<Item>, ctx: Arc<Context>, mut scene: Box<dyn SceneChanne
     counts
 }
 
-/// The channel of an extra message, created on its first message (`None`, said once, when the
-/// SDK refuses it).
+/// An extra channel, created when the scene declares it or on its first message (`None`, said
+/// once, when the SDK refuses it).
 fn extra_channel<'a>(
     ctx: &Arc<Context>,
     channels: &'a mut HashMap<String, Option<Arc<RawChannel>>>,
-    m: &ExtraMessage,
+    m: &ExtraChannel,
 ) -> Option<&'a Arc<RawChannel>> {
     channels
         .entry(m.topic.clone())

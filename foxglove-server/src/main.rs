@@ -15,6 +15,7 @@ use std::sync::atomic::AtomicBool;
 
 use clap::Parser;
 use echelon_bus::say;
+use echelon_core::scenario::Scenario;
 use echelon_foxglove::{DEFAULT_LISTEN, OBSERVER_NAME, ServerConfig, ServerError, run_server};
 
 /// Serves a running Echelon swarm live to Foxglove over WebSocket (open ws://ADDR in Foxglove).
@@ -38,6 +39,10 @@ struct Args {
     /// The SDK's backlog per client, messages (full: the oldest is dropped).
     #[arg(long, default_value_t = 16_384)]
     backlog: usize,
+    /// The swarm's scenario (a file, or a built-in scenario's name): the scene's formation links
+    /// and the leader's path ahead come from it (without it, the scene has neither).
+    #[arg(long, value_name = "FILE|NAME")]
+    scenario: Option<String>,
 }
 
 fn main() -> ExitCode {
@@ -80,6 +85,14 @@ fn run() -> ExitCode {
             return ExitCode::from(2);
         }
     }
+    let scenario = match args.scenario.as_deref().map(Scenario::load_or_builtin) {
+        None => None,
+        Some(Ok(s)) => Some(s.into_scenario()),
+        Some(Err(e)) => {
+            say!("echelon-foxglove: --scenario: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let stop = Arc::new(AtomicBool::new(false));
     echelon_bus::private_files();
     echelon_bus::prepare_signal_handling();
@@ -95,7 +108,7 @@ fn run() -> ExitCode {
         backlog: args.backlog,
         ..ServerConfig::new(&args.swarm, listen)
     };
-    let scene = echelon_foxglove::scene::default_scene();
+    let scene = echelon_foxglove::scene::default_scene(scenario.as_ref());
     let result = run_server(&config, &stop, scene, |ready| {
         tell(&format!(
             "echelon-foxglove: serving swarm {} on ws://{} ({} topics)",

@@ -5,9 +5,9 @@
 //! Every sample the server takes from the bus is handed, after its own channel's message, to one
 //! [`SceneChannels`] ([`default_scene`]), on the WebSocket side of the bridge queue (its cost never
 //! slows the bus side). What it returns is published on channels the server creates on first use,
-//! one per [`ExtraMessage::topic`], with JSON messages and the message's JSON Schema. Today
-//! [`default_scene`] returns [`NoScene`], which adds nothing: a transport-free builder of
-//! Foxglove messages plugs in there, and only there.
+//! one per [`ExtraMessage::topic`], with JSON messages and the message's JSON Schema.
+//! [`default_scene`] is [`FoxgloveScene`], the recorder's transport-free builder of Foxglove
+//! messages ([`echelon_recorder::foxglove`]); [`NoScene`] adds nothing.
 //!
 //! ```
 //! use echelon_foxglove::scene::{ExtraMessage, Sample, SceneChannels};
@@ -34,7 +34,13 @@
 //! ```
 
 use echelon_bus::TopicKind;
+use echelon_bus::{CLOCK_SOURCE, FAULT_SOURCE};
+use echelon_core::scenario::Scenario;
 use echelon_messages::{Command, FaultEvent, Message, Pose, Reference, Status, Tick, Truth};
+use echelon_recorder::foxglove::{
+    FRAME_TRANSFORMS, FoxgloveBuilder, FoxgloveMessage, LOG, LOG_TOPIC, POSES_IN_FRAME,
+    SCENE_TOPIC, SCENE_UPDATE, TF_TOPIC, reference_path_topic, schema_text,
+};
 
 /// One sample taken from the bus, of any kind.
 #[derive(Debug, Clone, Copy)]
@@ -118,8 +124,28 @@ pub struct ExtraMessage {
     pub log_time_ns: u64,
 }
 
+/// An extra channel: its topic and schema.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ExtraChannel {
+    /// The topic (e.g. `/tf`).
+    pub topic: String,
+    /// The schema's name (e.g. `foxglove.FrameTransforms`).
+    pub schema_name: String,
+    /// The JSON Schema (encoding `jsonschema`), as JSON text.
+    pub schema: String,
+}
+
 /// Extra channels built from the samples (module doc).
 pub trait SceneChannels: Send {
+    /// The channels to advertise before their first message: those of the whole swarm
+    /// (`vehicle` `None`, when the server starts) and those of a vehicle (when the server first
+    /// takes a sample of it). A channel not declared is made on its first message, which a
+    /// client then misses (it subscribes once the channel is advertised). None by default.
+    fn channels(&self, vehicle: Option<&str>) -> Vec<ExtraChannel> {
+        let _ = vehicle;
+        Vec::new()
+    }
+
     /// The extra messages for `sample` of `vehicle` (`mocap` for the clock, `faults` for a fault
     /// event), after it was published on its own channel. Called on the WebSocket side, in the
     /// bus's order, for every sample the bridge queue delivered (not those it dropped).
@@ -136,8 +162,86 @@ impl SceneChannels for NoScene {
     }
 }
 
-/// The extra channels the `echelon-foxglove` binary serves: the one place where the scene
-/// channels (Foxglove's well-known schemas) plug in. Today none ([`NoScene`]).
-pub fn default_scene() -> Box<dyn SceneChannels> {
-    Box::new(NoScene)
+/// The scene channels of a recording ([`echelon_recorder::foxglove`]): `/tf`, `/scene`,
+/// `/<vehicle>/reference_path` and `/log`, from the same [`FoxgloveBuilder`] the recorder
+/// feeds, so a live client sees what a recording of the flight holds. Truths, statuses,
+/// references and faults go into the builder; a status or a fault gives its log at once; each
+/// clock tick ends a frame (the transforms of the truths since the last tick, and the scene at
+/// its period). A live frame's transforms therefore come one tick later than in a recording,
+/// which ends a frame after its truths.
+#[derive(Debug)]
+pub struct FoxgloveScene {
+    builder: FoxgloveBuilder,
+}
+
+impl FoxgloveScene {
+    /// A scene for a swarm flying `scenario` (without one: no formation links and no path
+    /// ahead, as in a recording without its scenario).
+    pub fn new(scenario: Option<&Scenario>) -> Self {
+        Self {
+            builder: FoxgloveBuilder::new(scenario),
+        }
+    }
+}
+
+fn extra(messages: Vec<FoxgloveMessage>) -> Vec<ExtraMessage> {
+    messages
+        .into_iter()
+        .map(|m| ExtraMessage {
+            topic: m.topic,
+            schema_name: m.schema_name.to_string(),
+            schema: m.schema.to_string(),
+            json: m.json,
+            log_time_ns: m.log_time_ns,
+        })
+        .collect()
+}
+
+impl SceneChannels for FoxgloveScene {
+    fn channels(&self, vehicle: Option<&str>) -> Vec<ExtraChannel> {
+        let channel = |topic: String, name: &'static str| ExtraChannel {
+            topic,
+            schema_name: name.to_string(),
+            schema: schema_text(name).unwrap_or_default().to_string(),
+        };
+        match vehicle {
+            None => vec![
+                channel(TF_TOPIC.into(), FRAME_TRANSFORMS),
+                channel(SCENE_TOPIC.into(), SCENE_UPDATE),
+                channel(LOG_TOPIC.into(), LOG),
+            ],
+            // The clock's and the fault topic's "vehicles" have no reference path.
+            Some(CLOCK_SOURCE | FAULT_SOURCE) => Vec::new(),
+            Some(v) => vec![channel(reference_path_topic(v), POSES_IN_FRAME)],
+        }
+    }
+
+    fn messages(&mut self, vehicle: &str, sample: &Sample) -> Vec<ExtraMessage> {
+        match sample {
+            Sample::Truth(t) => {
+                self.builder.truth(vehicle, t);
+                Vec::new()
+            }
+            Sample::Reference(r) => {
+                self.builder.reference(vehicle, r);
+                Vec::new()
+            }
+            Sample::Status(s) => {
+                self.builder.status(vehicle, s);
+                extra(self.builder.take_logs())
+            }
+            Sample::Fault(f) => {
+                self.builder.fault(f);
+                extra(self.builder.take_logs())
+            }
+            Sample::Tick(t) => extra(self.builder.end_frame(t)),
+            Sample::Pose(_) | Sample::Command(_) => Vec::new(),
+        }
+    }
+}
+
+/// The extra channels the `echelon-foxglove` binary serves: the one place where they plug in.
+/// The scene channels of a recording ([`FoxgloveScene`]).
+pub fn default_scene(scenario: Option<&Scenario>) -> Box<dyn SceneChannels> {
+    Box::new(FoxgloveScene::new(scenario))
 }

@@ -31,6 +31,10 @@ pub struct FoxgloveArgs {
     /// wait for it (`echelon run --observer NAME`).
     #[arg(long, value_name = "NAME", num_args = 0..=1, default_missing_value = "foxglove")]
     pub observer: Option<String>,
+    /// The swarm's scenario (a file, or a built-in scenario's name), for the scene's formation
+    /// links and the leader's path ahead.
+    #[arg(long, value_name = "FILE|NAME")]
+    pub scenario: Option<String>,
 }
 
 /// Checks `--foxglove`'s (or `--listen`'s) value: a socket address.
@@ -59,6 +63,9 @@ pub fn exec(args: &FoxgloveArgs) -> Result<(), RunError> {
     let bin = bin_dir()?.join(BINARY);
     let mut cmd = Command::new(&bin);
     cmd.args(["--swarm", &args.swarm, "--listen", &args.listen]);
+    if let Some(scenario) = &args.scenario {
+        cmd.args(["--scenario", scenario]);
+    }
     if let Some(name) = &args.observer {
         cmd.args(["--observer", name]);
     }
@@ -77,15 +84,24 @@ pub struct LiveServer {
 }
 
 impl LiveServer {
-    /// Starts `<bins>/echelon-foxglove --swarm SWARM --listen ADDR` (standard error into `log`,
-    /// `PR_SET_PDEATHSIG` SIGTERM) and waits (10 s at most) for its line saying where it listens.
-    pub fn start(bins: &Path, swarm: &str, addr: SocketAddr, log: &Path) -> Result<Self, RunError> {
+    /// Starts `<bins>/echelon-foxglove --swarm SWARM --listen ADDR --scenario SCENARIO`
+    /// (standard error into `log`, `PR_SET_PDEATHSIG` SIGTERM) and waits (10 s at most) for its
+    /// line saying where it listens.
+    pub fn start(
+        bins: &Path,
+        swarm: &str,
+        addr: SocketAddr,
+        scenario: &Path,
+        log: &Path,
+    ) -> Result<Self, RunError> {
         use std::os::unix::process::CommandExt;
         let file = std::fs::File::create(log)
             .map_err(|e| RunError::failed(&format!("creating {}", log.display()), e))?;
         let bin = bins.join(BINARY);
         let mut cmd = Command::new(&bin);
         cmd.args(["--swarm", swarm, "--listen", &addr.to_string()])
+            .arg("--scenario")
+            .arg(scenario)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(file);

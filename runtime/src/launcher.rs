@@ -463,6 +463,14 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     let scenario_file = run_dir.join("scenario.toml");
     std::fs::write(&scenario_file, scenario.to_toml())
         .map_err(|e| RunError::failed(&format!("writing {}", scenario_file.display()), e))?;
+    // Foxglove's plot panels name topics with the swarm's name: a layout for this run, for its
+    // recording and for a live server alike.
+    let layout_file = run_dir.join("foxglove-layout.json");
+    std::fs::write(
+        &layout_file,
+        echelon_recorder::foxglove_layout::layout_json(&swarm, &scenario),
+    )
+    .map_err(|e| RunError::failed(&format!("writing {}", layout_file.display()), e))?;
     let bins = bin_dir(args)?;
     let stop = StopFlag::install().map_err(|e| RunError::failed("signal handlers", e))?;
     crate::say!(
@@ -622,6 +630,7 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                 &bins,
                 &swarm,
                 addr,
+                &scenario_file,
                 &logs.join("foxglove.log"),
             )?;
             crate::say!(

@@ -384,6 +384,11 @@ pub fn echelon_start(tag: &str, args: &[&str]) -> Launch {
 }
 
 impl Launch {
+    /// The run's folder (`--run-dir`).
+    pub fn run_dir(&self) -> &Path {
+        &self.run_dir
+    }
+
     /// The launcher's pid.
     pub fn pid(&self) -> u32 {
         self.child.as_ref().map_or(0, Child::id)
