@@ -418,3 +418,34 @@ fn a_generated_layout_names_only_topics_its_recording_has() {
         &scenario,
     );
 }
+
+/// The README's figure: the Foxglove channels are about a fifth of a 60 s `section-4` recording
+/// (measured 19.4 %: 6.6 MB with them, 5.3 MB without; bound 15-25 %).
+#[test]
+fn the_foxglove_channels_are_about_a_fifth_of_a_recording() {
+    let scenario = Scenario::builtin("section-4").expect("scenario");
+    let names: Vec<String> = scenario.vehicles.iter().map(|v| v.name.clone()).collect();
+    let dir = common::temp_dir("fgsize");
+    let size = |foxglove: bool| -> u64 {
+        let path = dir.join(format!("size-{foxglove}.mcap"));
+        let mut info = RecordingInfo::with_scenario("section-4", &scenario);
+        if !foxglove {
+            info.foxglove = None;
+        }
+        let mut w = RecordingWriter::create(&path, &info).expect("writer");
+        let mut sim = Simulation::new(&scenario).expect("simulation");
+        sim.run(60.0, |r| w.write_frame(&names, r).expect("written"));
+        let stats = w.finish().expect("finished");
+        assert_eq!(stats.foxglove_messages > 0, foxglove);
+        std::fs::metadata(&path).expect("size").len()
+    };
+    let with = size(true);
+    let without = size(false);
+    let _ = std::fs::remove_dir_all(&dir);
+    let share = (with - without) as f64 / with as f64;
+    assert!(
+        (0.15..=0.25).contains(&share),
+        "the Foxglove channels are {:.1} % of the file ({with} bytes with, {without} without)",
+        100.0 * share
+    );
+}
