@@ -87,6 +87,15 @@ def iox_root(monkeypatch) -> str:
     purge_root_base(root)
 
 
+
+def _signals_as_a_terminal_gives_them() -> None:
+    # A suite started in the background by a non-interactive shell (`cmd &`, `nohup`) inherits
+    # SIGINT and SIGQUIT ignored, and Python keeps an ignored SIGINT ignored: a test of what
+    # Ctrl-C does would then test the shell. Each process starts with them as a terminal has
+    # them.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGQUIT, signal.SIG_DFL)
+
 class Procs:
     """The processes one test started; see the module doc."""
 
@@ -121,6 +130,7 @@ class Procs:
                 stdout=f if stdout is None else stdout,
                 stderr=f,
                 env=env,
+                preexec_fn=_signals_as_a_terminal_gives_them,
             )
         finally:
             f.close()
