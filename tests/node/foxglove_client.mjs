@@ -124,8 +124,10 @@ async function main() {
       const json = JSON.parse(text);
       if (args.latency) {
         // stamp_wall_ns exceeds 2^53 only after 104 days of uptime; its text is exact anyway.
-        const stamp = BigInt(/"stamp_wall_ns":(\d+)/.exec(text)[1]);
-        latencies.push(Number(received - stamp));
+        // The scene channels (/tf, /scene, ...) are built by the server and carry no stamp:
+        // the latency is that of the bus's own samples.
+        const stamp = /"stamp_wall_ns":(\d+)/.exec(text);
+        if (stamp) latencies.push(Number(received - BigInt(stamp[1])));
       } else {
         messages.push({ topic: channel.topic, logTime: timestamp.toString(), json: text });
       }
