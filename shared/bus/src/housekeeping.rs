@@ -235,6 +235,9 @@ pub(crate) fn cleanup_dead_nodes(iox: &Config) -> CleanupReport {
             as u64,
         ..CleanupReport::default()
     };
+    // A half-made segment too young for the sweep above would hold a dead node's clean-up for
+    // as long as it exists: this removes it once it is old enough.
+    let _sweeper = crate::namespace::HalfMadeSweeper::start(iox.global.prefix.as_str());
     let _ = Node::<ipc::Service>::list(iox, |state| {
         if let NodeState::Dead(dead) = state {
             match dead.try_remove_stale_resources() {

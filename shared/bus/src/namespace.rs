@@ -175,6 +175,59 @@ pub fn remove_half_made_segments(prefix: &str) -> usize {
     removed
 }
 
+/// Sweeps the half-made segments of a prefix ([`remove_half_made_segments`]) every 250 ms on a
+/// thread of its own while it lives: put around every iceoryx2 call that may clean up dead
+/// nodes (node creation, service opening, [`Bus::cleanup_dead_nodes`](crate::Bus)). Such a call
+/// retries a half-made segment for as long as it exists, also one too young to be swept when
+/// the call began (a process killed a moment ago, restarted at once): once that segment is old
+/// enough, this thread removes it, the retry finds it gone, and the call goes on. Dropping it
+/// stops the thread at once.
+pub(crate) struct HalfMadeSweeper {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl HalfMadeSweeper {
+    /// Sweeps `prefix` every 250 ms until dropped; the first sweep 250 ms from now, so that a
+    /// call that is quick (nearly all) costs a thread and no sweep (a sweep stats every file of
+    /// the swarm in /dev/shm: thousands at 256 vehicles). Without a thread when one cannot be
+    /// started.
+    pub(crate) fn start(prefix: &str) -> Self {
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let flag = std::sync::Arc::clone(&stop);
+        let prefix = prefix.to_string();
+        let thread = std::thread::Builder::new()
+            .name("half-made-sweep".into())
+            .spawn(move || {
+                while !flag.load(std::sync::atomic::Ordering::Relaxed) {
+                    std::thread::park_timeout(std::time::Duration::from_millis(250));
+                    if flag.load(std::sync::atomic::Ordering::Relaxed) {
+                        break;
+                    }
+                    let removed = remove_half_made_segments(&prefix);
+                    if removed > 0 {
+                        eprintln!(
+                            "echelon-bus: removed {removed} half-made shared-memory segment(s) \
+                             of {prefix} (left by a killed process)"
+                        );
+                    }
+                }
+            })
+            .ok();
+        Self { stop, thread }
+    }
+}
+
+impl Drop for HalfMadeSweeper {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            t.thread().unpark();
+            let _ = t.join();
+        }
+    }
+}
+
 /// Names of the files of `swarm`'s prefix in `/dev/shm` (for checks and tests).
 pub fn shm_files_of(swarm: &str) -> Result<Vec<String>, NameError> {
     let prefix = namespace_prefix(swarm)?;

@@ -12,7 +12,7 @@ use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateE
 
 use crate::error::Words;
 use crate::housekeeping::{self, CleanupReport};
-use crate::namespace::swarm_config;
+use crate::namespace::{HalfMadeSweeper, swarm_config};
 use crate::permissions::make_management_file_private;
 use crate::qos::EVENT_ID_MAX;
 use crate::retry::{event_open_is_transient, pubsub_open_is_transient, retry_transient};
@@ -148,6 +148,7 @@ impl Bus {
                  (left by a killed process)"
             );
         }
+        let sweeper = HalfMadeSweeper::start(&prefix);
         let node = NodeBuilder::new()
             .name(&name)
             .config(&config)
@@ -158,6 +159,7 @@ impl Bus {
                 node: node_name.to_string(),
                 source,
             })?;
+        drop(sweeper);
         make_management_file_private(swarm);
         Ok(Bus {
             node,
@@ -223,6 +225,7 @@ impl Bus {
         iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
         EventOpenOrCreateError,
     > {
+        let _sweeper = HalfMadeSweeper::start(&self.prefix);
         retry_transient(
             || {
                 self.node
@@ -248,6 +251,7 @@ impl Bus {
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
         PublishSubscribeOpenOrCreateError,
     > {
+        let _sweeper = HalfMadeSweeper::start(&self.prefix);
         retry_transient(
             || {
                 self.node

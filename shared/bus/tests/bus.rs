@@ -787,13 +787,14 @@ fn a_segment_half_made_by_a_killed_process_does_not_hang_the_next_node() -> Test
         echelon_bus::SHM_DIR,
         echelon_bus::shm_files_of(&swarm)?
     );
-    let long_ago = std::time::SystemTime::now() - Duration::from_secs(60);
+    // Just made, as when a killed brain is restarted at once: too young for the sweep before
+    // node creation, so node creation's clean-up waits on it until it is old enough to go.
     for name in &connections {
         let file = std::fs::OpenOptions::new()
             .write(true)
             .open(std::path::Path::new(echelon_bus::SHM_DIR).join(name))?;
         file.set_len(0)?;
-        file.set_modified(long_ago)?;
+        file.set_modified(std::time::SystemTime::now())?;
     }
 
     let mut opener = ChildGuard(child("opener", Stdio::null())?);
