@@ -253,6 +253,20 @@ impl Swarm {
         std::fs::read_to_string(&self.procs[i].log).unwrap_or_default()
     }
 
+    /// Every process's command and the last 20 lines of its log, for a failure's message (a
+    /// failing test keeps its folder, but a long stress run's folders get cleaned before anyone
+    /// reads them).
+    pub fn report(&self) -> String {
+        let mut out = String::new();
+        for (i, p) in self.procs.iter().enumerate() {
+            let log = self.log(i);
+            let lines: Vec<&str> = log.lines().collect();
+            let tail = lines[lines.len().saturating_sub(20)..].join("\n    ");
+            out += &format!("--- {} ({}):\n    {tail}\n", p.label, p.command);
+        }
+        out
+    }
+
     fn stop_all(&mut self) {
         for p in &self.procs {
             if p.status.is_none() {

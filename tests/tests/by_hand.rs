@@ -71,7 +71,8 @@ fn a_plant_started_late_is_picked_up_and_its_vehicle_joins() {
     assert_eq!(
         f2_state,
         Some(BrainState::Formation),
-        "f2 at frame {f2_frame}"
+        "f2 at frame {f2_frame}\n{}",
+        swarm.report()
     );
     let t = trigger_frame.expect("the trigger fired");
     assert!(
