@@ -417,14 +417,13 @@ struct Sent {
 }
 
 /// The WebSocket side: until the bus side drops its end.
-fn forward(rx: Receiver<Item>, ctx: Arc<Context>, mut scene: Box<dyn SceneChannels>) -> Sent {
+fn forward(
+    rx: Receiver<Item>,
+    ctx: Arc<Context>,
+    mut scene: Box<dyn SceneChannels>,
+    mut extra_channels: ExtraChannels,
+) -> Sent {
     let mut counts = Sent::default();
-    let mut extra_channels: HashMap<String, Option<Arc<RawChannel>>> = HashMap::new();
-    // The scene's channels exist before their first message, so that a client subscribed to
-    // them gets that message (a vehicle's first state change, say).
-    for c in scene.channels(None) {
-        extra_channel(&ctx, &mut extra_channels, &c);
-    }
     let mut seen = std::collections::HashSet::new();
     while let Ok(item) = rx.recv() {
         counts.forwarded += 1;
@@ -464,11 +463,14 @@ fn forward(rx: Receiver<Item>, ctx: Arc<Context>, mut scene: Box<dyn SceneChanne
     counts
 }
 
+/// The extra channels made so far, by topic (`None`: the SDK refused it).
+type ExtraChannels = HashMap<String, Option<Arc<RawChannel>>>;
+
 /// An extra channel, created when the scene declares it or on its first message (`None`, said
 /// once, when the SDK refuses it).
 fn extra_channel<'a>(
     ctx: &Arc<Context>,
-    channels: &'a mut HashMap<String, Option<Arc<RawChannel>>>,
+    channels: &'a mut ExtraChannels,
     m: &ExtraChannel,
 ) -> Option<&'a Arc<RawChannel>> {
     channels
@@ -588,6 +590,13 @@ pub fn run_server(
         None => None,
     };
     let ctx = Context::new();
+    // The scene's channels exist before their first message (a subscribed client gets a
+    // vehicle's first state change) and before a client can connect, which the SDK does not
+    // race (see scene::FoxgloveScene's channels).
+    let mut extra_channels = ExtraChannels::new();
+    for c in scene.channels(None) {
+        extra_channel(&ctx, &mut extra_channels, &c);
+    }
     let clients = Arc::new(Clients::default());
     let server = WebSocketServer::new()
         .name(format!("echelon {}", config.swarm))
@@ -636,7 +645,7 @@ pub fn run_server(
     let ws_ctx = Arc::clone(&ctx);
     let ws = std::thread::Builder::new()
         .name("foxglove-ws".into())
-        .spawn(move || forward(rx, ws_ctx, scene))
+        .spawn(move || forward(rx, ws_ctx, scene, extra_channels))
         .map_err(|e| bus_err("starting the WebSocket thread", e))?;
     on_ready(Ready {
         addr,

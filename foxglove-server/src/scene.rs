@@ -172,6 +172,8 @@ impl SceneChannels for NoScene {
 #[derive(Debug)]
 pub struct FoxgloveScene {
     builder: FoxgloveBuilder,
+    /// The scenario's vehicles: their channels are declared when the server starts.
+    vehicles: Vec<String>,
 }
 
 impl FoxgloveScene {
@@ -180,6 +182,9 @@ impl FoxgloveScene {
     pub fn new(scenario: Option<&Scenario>) -> Self {
         Self {
             builder: FoxgloveBuilder::new(scenario),
+            vehicles: scenario
+                .map(|s| s.vehicles.iter().map(|v| v.name.clone()).collect())
+                .unwrap_or_default(),
         }
     }
 }
@@ -205,11 +210,22 @@ impl SceneChannels for FoxgloveScene {
             schema: schema_text(name).unwrap_or_default().to_string(),
         };
         match vehicle {
-            None => vec![
+            // With the scenario's vehicles' channels: the SDK 0.30.3 sends a channel's
+            // advertisement before it records the channel for the client, so a client that
+            // subscribes at once to a channel made while it is connected can be refused
+            // ("Unknown channel ID"); channels made before it connects are not raced.
+            None => [
                 channel(TF_TOPIC.into(), FRAME_TRANSFORMS),
                 channel(SCENE_TOPIC.into(), SCENE_UPDATE),
                 channel(LOG_TOPIC.into(), LOG),
-            ],
+            ]
+            .into_iter()
+            .chain(
+                self.vehicles
+                    .iter()
+                    .map(|v| channel(reference_path_topic(v), POSES_IN_FRAME)),
+            )
+            .collect(),
             // The clock's and the fault topic's "vehicles" have no reference path.
             Some(CLOCK_SOURCE | FAULT_SOURCE) => Vec::new(),
             Some(v) => vec![channel(reference_path_topic(v), POSES_IN_FRAME)],

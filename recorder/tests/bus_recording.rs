@@ -59,13 +59,38 @@ fn records_every_message_and_sigterm_finishes_the_file() {
         .map(|(_, n)| n)
         .sum();
     assert_eq!(echelon, FRAMES * 15, "{stats:?}");
-    // A transform per frame.
-    let tf = summary
-        .channels
-        .values()
-        .find(|c| c.topic == "/tf")
-        .expect("/tf");
-    assert_eq!(stats.channel_message_counts[&tf.id], FRAMES, "{stats:?}");
+    // Every vehicle's transform once per frame, at its truth's time. (A frame's truths can reach
+    // the recorder in two of its passes, and each pass ends with a /tf message: so there may be
+    // more /tf messages than frames, each with the transforms that arrived.)
+    let mut stamps: std::collections::BTreeMap<String, Vec<u64>> = Default::default();
+    for m in mcap::MessageStream::new(&bytes).expect("messages") {
+        let m = m.expect("message");
+        if m.channel.topic != "/tf" {
+            continue;
+        }
+        let v: serde_json::Value = serde_json::from_slice(&m.data).expect("/tf JSON");
+        for tf in v["transforms"].as_array().expect("transforms") {
+            let child = tf["child_frame_id"].as_str().expect("child").to_string();
+            if child == "ned" {
+                continue;
+            }
+            let t = &tf["timestamp"];
+            stamps.entry(child).or_default().push(
+                t["sec"].as_u64().expect("sec") * 1_000_000_000 + t["nsec"].as_u64().expect("nsec"),
+            );
+        }
+    }
+    assert_eq!(stamps.len(), VEHICLES.len(), "{:?}", stamps.keys());
+    for (child, mut t) in stamps {
+        let n = t.len();
+        t.sort_unstable();
+        t.dedup();
+        assert_eq!(
+            (n, t.len() as u64),
+            (FRAMES as usize, FRAMES),
+            "{child}'s transforms"
+        );
+    }
     assert!(!summary.chunk_indexes.is_empty());
     assert_eq!(summary.attachment_indexes.len(), 1);
     assert_eq!(summary.metadata_indexes.len(), 1);

@@ -78,6 +78,7 @@ async function main() {
   const decoder = new TextDecoder();
   let done = false;
   let started = null;
+  let resubscribed = 0; // subscriptions the server refused and we sent again
 
   let client = null;
   let connected = false;
@@ -93,6 +94,7 @@ async function main() {
         schema: c.schema,
       })),
     };
+    out.resubscribed = resubscribed;
     if (args.latency) out.latency_ns = latencies;
     else out.messages = messages;
     writeFileSync(args.out, JSON.stringify(out));
@@ -115,6 +117,19 @@ async function main() {
         bySubscription.set(c.subscribe(ch.id), ch);
         console.log(`subscribed ${ch.topic}`);
       }
+    });
+    // The Foxglove SDK (0.30.3) sends a channel's advertisement before it records the channel
+    // for this client: a subscription sent at once to a channel made while we are connected
+    // can be refused ("Unknown channel ID: N"). A client that wants the channel asks again.
+    c.on("status", ({ message }) => {
+      const unknown = /Unknown channel ID: (\d+)/.exec(message ?? "");
+      if (!unknown) return;
+      const ch = channels.get(Number(unknown[1]));
+      if (!ch) return;
+      resubscribed += 1;
+      setTimeout(() => {
+        if (!done) bySubscription.set(c.subscribe(ch.id), ch);
+      }, 20);
     });
     c.on("message", ({ subscriptionId, timestamp, data }) => {
       const received = process.hrtime.bigint();

@@ -365,19 +365,20 @@ fn foxglove_client_sees_every_topic_and_the_values_the_bus_carried() {
         serde_json::from_str(&std::fs::read_to_string(&out).expect("the client's file"))
             .expect("the client's JSON");
     let all_channels = got["channels"].as_array().expect("channels");
-    // The server took the client's subscriptions: at least every Echelon topic's and the
-    // swarm-wide scene channels' (/tf, /scene, /log). Once in about ten runs it counted one
-    // fewer than the channels the client subscribed to (22 of 23), not explained yet.
+    // The server took a subscription to every channel the client saw. The SDK 0.30.3 can
+    // refuse a subscription to a channel made while a client is connected (it advertises the
+    // channel before it records it); the client then asks again (`resubscribed`).
     let subscriptions: usize = server_log
         .split("client 1: ")
         .nth(1)
         .and_then(|r| r.split(' ').next())
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("no subscription count: {server_log}"));
-    assert!(
-        subscriptions >= 17 + 3 && subscriptions <= all_channels.len(),
-        "{subscriptions} subscriptions of {} channels: {server_log}\n{:?}",
+    assert_eq!(
+        subscriptions,
         all_channels.len(),
+        "{server_log}\nthe client resubscribed {} times; its channels: {:?}",
+        got["resubscribed"],
         all_channels.iter().map(|c| &c["topic"]).collect::<Vec<_>>()
     );
     // The scene channels, as a recording has them (/tf, /scene, /log, reference paths).
