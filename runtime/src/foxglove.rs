@@ -94,24 +94,22 @@ impl LiveServer {
         scenario: &Path,
         log: &Path,
     ) -> Result<Self, RunError> {
-        use std::os::unix::process::CommandExt;
         let file = std::fs::File::create(log)
             .map_err(|e| RunError::failed(&format!("creating {}", log.display()), e))?;
         let bin = bins.join(BINARY);
-        let mut cmd = Command::new(&bin);
-        cmd.args(["--swarm", swarm, "--listen", &addr.to_string()])
-            .arg("--scenario")
-            .arg(scenario)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(file);
-        // SAFETY: prctl is async-signal-safe; it only sets this child's parent-death signal.
-        unsafe {
-            cmd.pre_exec(|| {
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
-                Ok(())
-            });
-        }
+        // No stdin, SIGTERM when the launcher dies: as every supervised child.
+        let mut cmd = crate::supervisor::supervised(
+            &bin,
+            &[
+                "--swarm".into(),
+                swarm.into(),
+                "--listen".into(),
+                addr.to_string(),
+                "--scenario".into(),
+                scenario.display().to_string(),
+            ],
+        );
+        cmd.stdout(Stdio::piped()).stderr(file);
         let mut child = cmd
             .spawn()
             .map_err(|e| RunError::failed(&format!("starting {}", bin.display()), e))?;

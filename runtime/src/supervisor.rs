@@ -91,7 +91,7 @@ fn send(pid: u32, sig: i32) {
 
 /// A command for a supervised child: no stdin, and SIGTERM from the kernel when the launcher
 /// dies (`PR_SET_PDEATHSIG`), so that children never fly on without it.
-fn supervised(bin: &Path, args: &[String]) -> Command {
+pub(crate) fn supervised(bin: &Path, args: &[String]) -> Command {
     let mut cmd = Command::new(bin);
     cmd.args(args).stdin(Stdio::null());
     // SAFETY: prctl is async-signal-safe; it only sets this child's parent-death signal.

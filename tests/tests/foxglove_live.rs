@@ -43,6 +43,20 @@ fn missing_node() -> Option<String> {
     None
 }
 
+/// Whether the Node client can run; if not, says `SKIPPED <test>: <why>` (a failure under CI,
+/// where `.ci/run` installs it).
+fn node_or_skip(test: &str) -> bool {
+    let Some(why) = missing_node() else {
+        return true;
+    };
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "CI is set but {why} (.ci/run runs npm ci --prefix tests/node)"
+    );
+    eprintln!("SKIPPED {test}: {why}");
+    false
+}
+
 /// Processes started by one test, all with the test's own `ECHELON_IOX_ROOT`: dropped, SIGTERM
 /// to those still running, SIGKILL after 2 s, every one reaped, the swarm's namespace removed,
 /// and (when the test panics) every log printed.
@@ -85,6 +99,21 @@ impl Procs {
             .unwrap_or_else(|e| panic!("starting {program}: {e}"));
         self.procs.push((label.to_string(), child, log, None));
         self.procs.len() - 1
+    }
+
+    /// Starts a swarm binary flying section-4 in lockstep in this test's swarm, with `extra`.
+    fn lockstep(&mut self, label: &str, program: &str, extra: &[&str]) -> usize {
+        let swarm = self.swarm.clone();
+        let mut args = vec![
+            "--swarm",
+            swarm.as_str(),
+            "--scenario",
+            "section-4",
+            "--clock",
+            "lockstep",
+        ];
+        args.extend_from_slice(extra);
+        self.start(label, program, &args)
     }
 
     fn log(&self, i: usize) -> String {
@@ -172,42 +201,17 @@ fn recorded<T: Payload + PartialEq>(json: &str, recorded: &[T]) -> bool {
 /// reaches it without a gap; the server dropped nothing.
 #[test]
 fn foxglove_client_sees_every_topic_and_the_values_the_bus_carried() {
-    if let Some(why) = missing_node() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI is set but {why} (.ci/run runs npm ci --prefix tests/node)"
-        );
-        eprintln!("SKIPPED foxglove_client_sees_every_topic_and_the_values_the_bus_carried: {why}");
+    if !node_or_skip("foxglove_client_sees_every_topic_and_the_values_the_bus_carried") {
         return;
     }
     let mut p = Procs::new("fglive");
     let swarm = p.swarm.clone();
     let vehicles = ["leader", "f1", "f2"];
-    let common = |extra: &[&str]| -> Vec<String> {
-        let mut v: Vec<String> = [
-            "--swarm",
-            &swarm,
-            "--scenario",
-            "section-4",
-            "--clock",
-            "lockstep",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        v.extend(extra.iter().map(|s| s.to_string()));
-        v
-    };
-    let run = |p: &mut Procs, label: &str, bin: &str, args: Vec<String>| -> usize {
-        let a: Vec<&str> = args.iter().map(String::as_str).collect();
-        p.start(label, bin, &a)
-    };
     // The clock waits for both observers (without a timeout), and for the three plants.
-    let mocap = run(
-        &mut p,
+    let mocap = p.lockstep(
         "mocap",
         "mocap-emulator",
-        common(&[
+        &[
             "--expect",
             "3",
             "--frames",
@@ -216,7 +220,7 @@ fn foxglove_client_sees_every_topic_and_the_values_the_bus_carried() {
             "foxglove,recorder",
             "--patient-observers",
             "foxglove,recorder",
-        ]),
+        ],
     );
     let base = p.root.path().to_path_buf();
     let deadline = Instant::now() + Duration::from_secs(60);
@@ -326,21 +330,11 @@ fn foxglove_client_sees_every_topic_and_the_values_the_bus_carried() {
         p.wait_for(client, &format!("subscribed {swarm}/{v}/truth"));
     }
     for v in vehicles {
-        run(
-            &mut p,
-            &format!("plant-{v}"),
-            "plant-proc",
-            common(&["--vehicle", v]),
-        );
+        p.lockstep(&format!("plant-{v}"), "plant-proc", &["--vehicle", v]);
     }
-    run(
-        &mut p,
-        "leader",
-        "leader-proc",
-        common(&["--vehicle", "leader"]),
-    );
-    run(&mut p, "f1", "follower-proc", common(&["--vehicle", "f1"]));
-    run(&mut p, "f2", "follower-proc", common(&["--vehicle", "f2"]));
+    p.lockstep("leader", "leader-proc", &["--vehicle", "leader"]);
+    p.lockstep("f1", "follower-proc", &["--vehicle", "f1"]);
+    p.lockstep("f2", "follower-proc", &["--vehicle", "f2"]);
     let st = p.wait(client, Duration::from_secs(180));
     assert!(
         st.is_some_and(|s| s.success()),
@@ -652,40 +646,15 @@ fn killing_the_server_mid_flight_leaves_the_flight_untouched() {
 /// cleanly on SIGTERM with its counts.
 #[test]
 fn a_stalled_client_does_not_slow_a_lockstep_swarm_with_the_server_in_its_barrier() {
-    if let Some(why) = missing_node() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI is set but {why} (.ci/run runs npm ci --prefix tests/node)"
-        );
-        eprintln!("SKIPPED a_stalled_client_does_not_slow_a_lockstep_swarm: {why}");
+    if !node_or_skip("a_stalled_client_does_not_slow_a_lockstep_swarm") {
         return;
     }
     let mut p = Procs::new("fgstall");
     let swarm = p.swarm.clone();
-    let common = |extra: &[&str]| -> Vec<String> {
-        let mut v: Vec<String> = [
-            "--swarm",
-            &swarm,
-            "--scenario",
-            "section-4",
-            "--clock",
-            "lockstep",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        v.extend(extra.iter().map(|s| s.to_string()));
-        v
-    };
-    let run = |p: &mut Procs, label: &str, bin: &str, args: Vec<String>| -> usize {
-        let a: Vec<&str> = args.iter().map(String::as_str).collect();
-        p.start(label, bin, &a)
-    };
-    let mocap = run(
-        &mut p,
+    let mocap = p.lockstep(
         "mocap",
         "mocap-emulator",
-        common(&[
+        &[
             "--expect",
             "3",
             "--frames",
@@ -694,7 +663,7 @@ fn a_stalled_client_does_not_slow_a_lockstep_swarm_with_the_server_in_its_barrie
             "foxglove,recorder",
             "--patient-observers",
             "foxglove,recorder",
-        ]),
+        ],
     );
     let base = p.root.path().to_path_buf();
     let deadline = Instant::now() + Duration::from_secs(60);
@@ -760,21 +729,11 @@ fn a_stalled_client_does_not_slow_a_lockstep_swarm_with_the_server_in_its_barrie
         libc::kill(p.procs[client].1.id() as i32, libc::SIGSTOP);
     }
     for v in ["leader", "f1", "f2"] {
-        run(
-            &mut p,
-            &format!("plant-{v}"),
-            "plant-proc",
-            common(&["--vehicle", v]),
-        );
+        p.lockstep(&format!("plant-{v}"), "plant-proc", &["--vehicle", v]);
     }
-    run(
-        &mut p,
-        "leader",
-        "leader-proc",
-        common(&["--vehicle", "leader"]),
-    );
-    run(&mut p, "f1", "follower-proc", common(&["--vehicle", "f1"]));
-    run(&mut p, "f2", "follower-proc", common(&["--vehicle", "f2"]));
+    p.lockstep("leader", "leader-proc", &["--vehicle", "leader"]);
+    p.lockstep("f1", "follower-proc", &["--vehicle", "f1"]);
+    p.lockstep("f2", "follower-proc", &["--vehicle", "f2"]);
     let st = p.wait(mocap, Duration::from_secs(300));
     // SAFETY: as above.
     unsafe {
@@ -810,41 +769,12 @@ fn a_stalled_client_does_not_slow_a_lockstep_swarm_with_the_server_in_its_barrie
 /// vehicles' processes start, and the client is offered each of their 15 topics.
 #[test]
 fn late_joining_vehicles_are_advertised_to_a_connected_client() {
-    if let Some(why) = missing_node() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI is set but {why} (.ci/run runs npm ci --prefix tests/node)"
-        );
-        eprintln!("SKIPPED late_joining_vehicles_are_advertised_to_a_connected_client: {why}");
+    if !node_or_skip("late_joining_vehicles_are_advertised_to_a_connected_client") {
         return;
     }
     let mut p = Procs::new("fglate");
     let swarm = p.swarm.clone();
-    let common = |extra: &[&str]| -> Vec<String> {
-        let mut v: Vec<String> = [
-            "--swarm",
-            &swarm,
-            "--scenario",
-            "section-4",
-            "--clock",
-            "lockstep",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        v.extend(extra.iter().map(|s| s.to_string()));
-        v
-    };
-    let run = |p: &mut Procs, label: &str, bin: &str, args: Vec<String>| -> usize {
-        let a: Vec<&str> = args.iter().map(String::as_str).collect();
-        p.start(label, bin, &a)
-    };
-    run(
-        &mut p,
-        "mocap",
-        "mocap-emulator",
-        common(&["--expect", "3"]),
-    );
+    p.lockstep("mocap", "mocap-emulator", &["--expect", "3"]);
     let base = p.root.path().to_path_buf();
     let deadline = Instant::now() + Duration::from_secs(60);
     while claim_holder_in(&base, &swarm, &Role::Mocap)
@@ -885,21 +815,11 @@ fn late_joining_vehicles_are_advertised_to_a_connected_client() {
     );
     p.wait_for(client, &format!("subscribed {swarm}/mocap/frame"));
     for v in ["leader", "f1", "f2"] {
-        run(
-            &mut p,
-            &format!("plant-{v}"),
-            "plant-proc",
-            common(&["--vehicle", v]),
-        );
+        p.lockstep(&format!("plant-{v}"), "plant-proc", &["--vehicle", v]);
     }
-    run(
-        &mut p,
-        "leader",
-        "leader-proc",
-        common(&["--vehicle", "leader"]),
-    );
-    run(&mut p, "f1", "follower-proc", common(&["--vehicle", "f1"]));
-    run(&mut p, "f2", "follower-proc", common(&["--vehicle", "f2"]));
+    p.lockstep("leader", "leader-proc", &["--vehicle", "leader"]);
+    p.lockstep("f1", "follower-proc", &["--vehicle", "f1"]);
+    p.lockstep("f2", "follower-proc", &["--vehicle", "f2"]);
     for v in ["leader", "f1", "f2"] {
         for k in ["truth", "pose", "cmd", "reference", "status"] {
             p.wait_for(client, &format!("subscribed {swarm}/{v}/{k}"));
