@@ -175,6 +175,19 @@ pub fn remove_half_made_segments(prefix: &str) -> usize {
     removed
 }
 
+/// [`remove_half_made_segments`], saying on stderr what it removed and where (a log then shows
+/// that a killed process left one); returns the count.
+pub(crate) fn sweep_half_made_segments(prefix: &str) -> usize {
+    let removed = remove_half_made_segments(prefix);
+    if removed > 0 {
+        eprintln!(
+            "echelon-bus: removed {removed} half-made shared-memory segment(s) {SHM_DIR}/{prefix}* \
+             (left by a killed process)"
+        );
+    }
+    removed
+}
+
 /// Sweeps the half-made segments of a prefix ([`remove_half_made_segments`]) every 250 ms on a
 /// thread of its own while it lives: put around every iceoryx2 call that may clean up dead
 /// nodes (node creation, service opening, [`Bus::cleanup_dead_nodes`](crate::Bus)). Such a call
@@ -204,13 +217,7 @@ impl HalfMadeSweeper {
                     if flag.load(std::sync::atomic::Ordering::Relaxed) {
                         break;
                     }
-                    let removed = remove_half_made_segments(&prefix);
-                    if removed > 0 {
-                        eprintln!(
-                            "echelon-bus: removed {removed} half-made shared-memory segment(s) \
-                             of {prefix} (left by a killed process)"
-                        );
-                    }
+                    sweep_half_made_segments(&prefix);
                 }
             })
             .ok();

@@ -141,13 +141,7 @@ impl Bus {
         })?;
         // Node creation cleans up the dead nodes' ports, which opens their connections: first
         // remove the segments a killed process left half made, or that clean-up waits forever.
-        let half_made = crate::namespace::remove_half_made_segments(&prefix);
-        if half_made > 0 {
-            eprintln!(
-                "echelon-bus: removed {half_made} half-made shared-memory segment(s) of swarm {swarm} \
-                 (left by a killed process)"
-            );
-        }
+        crate::namespace::sweep_half_made_segments(&prefix);
         let sweeper = HalfMadeSweeper::start(&prefix);
         let node = NodeBuilder::new()
             .name(&name)
