@@ -504,10 +504,8 @@ class Subscriber:
         is consumed; the messages stay queued for :meth:`receive`."""
         self._check_open()
         fired, _result = self._waitset.wait_and_process_with_timeout(_duration(timeout_s))
-        if fired:
-            self._listener.try_wait()
-            return True
-        return False
+        # On a timeout too: a wake iceoryx2 lost (see _drain_listener) is found here.
+        return _drain_listener(self._listener) > 0 or bool(fired)
 
     # -- state ------------------------------------------------------------------------------
 
@@ -646,6 +644,24 @@ _isfinite = math.isfinite
 _FRAME = struct.Struct("<Q")
 
 
+def _drain_listener(listener) -> int:
+    """Drains ``listener`` until a drain finds nothing (at most 8 times); how many
+    notifications it took.
+
+    More than once because iceoryx2 0.10 loses a wake-up when a notifier sends while a listener
+    drains: the drain resets the listener's state before it empties the socket, a send in
+    between leaves the state "notified" with its datagram already read, and no notifier sends
+    again. A second drain resets the state; one that took nothing had no send in its window.
+    The Rust ``Waiter`` does the same (``shared/bus/src/waiter.rs``, ``drain``)."""
+    taken = 0
+    for _ in range(8):
+        n = len(listener.try_wait())
+        taken += n
+        if n == 0:
+            break
+    return taken
+
+
 def _duration(timeout_s: float) -> Any:
     if not (timeout_s >= 0):
         raise ValueError(f"timeout {timeout_s!r} s: expected a number >= 0")
@@ -778,10 +794,11 @@ class Swarm:
         ws, guards, _subs = entry
         fired_ids, _result = ws.wait_and_process_with_timeout(_duration(timeout_s))
         fired = []
-        if fired_ids:
-            for s, g in zip(subs, guards):
-                if any(a.has_event_from(g) for a in fired_ids):
-                    s._listener.try_wait()
+        for s, g in zip(subs, guards):
+            woke = any(a.has_event_from(g) for a in fired_ids) if fired_ids else False
+            # Every listener on a timeout: a wake iceoryx2 lost (see _drain_listener).
+            if woke or not fired_ids:
+                if _drain_listener(s._listener) > 0 or woke:
                     fired.append(s)
         return fired
 

@@ -337,7 +337,11 @@ fn fifty_fast_restarts() {
             let flying = s.run_until(500, |s| {
                 s.traces["f1"].last().is_some_and(|(f, ..)| f > from + 1)
             });
-            assert!(flying, "round {round}: the restarted brain reports nothing");
+            assert!(
+                flying,
+                "round {round}: the restarted brain reports nothing\n{}",
+                echelon_tests::where_is(pid)
+            );
         }
     }
     assert!(

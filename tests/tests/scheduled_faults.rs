@@ -279,8 +279,9 @@ fn inject_into_a_hand_started_swarm() {
     // The restarted brain flies the formation again.
     assert!(
         s.run_until(3000, |s| s.all_in_formation(0.05)),
-        "not back in formation: {:?}",
-        s.seen()
+        "not back in formation: {:?}\nthe restarted brain: {}",
+        s.seen(),
+        echelon_tests::where_is(holder)
     );
     // A live motion-capture fault through the mocap emulator.
     // 0.5 s: the clock may run up to the observer lag (8 frames) past the test's last

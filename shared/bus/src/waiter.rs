@@ -4,8 +4,11 @@
 //! An iceoryx2 listener on Linux is a Unix datagram socket; a notifier sends one datagram (only
 //! when the listener has not been notified since its last drain). The `Waiter` owns one epoll
 //! instance and registers each attached listener's socket **once**, at [`Waiter::attach`].
-//! A wait is then one `epoll_pwait2` plus one `recvfrom` per fired listener (the drain), with no
-//! heap allocation: the event buffer is allocated when listeners are attached.
+//! A wait is then one `epoll_pwait2` plus at least two drains per fired listener (each a
+//! compare-and-swap and a non-blocking `recvfrom`; two because of a lost-wake race in iceoryx2
+//! 0.10, see `drain`), with no heap allocation: the event buffer is allocated when listeners are
+//! attached. A wait that times out drains every listener, so a wake lost anyway costs at most
+//! one timeout.
 //!
 //! This replaces iceoryx2's `WaitSet` on the hot path, which (in 0.10) allocates on every wait
 //! and whose attachment guards borrow the listeners, so a wrapper that keeps the subscribers
@@ -317,10 +320,16 @@ impl Waiter {
         for event in &self.events[..n as usize] {
             let index = event.u64 as usize;
             if let Some(listener) = self.listeners.get(index) {
-                listener
-                    .try_wait(|_| {})
-                    .map_err(|source| WaitError::Drain { index, source })?;
+                drain(listener, index)?;
                 fired.insert(index);
+            }
+        }
+        if n == 0 {
+            // A timeout: pick up what a wake lost (see [`drain`]) on every listener.
+            for (index, listener) in self.listeners.iter().enumerate() {
+                if drain(listener, index)? > 0 {
+                    fired.insert(index);
+                }
             }
         }
         Ok(if fired.is_empty() {
@@ -329,6 +338,39 @@ impl Waiter {
             WaitOutcome::Fired(fired)
         })
     }
+}
+
+/// Most drains of one listener per wake (each a compare-and-swap and a non-blocking `recvfrom`).
+const MAX_DRAINS: usize = 8;
+
+/// Drains `listener` until a drain finds no notification (at most [`MAX_DRAINS`] times) and
+/// returns how many notifications it took.
+///
+/// Why more than once: iceoryx2 0.10 loses a wake-up when a notifier sends while a listener
+/// drains. Its listener state goes idle → pending → notified on a send, and a notifier sends a
+/// datagram only from idle. A drain first resets notified to idle and only then empties the
+/// socket. A notifier that sends between the two leaves the state notified with its datagram
+/// already read: every later notifier sees notified and sends nothing, so the socket's
+/// descriptor never becomes readable again and an epoll wait sleeps for good (seen: a brain that
+/// joined a running lockstep swarm, whose clock ticks came faster than its drains, never woke
+/// again; `shared/bus/tests/bus.rs`, `a_listener_notified_while_it_drains_is_woken_again`).
+/// A second drain resets the state again; a drain that took nothing had no send in its window
+/// (a notifier sets its event bit before it sends, so the drain would have counted it), and a
+/// later send then finds the state idle and sends. A listener still stuck after
+/// [`MAX_DRAINS`] (notifiers sending faster than it drains) is picked up at the next timeout,
+/// which drains every listener.
+fn drain(listener: &Listener<ipc::Service>, index: usize) -> Result<u64, WaitError> {
+    let mut taken = 0;
+    for _ in 0..MAX_DRAINS {
+        let n = listener
+            .try_wait(|_| {})
+            .map_err(|source| WaitError::Drain { index, source })?;
+        taken += n;
+        if n == 0 {
+            break;
+        }
+    }
+    Ok(taken)
 }
 
 #[cfg(test)]

@@ -817,3 +817,81 @@ fn a_segment_half_made_by_a_killed_process_does_not_hang_the_next_node() -> Test
     assert!(left.is_empty(), "half-made segments left behind: {left:?}");
     Ok(())
 }
+
+/// iceoryx2 0.10 loses a wake-up when a notifier sends while its listener drains, and the
+/// listener then never becomes readable again (`waiter.rs`, `drain`). Two publishers send as
+/// fast as they can for 3 s; the subscriber waits on a [`Waiter`] all along, and no wait may
+/// last its 2 s timeout while samples arrive. The race needs a send to land inside a drain, so
+/// the test makes a lost wake likely, not certain: with one drain per wake, a 5 s version of it
+/// slept through for good in 4 of 5 runs under a second test suite, and this one (where the
+/// timeout's drain of every listener ends the sleep) failed 1 of 4.
+#[test]
+fn a_listener_notified_while_it_drains_is_woken_again() -> TestResult {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let swarm = swarm_name("drainrace");
+    let _ns = Namespace(swarm.clone());
+    let stop = Arc::new(AtomicBool::new(false));
+    let senders: Vec<_> = (0..2)
+        .map(|p| {
+            let (stop, swarm) = (Arc::clone(&stop), swarm.clone());
+            std::thread::spawn(move || -> Result<u64, String> {
+                let bus = Bus::open_in(&base(), &swarm, &format!("sender-{p}"))
+                    .map_err(|e| e.to_string())?;
+                let mut tx: Publisher<Tick> = bus
+                    .publisher("clock", TopicKind::Frame)
+                    .map_err(|e| e.to_string())?;
+                let mut frame = 0u64;
+                while !stop.load(Ordering::Relaxed) {
+                    frame += 1;
+                    let tick = Tick {
+                        frame,
+                        time_s: frame as f64 * 0.02,
+                        stamp_wall_ns: 0,
+                        dt_s: 0.02,
+                        lockstep: 1,
+                        reserved: [0; 7],
+                    };
+                    tx.publish(&tick).map_err(|e| e.to_string())?;
+                    std::thread::yield_now();
+                }
+                Ok(frame)
+            })
+        })
+        .collect();
+    let bus = Bus::open_in(&base(), &swarm, "drainer")?;
+    let mut rx: Subscriber<Tick> = bus.subscriber("clock", TopicKind::Frame)?;
+    let mut waiter = Waiter::new()?;
+    waiter.attach(&rx)?;
+    // Both senders connected: the first sample arrived.
+    let first = receive(&mut waiter, &mut rx);
+    let timeout = Duration::from_secs(2);
+    let end = Instant::now() + Duration::from_secs(3);
+    let (mut wakes, mut slept_through) = (0u64, Vec::new());
+    while first.is_some() && Instant::now() < end {
+        let start = Instant::now();
+        let outcome = waiter.wait(timeout)?;
+        if start.elapsed() >= timeout {
+            slept_through.push((wakes, outcome));
+        } else if matches!(outcome, WaitOutcome::Fired(_)) {
+            wakes += 1;
+        }
+        while rx.latest().is_some() {}
+    }
+    stop.store(true, Ordering::Relaxed);
+    let mut sent = 0;
+    for s in senders {
+        sent += s.join().map_err(|_| "a sender panicked")??;
+    }
+    assert!(first.is_some(), "no sample arrived from the senders");
+    assert!(
+        wakes > 1000 && sent > 1000,
+        "too little traffic to mean anything: {wakes} wakes, {sent} samples sent"
+    );
+    assert!(
+        slept_through.is_empty(),
+        "waits slept through their {timeout:?} timeout while {sent} samples were sent \
+         (after how many wakes, and what the wait said): {slept_through:?}"
+    );
+    Ok(())
+}
