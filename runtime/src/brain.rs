@@ -425,6 +425,9 @@ pub fn run_follower(args: FollowerArgs) -> Result<(), RunError> {
     run_with(&config, &stop)
 }
 
+/// How long after its start a brain without a motion-capture frame says it waits for one.
+const FIRST_FRAME_DUE: Duration = Duration::from_secs(2);
+
 /// Runs a brain with a given configuration until `stop` is set. Refused (exit 3) while
 /// another brain of the vehicle runs in the swarm.
 pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError> {
@@ -511,6 +514,7 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
     let (mut received, mut missed, mut late, mut from_future) = (0u64, 0u64, 0u64, 0u64);
     let mut last_tick_wall = Instant::now();
     let mut mocap_silent = false;
+    let (started, mut said_no_first) = (Instant::now(), false);
     let who = format!("{name}'s brain");
     while !stop.is_set() {
         match waiter
@@ -532,15 +536,22 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
                     // Off the frame path (there are no frames): remove what dead processes left.
                     bus.cleanup_dead_nodes();
                 }
-                continue;
+                if last_frame.is_none() && !said_no_first && started.elapsed() > FIRST_FRAME_DUE {
+                    let c = tick_sub.counters();
+                    crate::say!(
+                        "{name}: no motion-capture frame {FIRST_FRAME_DUE:?} after start: waiting for the mocap emulator ({} publisher(s) on {:?}, {} frame(s) taken, {} refused)",
+                        tick_sub.publishers(),
+                        tick_sub.service_name(),
+                        c.received,
+                        c.rejected()
+                    );
+                    said_no_first = true;
+                }
+                // No wake-up, but a frame may be there all the same (a notifier that never
+                // connected to this listener): look.
             }
             WaitOutcome::Fired(_) => {}
         }
-        if mocap_silent {
-            crate::say!("{name}: motion-capture frames are back");
-            mocap_silent = false;
-        }
-        last_tick_wall = Instant::now();
         let mut newest: Option<Tick> = None;
         let mut ticks = 0u64;
         tick_sub.drain(|t| {
@@ -548,6 +559,11 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
             newest = Some(t);
         });
         let Some(tick) = newest else { continue };
+        if mocap_silent {
+            crate::say!("{name}: motion-capture frames are back");
+            mocap_silent = false;
+        }
+        last_tick_wall = Instant::now();
         if last_frame.is_some_and(|f| tick.frame <= f) && tick.frame + 1 >= last_frame.unwrap_or(0)
         {
             continue; // nothing new
@@ -622,6 +638,16 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
             &mut own_pose,
             &mut leader_pose,
             &mut successor_pose,
+        );
+    }
+    if last_frame.is_none() {
+        let c = tick_sub.counters();
+        crate::say!(
+            "{name}: stopped without a motion-capture frame ({} publisher(s) on {:?}, {} frame(s) taken, {} refused)",
+            tick_sub.publishers(),
+            tick_sub.service_name(),
+            c.received,
+            c.rejected()
         );
     }
     crate::owners::say_foreign_total(&who, "clock frames", &tick_sub);

@@ -339,6 +339,39 @@ impl FaultSwarm {
         self.procs.keys().cloned().collect()
     }
 
+    /// What the observer's status subscriber of `vehicle` took and refused, and how many
+    /// publishers its topic has (for a failure message).
+    pub fn status_counters(&self, vehicle: &str) -> String {
+        match self.statuses.get(vehicle) {
+            Some(sub) => format!("{:?} ({} publisher(s))", sub.counters(), sub.publishers()),
+            None => format!("no status subscriber of {vehicle}"),
+        }
+    }
+
+    /// What a new subscriber of `vehicle`'s statuses takes while the clock runs 20 frames (for
+    /// a failure message: tells a publisher that reaches no one from a subscriber that does
+    /// not see its publisher).
+    pub fn fresh_status_probe(&mut self, vehicle: &str) -> String {
+        let mut sub = match self.bus.subscriber::<Status>(vehicle, TopicKind::Status) {
+            Ok(s) => s,
+            Err(e) => return format!("no probe: {e}"),
+        };
+        let mut frames = Vec::new();
+        let to = self.frame + 20;
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while self.frame < to && Instant::now() < deadline {
+            self.idle(Duration::from_millis(5));
+            sub.drain(|s| frames.push(s.frame));
+        }
+        format!(
+            "a new subscriber took {} status(es) {:?} from {} publisher(s), {:?}",
+            frames.len(),
+            frames.iter().take(5).collect::<Vec<_>>(),
+            sub.publishers(),
+            sub.counters()
+        )
+    }
+
     /// Whether process `name` is still running.
     pub fn alive(&mut self, name: &str) -> bool {
         let i = self.procs[name].0;

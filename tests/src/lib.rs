@@ -70,6 +70,11 @@ pub fn where_is(pid: u32) -> String {
             read("wchan")
         );
     }
+    let deleted = removed_shm_maps(pid);
+    out += &format!(
+        "\n  maps {} removed /dev/shm file(s): {deleted:?}",
+        deleted.len()
+    );
     let gdb = Command::new("timeout")
         .args(["30", "gdb", "-p", &pid.to_string(), "-batch", "-nx"])
         .args(["-ex", "thread apply all bt 30"])
@@ -83,6 +88,19 @@ pub fn where_is(pid: u32) -> String {
         _ => out += "\n  (no gdb backtrace)",
     }
     out
+}
+
+/// The `/dev/shm` files process `pid` still maps although they were removed: a service or
+/// segment taken away under it (for a failure message).
+pub fn removed_shm_maps(pid: u32) -> Vec<String> {
+    let mut files: Vec<String> = std::fs::read_to_string(format!("/proc/{pid}/maps"))
+        .unwrap_or_default()
+        .lines()
+        .filter(|l| l.contains("/dev/shm/") && l.ends_with("(deleted)"))
+        .filter_map(|l| l.split_whitespace().nth(5).map(str::to_string))
+        .collect();
+    files.dedup();
+    files
 }
 
 /// A swarm name unique to this test and process: short, as iceoryx2's socket paths are.

@@ -337,10 +337,18 @@ fn fifty_fast_restarts() {
             let flying = s.run_until(500, |s| {
                 s.traces["f1"].last().is_some_and(|(f, ..)| f > from + 1)
             });
+            let probe = if flying {
+                String::new()
+            } else {
+                s.fresh_status_probe("f1")
+            };
             assert!(
                 flying,
-                "round {round}: the restarted brain reports nothing\n{}",
-                echelon_tests::where_is(pid)
+                "round {round}: the restarted brain reports nothing (the test's f1 status subscriber: {}; {probe}; the test maps removed files {:?})\n{}\nthe mocap: {}",
+                s.status_counters("f1"),
+                echelon_tests::removed_shm_maps(std::process::id()),
+                echelon_tests::where_is(pid),
+                echelon_tests::where_is(s.pid("mocap"))
             );
         }
     }
