@@ -343,7 +343,12 @@ impl FaultSwarm {
     /// publishers its topic has (for a failure message).
     pub fn status_counters(&self, vehicle: &str) -> String {
         match self.statuses.get(vehicle) {
-            Some(sub) => format!("{:?} ({} publisher(s))", sub.counters(), sub.publishers()),
+            Some(sub) => format!(
+                "{:?} ({} publisher(s), service {})",
+                sub.counters(),
+                sub.publishers(),
+                sub.service_id()
+            ),
             None => format!("no status subscriber of {vehicle}"),
         }
     }
@@ -364,11 +369,12 @@ impl FaultSwarm {
             sub.drain(|s| frames.push(s.frame));
         }
         format!(
-            "a new subscriber took {} status(es) {:?} from {} publisher(s), {:?}",
+            "a new subscriber took {} status(es) {:?} from {} publisher(s), {:?}, service {}",
             frames.len(),
             frames.iter().take(5).collect::<Vec<_>>(),
             sub.publishers(),
-            sub.counters()
+            sub.counters(),
+            sub.service_id()
         )
     }
 

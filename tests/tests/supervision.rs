@@ -298,7 +298,11 @@ fn a_killed_follower_brain_is_restarted_and_the_formation_is_back() {
         assert_eq!(v.final_state, "formation", "{}: {summary:?}", v.name);
     }
     let rec = Recording::open(&run.run_dir.join("recording.mcap")).expect("recording");
-    assert!(rec.complete, "the recording is not complete: {:?}\n{log}", rec.stopped_at);
+    assert!(
+        rec.complete,
+        "the recording is not complete: {:?}\n{log}",
+        rec.stopped_at
+    );
     let end = |v: &str| rec.vehicles[v].truth.last().expect("truths").frame;
     let to = ["leader", "f1", "f2"]
         .map(end)

@@ -327,6 +327,14 @@ impl<T: Message> Subscriber<T> {
         }
     }
 
+    /// The iceoryx2 id of the service this subscriber's port belongs to (two subscribers of one
+    /// topic with different ids are in two services of the same name: one was removed and made
+    /// again under the other).
+    pub fn service_id(&self) -> String {
+        use iceoryx2::service::port_factory::PortFactory as _;
+        format!("{:?}", self.service_factory.unique_service_id())
+    }
+
     /// How many publishers the topic has now, dead processes' included until they are cleaned
     /// up (a shared-memory read, no system call).
     pub fn publishers(&self) -> usize {
