@@ -52,6 +52,8 @@ pub struct FaultSwarm {
     /// The MCAP file the swarm's recorder writes (`recording.mcap` in the test's folder).
     pub recording: PathBuf,
     procs: BTreeMap<String, (usize, &'static str, Vec<String>)>,
+    /// How many times each process name was started (its logs are `<name>-<n>`, one per start).
+    starts: BTreeMap<String, u32>,
     /// The rogue publishers playing (see [`FaultSwarm::inject_at`]).
     rogues: Vec<Rogue>,
     fault_events: Publisher<FaultEvent>,
@@ -164,6 +166,7 @@ impl FaultSwarm {
             scenario: sc.clone(),
             recording: recording.clone(),
             procs: BTreeMap::new(),
+            starts: BTreeMap::new(),
             rogues: Vec::new(),
             fault_events,
             bus,
@@ -235,11 +238,10 @@ impl FaultSwarm {
 
     fn launch(&mut self, name: &str, bin: &'static str, args: Vec<String>) {
         let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-        let label = format!(
-            "{}-{}",
-            name.replace(':', "-"),
-            self.procs.get(name).map_or(0, |_| 1)
-        );
+        // One log per start: a restart must not overwrite what its predecessor wrote.
+        let n = self.starts.entry(name.to_string()).or_insert(0);
+        let label = format!("{}-{n}", name.replace(':', "-"));
+        *n += 1;
         let i = self.swarm.start(&label, bin, &refs);
         self.procs.insert(name.to_string(), (i, bin, args));
     }
