@@ -537,13 +537,9 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
                     bus.cleanup_dead_nodes();
                 }
                 if last_frame.is_none() && !said_no_first && started.elapsed() > FIRST_FRAME_DUE {
-                    let c = tick_sub.counters();
                     crate::say!(
-                        "{name}: no motion-capture frame {FIRST_FRAME_DUE:?} after start: waiting for the mocap emulator ({} publisher(s) on {:?}, {} frame(s) taken, {} refused)",
-                        tick_sub.publishers(),
-                        tick_sub.service_name(),
-                        c.received,
-                        c.rejected()
+                        "{name}: no motion-capture frame {FIRST_FRAME_DUE:?} after start: waiting for the mocap emulator ({})",
+                        clock_seen(&tick_sub)
                     );
                     said_no_first = true;
                 }
@@ -641,13 +637,9 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
         );
     }
     if last_frame.is_none() {
-        let c = tick_sub.counters();
         crate::say!(
-            "{name}: stopped without a motion-capture frame ({} publisher(s) on {:?}, {} frame(s) taken, {} refused)",
-            tick_sub.publishers(),
-            tick_sub.service_name(),
-            c.received,
-            c.rejected()
+            "{name}: stopped without a motion-capture frame ({})",
+            clock_seen(&tick_sub)
         );
     }
     crate::owners::say_foreign_total(&who, "clock frames", &tick_sub);
@@ -662,6 +654,19 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
         crate::owners::say_foreign_total(&who, "poses", p);
     }
     Ok(())
+}
+
+/// What a brain without frames saw of the clock, for its messages: "1 publisher(s) on
+/// \"lab/clock/frame\", 0 frame(s) taken, 0 refused".
+fn clock_seen(tick: &Subscriber<Tick>) -> String {
+    let c = tick.counters();
+    format!(
+        "{} publisher(s) on {:?}, {} frame(s) taken, {} refused",
+        tick.publishers(),
+        tick.service_name(),
+        c.received,
+        c.rejected()
+    )
 }
 
 /// Says once per foreign publisher of the clock or a pose that it is ignored (a field check

@@ -356,8 +356,9 @@ impl FaultSwarm {
     }
 
     /// What a new subscriber of `vehicle`'s statuses takes while the clock runs 20 frames (for
-    /// a failure message: tells a publisher that reaches no one from a subscriber that does
-    /// not see its publisher).
+    /// a failure message). Nothing, not even the history: the brain has published nothing yet.
+    /// Statuses while the observer's own subscriber took none: the observer's port is cut off,
+    /// or the brain began to publish just now (the probe runs after the failure; issue 17).
     pub fn fresh_status_probe(&mut self, vehicle: &str) -> String {
         let mut sub = match self.bus.subscriber::<Status>(vehicle, TopicKind::Status) {
             Ok(s) => s,

@@ -103,6 +103,17 @@ pub fn removed_shm_maps(pid: u32) -> Vec<String> {
     files
 }
 
+/// A test that cannot run here (a tool missing, not root): under CI (env `CI` set, where
+/// `.ci/run` installs everything and runs as root) a failure naming `why` and `ci_fix`;
+/// elsewhere it prints `SKIPPED <test>: <why>` and the caller returns.
+pub fn skip_outside_ci(test: &str, why: &str, ci_fix: &str) {
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "{test}: CI is set but {why} ({ci_fix})"
+    );
+    eprintln!("SKIPPED {test}: {why}");
+}
+
 /// A swarm name unique to this test and process: short, as iceoryx2's socket paths are.
 pub fn unique_swarm(tag: &str) -> String {
     static N: AtomicU32 = AtomicU32::new(0);

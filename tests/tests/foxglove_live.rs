@@ -49,11 +49,7 @@ fn node_or_skip(test: &str) -> bool {
     let Some(why) = missing_node() else {
         return true;
     };
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "CI is set but {why} (.ci/run runs npm ci --prefix tests/node)"
-    );
-    eprintln!("SKIPPED {test}: {why}");
+    echelon_tests::skip_outside_ci(test, &why, ".ci/run runs npm ci --prefix tests/node");
     false
 }
 

@@ -55,11 +55,7 @@ fn pytest(test: &str, file: &str) {
     // gives each pytest test its own folder under it).
     let iox = TempDir::new("py");
     if let Some(why) = missing_python(iox.path()) {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI is set but {why} (.ci/run installs the package and pytest)"
-        );
-        eprintln!("SKIPPED {test}: {why}");
+        echelon_tests::skip_outside_ci(test, &why, ".ci/run installs the package and pytest");
         return;
     }
     let out = python3(iox.path())

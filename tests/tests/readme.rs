@@ -421,11 +421,11 @@ fn the_readmes_python_snippet_reads_a_recording() {
         .output()
         .is_ok_and(|o| o.status.success());
     if !has_mcap {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI is set but python3 cannot import mcap"
+        echelon_tests::skip_outside_ci(
+            "the_readmes_python_snippet_reads_a_recording",
+            "python3 cannot import mcap",
+            ".ci/run installs it",
         );
-        eprintln!("SKIPPED the_readmes_python_snippet_reads_a_recording: no python3 -m mcap");
         return;
     }
     let dir = TempDir::new("python");

@@ -356,11 +356,11 @@ fn may_mount(test: &str) -> bool {
     if unsafe { libc::geteuid() } == 0 {
         return true;
     }
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "{test}: CI is set but the tests do not run as root: this test needs to mount a tmpfs"
+    echelon_tests::skip_outside_ci(
+        test,
+        "it needs root to mount a 256 KiB tmpfs",
+        "CI runs the tests as root",
     );
-    eprintln!("SKIPPED {test}: needs root to mount a 256 KiB tmpfs (CI runs it as root)");
     false
 }
 
