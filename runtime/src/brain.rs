@@ -536,13 +536,6 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
                     // Off the frame path (there are no frames): remove what dead processes left.
                     bus.cleanup_dead_nodes();
                 }
-                if last_frame.is_none() && !said_no_first && started.elapsed() > FIRST_FRAME_DUE {
-                    crate::say!(
-                        "{name}: no motion-capture frame {FIRST_FRAME_DUE:?} after start: waiting for the mocap emulator ({})",
-                        clock_seen(&tick_sub)
-                    );
-                    said_no_first = true;
-                }
                 // No wake-up, but a frame may be there all the same (a notifier that never
                 // connected to this listener): look.
             }
@@ -554,7 +547,17 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
             ticks += 1;
             newest = Some(t);
         });
-        let Some(tick) = newest else { continue };
+        let Some(tick) = newest else {
+            // Woken (or timed out) without a frame: a brain woken every frame never times out.
+            if last_frame.is_none() && !said_no_first && started.elapsed() > FIRST_FRAME_DUE {
+                crate::say!(
+                    "{name}: no motion-capture frame {FIRST_FRAME_DUE:?} after start: waiting for the mocap emulator ({})",
+                    clock_seen(&tick_sub)
+                );
+                said_no_first = true;
+            }
+            continue;
+        };
         if mocap_silent {
             crate::say!("{name}: motion-capture frames are back");
             mocap_silent = false;
@@ -661,11 +664,12 @@ pub fn run_with(config: &BrainRunConfig, stop: &StopFlag) -> Result<(), RunError
 fn clock_seen(tick: &Subscriber<Tick>) -> String {
     let c = tick.counters();
     format!(
-        "{} publisher(s) on {:?}, {} frame(s) taken, {} refused",
+        "{} publisher(s) on {:?}, {} frame(s) taken, {} refused; {}",
         tick.publishers(),
         tick.service_name(),
         c.received,
-        c.rejected()
+        c.rejected(),
+        tick.wiring()
     )
 }
 

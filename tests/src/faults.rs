@@ -346,10 +346,12 @@ impl FaultSwarm {
     pub fn status_counters(&self, vehicle: &str) -> String {
         match self.statuses.get(vehicle) {
             Some(sub) => format!(
-                "{:?} ({} publisher(s), service {})",
+                "{:?} ({} publisher(s), service {}; {}; its /dev/shm files {:?})",
                 sub.counters(),
                 sub.publishers(),
-                sub.service_id()
+                sub.service_id(),
+                sub.wiring(),
+                crate::shm_files_of_port(&sub.wiring())
             ),
             None => format!("no status subscriber of {vehicle}"),
         }
@@ -372,12 +374,14 @@ impl FaultSwarm {
             sub.drain(|s| frames.push(s.frame));
         }
         format!(
-            "a new subscriber took {} status(es) {:?} from {} publisher(s), {:?}, service {}",
+            "a new subscriber took {} status(es) {:?} from {} publisher(s), {:?}, service {}; {}; its /dev/shm files {:?}",
             frames.len(),
             frames.iter().take(5).collect::<Vec<_>>(),
             sub.publishers(),
             sub.counters(),
-            sub.service_id()
+            sub.service_id(),
+            sub.wiring(),
+            crate::shm_files_of_port(&sub.wiring())
         )
     }
 
@@ -405,6 +409,27 @@ impl FaultSwarm {
                 "the swarm stalled at frame {} (waiting for {frame})",
                 self.frame
             );
+            self.poll();
+        }
+    }
+
+    /// Flies on until `pred` holds, for at most `within` of wall time: for what takes a
+    /// process's start-up (wall time, not frames: the lockstep clock does not wait for a
+    /// process that has not joined yet). Returns the wall time and the frames it took, or
+    /// `None`.
+    pub fn fly_until_within(
+        &mut self,
+        within: Duration,
+        mut pred: impl FnMut(&Self) -> bool,
+    ) -> Option<(Duration, u64)> {
+        let (start, from) = (Instant::now(), self.frame);
+        loop {
+            if pred(self) {
+                return Some((start.elapsed(), self.frame - from));
+            }
+            if start.elapsed() > within {
+                return None;
+            }
             self.poll();
         }
     }

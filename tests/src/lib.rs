@@ -103,6 +103,32 @@ pub fn removed_shm_maps(pid: u32) -> Vec<String> {
     files
 }
 
+/// The `/dev/shm` files named after the subscriber port of a
+/// [`Subscriber::wiring`](echelon_bus::Subscriber::wiring) text (its connections,
+/// `<publisher>_<subscriber>.connection`), for a failure message.
+pub fn shm_files_of_port(wiring: &str) -> Vec<String> {
+    let Some(id) = wiring.split_whitespace().nth(1) else {
+        return Vec::new();
+    };
+    let mut files: Vec<String> = std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.filter_map(Result::ok)
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.contains(id))
+                .collect()
+        })
+        .unwrap_or_default();
+    files.sort();
+    files
+}
+
+/// How long a process started into a running swarm may take to be part of it: its start-up
+/// (claiming its name, opening its topics) is wall time, and a lockstep clock runs on without
+/// it meanwhile, at several hundred frames a second, so a budget in frames is a race on a
+/// loaded machine (issue 17: a restarted brain's first status came 3 to 378 frames after its
+/// claim in 355 restarts under three parallel loops).
+pub const JOIN_WITHIN: std::time::Duration = std::time::Duration::from_secs(20);
+
 /// A test that cannot run here (a tool missing, not root): under CI (env `CI` set, where
 /// `.ci/run` installs everything and runs as root) a failure naming `why` and `ci_fix`;
 /// elsewhere it prints `SKIPPED <test>: <why>` and the caller returns.

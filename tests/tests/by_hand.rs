@@ -2,14 +2,17 @@
 
 use echelon_bus::{Bus, TopicKind};
 use echelon_messages::{BrainState, Status};
-use echelon_tests::{Swarm, bin_dir};
+use echelon_tests::{JOIN_WITHIN, Swarm, bin_dir};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
 /// A plant started late is picked up by the mocap emulator and its vehicle joins. The Section 4
 /// swarm runs in lockstep with f2's plant missing; once the others have flown 200 frames, f2's
-/// plant starts. The emulator must track it, the leader's trigger (35) must wait for f2, and by
-/// the end of 3000 frames (60 s of sim time) f2 must fly in formation.
+/// plant starts. The emulator must track it, the leader's trigger (35) must wait for f2, and f2
+/// must fly in formation for 500 frames (10 s of sim time) on end. The plant's start-up is
+/// wall time and the lockstep clock runs on meanwhile (at several hundred frames a second), so
+/// the budget is wall time: [`JOIN_WITHIN`] from the plant's start to f2's first frame in
+/// formation. The emulator is then stopped with SIGINT.
 #[test]
 fn a_plant_started_late_is_picked_up_and_its_vehicle_joins() {
     let mut swarm = Swarm::new("late");
@@ -22,7 +25,7 @@ fn a_plant_started_late_is_picked_up_and_its_vehicle_joins() {
     let mocap = swarm.start(
         "mocap",
         "mocap-emulator",
-        &with(&["--expect", "2", "--frames", "3000"]),
+        &with(&["--expect", "2", "--frames", "100000"]),
     );
     swarm.start(
         "plant-leader",
@@ -44,34 +47,54 @@ fn a_plant_started_late_is_picked_up_and_its_vehicle_joins() {
     let mut leader = bus
         .subscriber::<Status>("leader", TopicKind::Status)
         .expect("leader status");
-    let start = Instant::now();
-    let mut late_started = false;
+    let mut late_started: Option<Instant> = None;
     let (mut f2_state, mut f2_frame, mut trigger_frame) = (None, 0, None);
-    while swarm.wait(mocap, Duration::from_millis(5)).is_none() {
+    // The first frame of f2's current run in formation, and when it came.
+    let mut in_formation_since: Option<(u64, Duration)> = None;
+    loop {
+        assert!(
+            swarm.wait(mocap, Duration::from_millis(5)).is_none(),
+            "the mocap emulator exited: {}",
+            swarm.report()
+        );
         f1.drain(|s| f1_frame = s.frame);
-        if !late_started && f1_frame >= 200 {
+        if late_started.is_none() && f1_frame >= 200 {
             swarm.start("plant-f2", "plant-proc", &with(&["--vehicle", "f2"]));
-            late_started = true;
+            late_started = Some(Instant::now());
         }
         f2.drain(|s| {
             f2_state = BrainState::try_from(s.state).ok();
             f2_frame = s.frame;
         });
+        if let Some(started) = late_started {
+            match f2_state {
+                Some(BrainState::Formation) => {
+                    in_formation_since.get_or_insert((f2_frame, started.elapsed()));
+                }
+                _ => in_formation_since = None,
+            }
+            if in_formation_since.is_some_and(|(f, _)| f2_frame >= f + 500) {
+                break;
+            }
+            assert!(
+                in_formation_since.is_some() || started.elapsed() < JOIN_WITHIN,
+                "f2 not in formation {JOIN_WITHIN:?} after its plant started: {f2_state:?} at frame {f2_frame}\n{}",
+                swarm.report()
+            );
+        }
         leader.drain(|s| {
             if s.formation_has_started() && trigger_frame.is_none() {
                 trigger_frame = Some(s.frame);
             }
         });
-        assert!(
-            start.elapsed() < Duration::from_secs(120),
-            "the swarm did not finish 3000 frames"
-        );
     }
-    assert!(late_started);
-    assert_eq!(
-        f2_state,
-        Some(BrainState::Formation),
-        "f2 at frame {f2_frame}\n{}",
+    let (joined_frame, joined_after) = in_formation_since.expect("the loop ends in formation");
+    eprintln!("f2 in formation at frame {joined_frame}, {joined_after:?} after its plant started");
+    swarm.signal(mocap, libc::SIGINT);
+    let exit = swarm.wait(mocap, Duration::from_secs(30));
+    assert!(
+        exit.is_some_and(|e| e.success()),
+        "the mocap emulator did not stop cleanly on SIGINT: {exit:?}\n{}",
         swarm.report()
     );
     let t = trigger_frame.expect("the trigger fired");

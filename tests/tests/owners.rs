@@ -9,7 +9,7 @@
 use echelon_bus::{Role, TopicKind, claim_holder, service_name};
 use echelon_messages::{Command, CommandMode};
 use echelon_tests::faults::{FaultSwarm, SECTION_4, WINDOW, assert_truly_in_formation};
-use echelon_tests::{assert_matches_reference, bin_dir, echelon_start};
+use echelon_tests::{JOIN_WITHIN, assert_matches_reference, bin_dir, echelon_start};
 use std::process::{Child, Command as Process, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
@@ -334,19 +334,24 @@ fn fifty_fast_restarts() {
         }
         if round % 10 == 9 {
             let from = s.frame;
-            let flying = s.run_until(500, |s| {
+            let took = s.fly_until_within(JOIN_WITHIN, |s| {
                 s.traces["f1"].last().is_some_and(|(f, ..)| f > from + 1)
             });
-            let probe = if flying {
-                String::new()
-            } else {
-                s.fresh_status_probe("f1")
-            };
-            assert!(
-                flying,
-                "round {round}: the restarted brain reports nothing (the test's f1 status subscriber: {}; {probe}; the test maps removed files {:?})\n{}\nthe mocap: {}",
+            if let Some((wall, frames)) = took {
+                eprintln!(
+                    "round {round}: the restarted brain's first status after {wall:?} ({frames} frames)"
+                );
+                continue;
+            }
+            // Which side took nothing: the test's subscriber before and after a new one (the
+            // brain's log says what its own clock subscriber saw).
+            let before = s.status_counters("f1");
+            let probe = s.fresh_status_probe("f1");
+            panic!(
+                "round {round}: the restarted brain reports nothing within {JOIN_WITHIN:?}: the test's f1 status subscriber: {before}; {probe}; then {}; the test maps removed files {:?}\nthe brain's log: {}\n{}\nthe mocap: {}",
                 s.status_counters("f1"),
                 echelon_tests::removed_shm_maps(std::process::id()),
+                s.log("brain:f1"),
                 echelon_tests::where_is(pid),
                 echelon_tests::where_is(s.pid("mocap"))
             );

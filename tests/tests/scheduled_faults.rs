@@ -276,7 +276,19 @@ fn inject_into_a_hand_started_swarm() {
         String::from_utf8_lossy(&cmdline).contains("follower-proc"),
         "restarted as {cmdline:?}"
     );
-    // The restarted brain flies the formation again.
+    // The restarted brain reports again (its start-up is wall time) and flies the formation.
+    let joined = s.fly_until_within(echelon_tests::JOIN_WITHIN, |s| {
+        s.traces["f1"]
+            .last()
+            .is_some_and(|(f, ..)| f + 5 >= s.frame)
+    });
+    assert!(
+        joined.is_some(),
+        "the restarted brain reports nothing within {:?}: {}\n{}",
+        echelon_tests::JOIN_WITHIN,
+        s.seen(),
+        echelon_tests::where_is(holder)
+    );
     assert!(
         s.run_until(3000, |s| s.all_in_formation(0.05)),
         "not back in formation: {:?}\nthe restarted brain: {}",

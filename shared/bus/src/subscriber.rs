@@ -342,6 +342,31 @@ impl<T: Message> Subscriber<T> {
         self.service_factory.dynamic_config().number_of_publishers()
     }
 
+    /// This port's iceoryx2 id and the publishers the service lists now, as `publisher@node`
+    /// ids (for a failure message: iceoryx2 names a connection's `/dev/shm` file
+    /// `<publisher>_<subscriber>.connection`).
+    pub fn wiring(&self) -> String {
+        use iceoryx2::prelude::CallbackProgression;
+        use iceoryx2::service::port_factory::PortFactory as _;
+        let mut pubs = Vec::new();
+        self.service_factory.dynamic_config().list_publishers(|d| {
+            pubs.push(format!("{}@{}", d.publisher_id.value(), d.node_id.value()));
+            CallbackProgression::Continue
+        });
+        let me = self.port.id();
+        let (mut subs, mut listed) = (0, false);
+        self.service_factory.dynamic_config().list_subscribers(|d| {
+            subs += 1;
+            listed |= d.subscriber_id == me;
+            CallbackProgression::Continue
+        });
+        format!(
+            "subscriber {} of publishers {pubs:?}, {} in the service's list of {subs} subscriber(s)",
+            me.value(),
+            if listed { "itself" } else { "NOT itself" }
+        )
+    }
+
     /// The id of a publisher of the owner's process on the topic, if it has one now (a
     /// shared-memory read; the owner's claim file is read again only when no publisher is of
     /// the node it named last). `None` for a subscriber without an owner.
