@@ -467,6 +467,31 @@ fn discover(
     }
 }
 
+/// Acknowledges frame `t` on the observer's topic (when it has one and has not acknowledged
+/// that frame yet): the lockstep clock may then run `lag` frames past it.
+fn acknowledge(
+    ack: &mut Option<echelon_bus::Publisher<Tick>>,
+    t: &Tick,
+    acked: &mut Option<u64>,
+    acks: &mut u64,
+) -> Result<(), RecordingError> {
+    if let Some(ack) = ack
+        && *acked != Some(t.frame)
+    {
+        let msg = Tick {
+            frame: t.frame,
+            time_s: t.time_s,
+            dt_s: t.dt_s,
+            lockstep: t.lockstep,
+            ..Tick::default()
+        };
+        ack.publish(&msg).map_err(|e| bus_err("acknowledge", e))?;
+        *acked = Some(t.frame);
+        *acks += 1;
+    }
+    Ok(())
+}
+
 /// Records the swarm of `config` until stopped (module doc). `stop` is polled at least every
 /// [`RecorderConfig::poll`]; a handled signal also cuts the current wait short.
 pub fn run_recorder(
@@ -540,6 +565,21 @@ pub fn run_recorder_with(
     };
     let mut waiter = Waiter::new().map_err(|e| bus_err("waiter", e))?;
     waiter.attach(&clock).map_err(|e| bus_err("waiter", e))?;
+    let mut last_tick: Option<Tick> = None;
+    let mut acked: Option<u64> = None;
+    let mut acks = 0u64;
+    let mut first_error: Option<RecordingError> = None;
+    // Joining a swarm that flies (a restarted recorder): acknowledge the newest frame before
+    // saying it is ready, so that the clock waits for it from here on (the barrier takes an
+    // observer back on a new acknowledgement) and nothing after its ready line is lost to a
+    // clock that ran on. Its topics' samples of that frame are in its queues already.
+    clock.drain(|t| {
+        write_one(&mut writer, CLOCK_SOURCE, &t, &mut first_error);
+        last_tick = Some(t);
+    });
+    if let Some(t) = last_tick {
+        acknowledge(&mut ack, &t, &mut acked, &mut acks)?;
+    }
     on_event(RecorderEvent::Ready {
         topics: topics.len() + 2,
     });
@@ -549,11 +589,7 @@ pub fn run_recorder_with(
     let mut last_flush = Instant::now();
     let mut last_clock = Instant::now();
     let mut discoveries = 0u64;
-    let mut last_tick: Option<Tick> = None;
-    let mut acked: Option<u64> = None;
-    let mut acks = 0u64;
     let mut grace_until: Option<Instant> = None;
-    let mut first_error: Option<RecordingError> = None;
     let reason = loop {
         if stop.load(Ordering::Relaxed) {
             break StopReason::Stopped;
@@ -598,20 +634,7 @@ pub fn run_recorder_with(
         if let Some(t) = newest {
             last_clock = Instant::now();
             last_tick = Some(t);
-            if let Some(ack) = &mut ack
-                && acked != Some(t.frame)
-            {
-                let msg = Tick {
-                    frame: t.frame,
-                    time_s: t.time_s,
-                    dt_s: t.dt_s,
-                    lockstep: t.lockstep,
-                    ..Tick::default()
-                };
-                ack.publish(&msg).map_err(|e| bus_err("acknowledge", e))?;
-                acked = Some(t.frame);
-                acks += 1;
-            }
+            acknowledge(&mut ack, &t, &mut acked, &mut acks)?;
             if let Some(d) = config.duration_s
                 && grace_until.is_none()
                 && t.time_s >= d - 1e-9

@@ -15,7 +15,12 @@
 //! truth of the awaited one follows: without this, a restarted plant that is a little slower than
 //! the others can stay one frame behind the clock for hundreds of frames). An observer
 //! silent past its timeout is no longer waited for, and is waited for again as soon as it keeps
-//! up. The timeouts are the caller's: it calls [`LockstepBarrier::drop_if_silent`] and
+//! up or acknowledges a frame it had not acknowledged when it was let go (a restarted recorder,
+//! a frozen one thawed): the clock then waits for it to come within `lag` again, or for the
+//! timeout once more. Without the second rule a restarted recorder whose first
+//! acknowledgements trail the clock by more than `lag` (a lockstep clock runs at several hundred
+//! frames a second) was not waited for until it happened to catch up, and lost what it could
+//! not take meanwhile (issue 17). The timeouts are the caller's: it calls [`LockstepBarrier::drop_if_silent`] and
 //! [`LockstepBarrier::stop_waiting_if_silent`] when they expire, so no rule here reads a clock.
 //!
 //! ```
@@ -69,6 +74,9 @@ pub struct ObserverSeat {
     pub acked: Option<u64>,
     /// Whether the barrier waits for this observer.
     pub live: bool,
+    /// The newest frame it had acknowledged when it was let go (`None`: nothing, or never let
+    /// go); an acknowledgement past it brings it back.
+    pub acked_when_let_go: Option<u64>,
 }
 
 impl Default for ObserverSeat {
@@ -83,6 +91,7 @@ impl ObserverSeat {
         Self {
             acked: None,
             live: true,
+            acked_when_let_go: None,
         }
     }
 
@@ -192,14 +201,19 @@ impl LockstepBarrier {
         let silent = observer.live && !self.observer_keeps_up(observer);
         if silent {
             observer.live = false;
+            observer.acked_when_let_go = observer.acked;
         }
         silent
     }
 
-    /// An observer no longer waited for that keeps up again is waited for again. Returns
+    /// An observer no longer waited for that keeps up again, or that acknowledged a frame
+    /// past the newest it had acknowledged when it was let go, is waited for again. Returns
     /// whether it came back now.
     pub fn revive(&self, observer: &mut ObserverSeat) -> bool {
-        let back = !observer.live && self.observer_keeps_up(observer);
+        let acked_since = observer
+            .acked
+            .is_some_and(|a| observer.acked_when_let_go.is_none_or(|l| a > l));
+        let back = !observer.live && (self.observer_keeps_up(observer) || acked_since);
         if back {
             observer.live = true;
         }
@@ -414,7 +428,7 @@ mod tests {
     fn observer_rules_table() {
         /// (what, acked, live, awaited frame, ready?, let go on timeout?, revived?)
         type Row = (&'static str, Option<u64>, bool, u64, bool, bool, bool);
-        let rows: [Row; 7] = [
+        let rows: [Row; 8] = [
             ("no ack yet, frame 0", None, true, 0, true, false, false),
             (
                 "no ack yet, frame 1 (< first + lag)",
@@ -453,13 +467,22 @@ mod tests {
                 false,
             ),
             (
-                "let go, behind: not waited for",
+                "let go at 5, no newer ack, behind: not waited for",
                 Some(5),
                 false,
                 8,
                 true,
                 false,
                 false,
+            ),
+            (
+                "let go at 5, acked 6 since (restarted, thawed), behind: waited for again",
+                Some(6),
+                false,
+                9,
+                true,
+                false,
+                true,
             ),
             (
                 "let go, caught up: waited for again",
@@ -477,7 +500,13 @@ mod tests {
             for _ in 0..frame {
                 b.advance();
             }
-            let seat = ObserverSeat { acked, live };
+            // Let go (when not live) after acknowledging frame 5.
+            let acked_when_let_go = (!live).then_some(5);
+            let seat = ObserverSeat {
+                acked,
+                live,
+                acked_when_let_go,
+            };
             assert_eq!(b.observer_ready(&seat), ready, "ready: {what}");
             let mut s = seat;
             assert_eq!(b.stop_waiting_if_silent(&mut s), let_go, "timeout: {what}");
@@ -498,8 +527,53 @@ mod tests {
         assert!(!b.observer_ready(&o), "frame 502 needs an acknowledgement");
         assert!(b.observers_ready([&ObserverSeat {
             acked: Some(500),
-            live: true
+            ..ObserverSeat::new()
         }]));
+    }
+
+    #[test]
+    fn a_restarted_observer_far_behind_is_waited_for_from_its_first_acknowledgement() {
+        let mut plants = [PlantSeat::seen(0)];
+        let mut b = barrier(&mut plants);
+        let mut o = ObserverSeat::new();
+        o.ack(0);
+        for _ in 0..10 {
+            b.advance();
+        }
+        assert!(
+            b.stop_waiting_if_silent(&mut o),
+            "killed at 0: let go at 10"
+        );
+        for _ in 0..90 {
+            b.advance();
+        }
+        assert!(
+            b.observer_ready(&o) && !b.revive(&mut o),
+            "nothing new at 100"
+        );
+        o.ack(60); // restarted: its first acknowledgement, 40 frames behind the clock
+        assert!(
+            b.revive(&mut o),
+            "an acknowledgement since it was let go brings it back"
+        );
+        assert!(
+            !b.observer_ready(&o),
+            "frame 100 waits for it to come within lag"
+        );
+        o.ack(98);
+        assert!(b.observer_ready(&o));
+        // Frozen again: let go after the timeout, with its newest acknowledgement noted.
+        for _ in 0..10 {
+            b.advance();
+        }
+        assert!(b.stop_waiting_if_silent(&mut o));
+        assert_eq!(o.acked_when_let_go, Some(98));
+        assert!(
+            !b.revive(&mut o),
+            "the same acknowledgement does not bring it back"
+        );
+        o.ack(99);
+        assert!(b.revive(&mut o), "thawed: a newer one does");
     }
 
     #[test]

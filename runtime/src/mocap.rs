@@ -624,8 +624,13 @@ fn lockstep(m: &mut Mocap<'_>, stop: &StopFlag) -> Result<(), RunError> {
             }
             m.wait(Duration::from_millis(50))?;
         }
-        for o in &mut m.observers {
-            barrier.revive(&mut o.seat);
+        for (o, name) in m.observers.iter_mut().zip(&m.config.observers) {
+            if barrier.revive(&mut o.seat) {
+                crate::say!(
+                    "mocap-emulator: observer {name:?} acknowledges frames again ({}): waited for again at frame {frame}",
+                    o.seat.acked.map_or_else(|| "-".into(), |a| a.to_string())
+                );
+            }
         }
         if stop.is_set() {
             // Stopped while waiting: the frame's barrier is not complete, so it is not published

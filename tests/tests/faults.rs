@@ -290,6 +290,15 @@ fn the_recorder_killed() {
     s.restart("recorder");
     s.fly_until_logged("recorder", "recording swarm", Duration::from_secs(60));
     let ready = s.frame;
+    // It acknowledged a frame before its ready line: the clock waits for it again.
+    s.fly_until_logged(
+        "mocap",
+        "observer \"recorder\" acknowledges frames again",
+        Duration::from_secs(10),
+    );
+    for l in s.log("mocap").lines().filter(|l| l.contains("observer")) {
+        eprintln!("{l} (the recorder ready at {ready})");
+    }
     // Two windows after the new recorder is ready (its first frames may miss a topic it is
     // still subscribing to), and 5 frames on, so every brain has published the last frame.
     let to = ready + 2 * WINDOW;
@@ -1091,7 +1100,7 @@ fn a_plant_frozen_for_2_s() {
 }
 
 /// The mocap emulator frozen for 2 s in real time: no frames, so no poses and no commands; every
-/// plant's failsafe takes over (its truth says so) within its command timeout. Continued, the
+/// plant's failsafe takes over (its truth says so) 0.5 s after the last command it took. Continued, the
 /// frames resume, the brains command again, every plant leaves its failsafe and the formation
 /// is back (by the brains' word and by the truth) within 40 s.
 #[test]
@@ -1130,29 +1139,55 @@ fn the_mocap_frozen_for_2_s_in_real_time() {
         .filter(|w| w[1].stamp_wall_ns.saturating_sub(w[0].stamp_wall_ns) > 1_000_000_000)
         .collect();
     assert_eq!(gaps.len(), 1, "the clock's gaps of more than 1 s: {gaps:?}");
-    let last_frame_s = gaps[0][0].time_s;
+    let last_frame = gaps[0][0];
+    // The plants' sim time of a wall instant: the schedule they take from the ticks (the
+    // earliest wall-minus-sim offset seen, `runtime::plant::real_time`).
+    let offset_ns = rec
+        .clock
+        .iter()
+        .take_while(|t| t.frame <= last_frame.frame)
+        .map(|t| t.stamp_wall_ns as i128 - (t.time_s * 1e9).round() as i128)
+        .min()
+        .expect("ticks before the freeze");
+    let sim_s = |wall_ns: u64| (wall_ns as i128 - offset_ns) as f64 * 1e-9;
     for v in &s.scenario.vehicles {
         let truths = &rec.vehicles[&v.name].truth;
-        let failsafe: Vec<&Truth> = truths.iter().filter(|t| t.has(Truth::FAILSAFE)).collect();
-        let first = failsafe
-            .first()
+        let i = truths
+            .iter()
+            .position(|t| t.has(Truth::FAILSAFE))
             .unwrap_or_else(|| panic!("{}: no truth in failsafe", v.name));
-        let frozen_s = last_frame_s;
+        assert!(i > 0, "{}: in failsafe from its first truth", v.name);
+        let (before, first) = (&truths[i - 1], &truths[i]);
+        // The timeout runs from the last command the plant took (at the instant it was
+        // published: a brain that got to run late commands late), not from the frame.
+        let last_cmd = rec.vehicles[&v.name]
+            .cmd
+            .iter()
+            .rfind(|c| c.frame <= last_frame.frame)
+            .unwrap_or_else(|| panic!("{}: no command before the freeze", v.name));
+        let cmd_s = sim_s(last_cmd.stamp_wall_ns);
+        let failsafe_count = truths.iter().filter(|t| t.has(Truth::FAILSAFE)).count();
         eprintln!(
-            "{}: failsafe from {:.2} s ({} truths), the last frame before the freeze at {:.2} s",
+            "{}: failsafe from {:.3} s ({failsafe_count} truths; the truth before at {:.3} s), the last command at {cmd_s:.3} s (frame {}, {:.3} s after its frame), the last frame before the freeze at {:.3} s",
             v.name,
             first.time_s,
-            failsafe.len(),
-            frozen_s
+            before.time_s,
+            last_cmd.frame,
+            cmd_s - last_cmd.time_s,
+            last_frame.time_s
         );
-        // README: 0.50 s after the last frame (the 0.5 s command timeout, evaluated at
-        // the plant's own instants); bound: the timeout and a frame either side, and 0.08 s.
-        let after_s = first.time_s - frozen_s;
+        // README: the failsafe takes over 0.50 s after the last command (the command
+        // timeout, checked at each of the plant's integration steps, 2 ms at 500 Hz). The
+        // truths sample it: it began after the last truth without it and by the first with
+        // it, which are a frame apart unless the plant was kept from running (then several).
+        // Bound: that interval holds 0.5 s (± 5 ms of rounding) and spans at most 0.2 s.
+        let (lo, hi) = (before.time_s - cmd_s, first.time_s - cmd_s);
         assert!(
-            first.frame >= last && (0.45..=0.6).contains(&after_s),
-            "{}: failsafe at {:.2} s (frame {}), the last frame before the freeze at {frozen_s:.2} s",
+            first.frame >= last && lo < 0.505 && hi > 0.495 && hi - lo <= 0.2,
+            "{}: failsafe between {lo:.3} s and {hi:.3} s after the last command (frame {}, at {cmd_s:.3} s), the truths {} and {}",
             v.name,
-            first.time_s,
+            last_cmd.frame,
+            before.frame,
             first.frame
         );
         let end = truths.last().expect("truths");
