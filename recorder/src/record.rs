@@ -534,6 +534,19 @@ pub fn run_recorder_with(
         c.record_node(&bus).map_err(RecordingError::Claim)?;
     }
     let mut writer: Sink = Some(RecordingWriter::create(&config.out, &info)?);
+    // Room to end the file on a full disk; without it the file still reads back up to its
+    // last complete chunk.
+    let _reserve = match crate::writer::SealReserve::make(&config.out) {
+        Ok(r) => Some(r),
+        Err(e) => {
+            say!(
+                "echelon-recorder: cannot keep {} bytes free beside {} ({e}): on a full disk its end may not be written",
+                crate::writer::SEAL_RESERVE_BYTES,
+                config.out.display()
+            );
+            None
+        }
+    };
     let mut written = WriteStats::default();
     let mut stopped: Option<RecordingStopped> = None;
     let mut clock = bus

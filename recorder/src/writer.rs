@@ -605,6 +605,8 @@ fn put_stopped_log(out: &mut Vec<u8>, why: &BTreeMap<String, String>) {
 /// Cutting frees the broken chunk's space first, so on a full disk the end fits; if it does not
 /// (or the disk fails again), the file is left cut at a record boundary, readable as before.
 pub fn seal_stopped(path: &Path, why: &BTreeMap<String, String>) -> std::io::Result<u64> {
+    // The room kept for this end (a full disk has none otherwise).
+    let _ = std::fs::remove_file(seal_reserve_path(path));
     let mut file = std::fs::OpenOptions::new()
         .read(true)
         .write(true)
@@ -633,6 +635,46 @@ pub fn seal_stopped(path: &Path, why: &BTreeMap<String, String>) -> std::io::Res
     file.write_all(&end)?;
     file.flush()?;
     Ok(keep)
+}
+
+/// Bytes a recorder keeps free on its recording's file system for ending the file after a
+/// full disk: [`seal_stopped`] writes about 1 KiB (the reason, a log record, the footer), and a
+/// full disk may have no room left in the file's last page. Two pages: it costs a 256 KiB
+/// disk about 50 frames of section-4 (its recording stops at frame 135-142, not about 192).
+pub const SEAL_RESERVE_BYTES: usize = 8 * 1024;
+
+/// The reserve file of the recording at `recording`: `.<file name>.reserve` beside it.
+pub fn seal_reserve_path(recording: &Path) -> PathBuf {
+    let name = recording
+        .file_name()
+        .map_or_else(|| "recording".into(), |n| n.to_string_lossy().into_owned());
+    recording.with_file_name(format!(".{name}.reserve"))
+}
+
+/// [`SEAL_RESERVE_BYTES`] held in a file beside a recording while it is written (so that a
+/// full disk still leaves room to end it, [`seal_stopped`] removes it first) and removed when
+/// dropped. A recorder killed with SIGKILL leaves it behind; the launcher removes its run's.
+#[derive(Debug)]
+pub struct SealReserve(PathBuf);
+
+impl SealReserve {
+    /// Writes the reserve file of `recording` (zeros, so that the file system allocates them).
+    pub fn make(recording: &Path) -> std::io::Result<Self> {
+        let path = seal_reserve_path(recording);
+        match std::fs::write(&path, vec![0u8; SEAL_RESERVE_BYTES]) {
+            Ok(()) => Ok(Self(path)),
+            Err(e) => {
+                let _ = std::fs::remove_file(&path);
+                Err(e)
+            }
+        }
+    }
+}
+
+impl Drop for SealReserve {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
 }
 
 /// Runs the single-process simulator on `scenario` for `duration_s` of sim time and records

@@ -180,6 +180,19 @@ pub struct RunArgs {
     pub foxglove: Option<String>,
 }
 
+/// Removes the recorders' reserve files (`.<recording>.reserve`) left in `run_dir`.
+fn remove_seal_reserves(run_dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(run_dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with('.') && name.ends_with(".mcap.reserve") {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 fn open_recording(path: &Path) -> Result<echelon_recorder::Recording, RunError> {
     let rec = echelon_recorder::Recording::open(path)
         .map_err(|e| RunError::Usage(format!("{}: {e}", path.display())))?;
@@ -987,6 +1000,9 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     if let Err(e) = remove_swarm_namespace(&swarm) {
         crate::say!("echelon: could not remove the swarm's iceoryx2 namespace: {e}");
     }
+    // Every process has stopped: what a recorder killed with SIGKILL kept free beside its file
+    // (`echelon_recorder::writer::SealReserve`) is of no use now.
+    remove_seal_reserves(&run_dir);
     let result = summary.finish();
     // The table is printed before the summary file is written, but a closed standard output
     // must not lose the file: its error is returned after.

@@ -432,6 +432,7 @@ fn a_full_disk_stops_the_recording_not_the_flight() {
         .lines()
         .find(|l| l.starts_with("echelon: recording stopped at t = "))
         .unwrap_or_else(|| panic!("the launcher did not say the recording stopped:\n{log}"));
+    eprintln!("{said}");
     assert!(
         said.contains("No space left on device") && said.contains("flying on to the end"),
         "{said}"
@@ -481,6 +482,14 @@ fn a_full_disk_stops_the_recording_not_the_flight() {
         .as_ref()
         .expect("the recorder ended the file");
     assert_eq!(why.frame, Some(stopped_frame), "{why:?}");
+    // The room kept for that end is given back.
+    let left: Vec<String> = std::fs::read_dir(&run_dir)
+        .expect("the run folder")
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".reserve"))
+        .collect();
+    assert!(left.is_empty(), "reserve files left: {left:?}");
     assert!(why.reason.contains("No space left on device"), "{why:?}");
     let frames: Vec<u64> = rec.clock.iter().map(|t| t.frame).collect();
     let last = *frames.last().expect("some frames were recorded");
