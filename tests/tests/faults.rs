@@ -1140,16 +1140,6 @@ fn the_mocap_frozen_for_2_s_in_real_time() {
         .collect();
     assert_eq!(gaps.len(), 1, "the clock's gaps of more than 1 s: {gaps:?}");
     let last_frame = gaps[0][0];
-    // The plants' sim time of a wall instant: the schedule they take from the ticks (the
-    // earliest wall-minus-sim offset seen, `runtime::plant::real_time`).
-    let offset_ns = rec
-        .clock
-        .iter()
-        .take_while(|t| t.frame <= last_frame.frame)
-        .map(|t| t.stamp_wall_ns as i128 - (t.time_s * 1e9).round() as i128)
-        .min()
-        .expect("ticks before the freeze");
-    let sim_s = |wall_ns: u64| (wall_ns as i128 - offset_ns) as f64 * 1e-9;
     for v in &s.scenario.vehicles {
         let truths = &rec.vehicles[&v.name].truth;
         let i = truths
@@ -1165,26 +1155,31 @@ fn the_mocap_frozen_for_2_s_in_real_time() {
             .iter()
             .rfind(|c| c.frame <= last_frame.frame)
             .unwrap_or_else(|| panic!("{}: no command before the freeze", v.name));
-        let cmd_s = sim_s(last_cmd.stamp_wall_ns);
+        // On the plant's schedule the command came `delay` after its frame, plus how late
+        // that frame's tick was against the schedule: 0 to 5 ms (`plant::SCHEDULE_JUMP_NS`: a
+        // tick later than that moves the schedule to it).
+        let tick = rec
+            .clock
+            .iter()
+            .find(|t| t.frame == last_cmd.frame)
+            .expect("the command's frame was recorded");
+        let delay_s = last_cmd.stamp_wall_ns.saturating_sub(tick.stamp_wall_ns) as f64 * 1e-9;
+        let (cmd_lo_s, cmd_hi_s) = (tick.time_s + delay_s, tick.time_s + delay_s + 0.005);
         let failsafe_count = truths.iter().filter(|t| t.has(Truth::FAILSAFE)).count();
         eprintln!(
-            "{}: failsafe from {:.3} s ({failsafe_count} truths; the truth before at {:.3} s), the last command at {cmd_s:.3} s (frame {}, {:.3} s after its frame), the last frame before the freeze at {:.3} s",
-            v.name,
-            first.time_s,
-            before.time_s,
-            last_cmd.frame,
-            cmd_s - last_cmd.time_s,
-            last_frame.time_s
+            "{}: failsafe from {:.3} s ({failsafe_count} truths; the truth before at {:.3} s), the last command {delay_s:.3} s after its frame {} ({:.3} s), the last frame before the freeze at {:.3} s",
+            v.name, first.time_s, before.time_s, last_cmd.frame, tick.time_s, last_frame.time_s
         );
         // README: the failsafe takes over 0.50 s after the last command (the command
         // timeout, checked at each of the plant's integration steps, 2 ms at 500 Hz). The
         // truths sample it: it began after the last truth without it and by the first with
         // it, which are a frame apart unless the plant was kept from running (then several).
-        // Bound: that interval holds 0.5 s (± 5 ms of rounding) and spans at most 0.2 s.
-        let (lo, hi) = (before.time_s - cmd_s, first.time_s - cmd_s);
+        // Bound: that interval, against the command's instant, holds 0.5 s (± 5 ms of
+        // rounding) and spans at most 0.2 s.
+        let (lo, hi) = (before.time_s - cmd_hi_s, first.time_s - cmd_lo_s);
         assert!(
-            first.frame >= last && lo < 0.505 && hi > 0.495 && hi - lo <= 0.2,
-            "{}: failsafe between {lo:.3} s and {hi:.3} s after the last command (frame {}, at {cmd_s:.3} s), the truths {} and {}",
+            first.frame >= last && lo < 0.505 && hi > 0.495 && hi - lo <= 0.21,
+            "{}: failsafe between {lo:.3} s and {hi:.3} s after the last command (frame {}, {delay_s:.3} s after it), the truths {} and {}",
             v.name,
             last_cmd.frame,
             before.frame,
