@@ -639,8 +639,8 @@ pub fn seal_stopped(path: &Path, why: &BTreeMap<String, String>) -> std::io::Res
 
 /// Bytes a recorder keeps free on its recording's file system for ending the file after a
 /// full disk: [`seal_stopped`] writes about 1 KiB (the reason, a log record, the footer), and a
-/// full disk may have no room left in the file's last page. Two pages: it costs a 256 KiB
-/// disk about 50 frames of section-4 (its recording stops at frame 135-142, not about 192).
+/// full disk may have no room left in the file's last page. Two pages: on a 256 KiB tmpfs
+/// the section-4 recording stopped at frame 135-142 with them, about 192 without.
 pub const SEAL_RESERVE_BYTES: usize = 8 * 1024;
 
 /// The reserve file of the recording at `recording`: `.<file name>.reserve` beside it.

@@ -7,7 +7,7 @@
 //!   exits 0 on SIGTERM.
 //! - `echelon run` with its standard error on `/dev/full` or a closed pipe flies to the end and
 //!   prints its summary.
-//! - A full disk (root: a 256 KiB tmpfs as the run folder): the recorder fills it, the
+//! - A full disk (root: a 384 KiB tmpfs as the run folder): the recorder fills it, the
 //!   recording stops with one clear message, the flight goes on to the end unchanged (its
 //!   summary is the solo reference's, bit for bit), the launcher exits 5 saying when and why,
 //!   and the recording, ended by the recorder, reads back up to its last complete chunk. Outside root this test prints
@@ -358,13 +358,13 @@ fn may_mount(test: &str) -> bool {
     }
     echelon_tests::skip_outside_ci(
         test,
-        "it needs root to mount a 256 KiB tmpfs",
+        "it needs root to mount a 384 KiB tmpfs",
         "CI runs the tests as root",
     );
     false
 }
 
-/// The full disk: `echelon run section-4 --clock lockstep --run-dir` on a 256 KiB tmpfs.
+/// The full disk: `echelon run section-4 --clock lockstep --run-dir` on a 384 KiB tmpfs (256 KiB before the recorder kept 8 KiB free: under load the file then held as few as 109 frames, at the check's floor).
 /// The recorder fills it after a few seconds of flight and stops recording with one clear
 /// message; the launcher says when (sim time, frame) and why, flies on to the end in bounded
 /// time, prints the summary (still the solo reference's: the recorder does not change the
@@ -380,7 +380,7 @@ fn a_full_disk_stops_the_recording_not_the_flight() {
     // reaped before the tmpfs is unmounted, and it is unmounted before its folder is removed.
     let base = TempDir::new("wrdisk");
     let mount = base.path().join("disk");
-    let disk = Tmpfs::mount(&mount, "256k").unwrap_or_else(|e| panic!("{test}: {e}"));
+    let disk = Tmpfs::mount(&mount, "384k").unwrap_or_else(|e| panic!("{test}: {e}"));
     let mut swarm = Swarm::new("wrdisk");
     let run_dir = disk.0.join("run");
     let summary = swarm.dir.path().join("summary.json");
