@@ -679,14 +679,7 @@ pub fn run_server(
         if let (Some(t), Some(ack)) = (newest, &mut ack)
             && acked != Some(t.frame)
         {
-            let msg = Tick {
-                frame: t.frame,
-                time_s: t.time_s,
-                dt_s: t.dt_s,
-                lockstep: t.lockstep,
-                ..Tick::default()
-            };
-            if let Err(e) = ack.publish(&msg) {
+            if let Err(e) = ack.publish(&t.acknowledgement()) {
                 failure = Some(bus_err("acknowledge", e));
                 break;
             }

@@ -478,14 +478,8 @@ fn acknowledge(
     if let Some(ack) = ack
         && *acked != Some(t.frame)
     {
-        let msg = Tick {
-            frame: t.frame,
-            time_s: t.time_s,
-            dt_s: t.dt_s,
-            lockstep: t.lockstep,
-            ..Tick::default()
-        };
-        ack.publish(&msg).map_err(|e| bus_err("acknowledge", e))?;
+        ack.publish(&t.acknowledgement())
+            .map_err(|e| bus_err("acknowledge", e))?;
         *acked = Some(t.frame);
         *acks += 1;
     }

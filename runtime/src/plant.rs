@@ -424,7 +424,7 @@ const BRAIN_START_TIMEOUT: Duration = Duration::from_secs(10);
 const TRUTH_LEAD: Duration = Duration::from_millis(2);
 /// A change of the clock's schedule larger than this is a jump (the mocap restarted, or caught
 /// up after a suspension), not jitter.
-const SCHEDULE_JUMP_NS: i128 = 5_000_000;
+pub const SCHEDULE_JUMP_NS: i128 = 5_000_000;
 
 /// Real time: the plant integrates on the wall clock with the latest command held, exactly up to
 /// each event, and sleeps in between instead of ticking at the plant rate.

@@ -1164,7 +1164,8 @@ fn the_mocap_frozen_for_2_s_in_real_time() {
             .find(|t| t.frame == last_cmd.frame)
             .expect("the command's frame was recorded");
         let delay_s = last_cmd.stamp_wall_ns.saturating_sub(tick.stamp_wall_ns) as f64 * 1e-9;
-        let (cmd_lo_s, cmd_hi_s) = (tick.time_s + delay_s, tick.time_s + delay_s + 0.005);
+        let jump_s = echelon_runtime::plant::SCHEDULE_JUMP_NS as f64 * 1e-9;
+        let (cmd_lo_s, cmd_hi_s) = (tick.time_s + delay_s, tick.time_s + delay_s + jump_s);
         let failsafe_count = truths.iter().filter(|t| t.has(Truth::FAILSAFE)).count();
         eprintln!(
             "{}: failsafe from {:.3} s ({failsafe_count} truths; the truth before at {:.3} s), the last command {delay_s:.3} s after its frame {} ({:.3} s), the last frame before the freeze at {:.3} s",

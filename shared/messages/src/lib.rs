@@ -808,6 +808,18 @@ pub struct Tick {
 }
 
 impl Tick {
+    /// An observer's acknowledgement of this frame, as it publishes it on its own frame topic:
+    /// the frame, its time, step and mode; no wall stamp (the publisher stamps it).
+    pub fn acknowledgement(&self) -> Self {
+        Self {
+            frame: self.frame,
+            time_s: self.time_s,
+            dt_s: self.dt_s,
+            lockstep: self.lockstep,
+            ..Self::default()
+        }
+    }
+
     /// True when every floating-point field is finite.
     pub const fn is_finite(&self) -> bool {
         self.time_s.is_finite() && self.dt_s.is_finite()
