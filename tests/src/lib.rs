@@ -4,6 +4,7 @@
 //! command, status and log.
 
 pub mod faults;
+pub mod hosts;
 
 use echelon_core::summary::RunSummary;
 use std::path::{Path, PathBuf};
@@ -249,17 +250,58 @@ impl Swarm {
     }
 
     fn spawn(&mut self, label: &str, bin: &str, args: &[&str], stderr: Option<Stdio>) -> usize {
+        self.spawn_wrapped(label, &[], &[], bin, args, stderr)
+    }
+
+    /// Starts binary `bin` with `args` (the swarm is passed as `--swarm`) under `wrapper` (a
+    /// command that runs it, e.g. `ip netns exec NS`) with `env` added; returns its index.
+    pub fn start_wrapped(
+        &mut self,
+        label: &str,
+        wrapper: &[String],
+        env: &[(String, String)],
+        bin: &str,
+        args: &[&str],
+    ) -> usize {
+        let name = self.name.clone();
+        let mut all = vec!["--swarm", name.as_str()];
+        all.extend_from_slice(args);
+        self.spawn_wrapped(label, wrapper, env, bin, &all, None)
+    }
+
+    fn spawn_wrapped(
+        &mut self,
+        label: &str,
+        wrapper: &[String],
+        env: &[(String, String)],
+        bin: &str,
+        args: &[&str],
+        stderr: Option<Stdio>,
+    ) -> usize {
         let log = self.dir.path().join(format!("{label}.log"));
         let file = std::fs::File::create(&log).expect("log file");
-        let mut cmd = Command::new(bin_dir().join(bin));
+        let path = bin_dir().join(bin);
+        let mut cmd = match wrapper.split_first() {
+            Some((first, rest)) => {
+                let mut c = Command::new(first);
+                c.args(rest).arg(&path);
+                c
+            }
+            None => Command::new(&path),
+        };
         cmd.args(args);
+        cmd.envs(env.iter().map(|(k, v)| (k, v)));
         // What a process writes to its temporary folder (inject's restart logs) goes with the
         // swarm's folder, removed at the end.
         cmd.env("TMPDIR", self.dir.path());
         cmd.stdin(Stdio::null())
             .stdout(file.try_clone().expect("log"))
             .stderr(stderr.unwrap_or_else(|| file.into()));
-        let command = format!("{bin} {}", args.join(" "));
+        let command = format!(
+            "{}{bin} {}",
+            wrapper.iter().map(|w| format!("{w} ")).collect::<String>(),
+            args.join(" ")
+        );
         let child = cmd
             .spawn()
             .unwrap_or_else(|e| panic!("starting {command}: {e}"));
@@ -322,7 +364,9 @@ impl Swarm {
         out
     }
 
-    fn stop_all(&mut self) {
+    /// Stops every process still running: SIGTERM (and SIGCONT), SIGKILL after two seconds,
+    /// and reaps them all (what dropping the swarm does first).
+    pub fn stop_all(&mut self) {
         for p in &self.procs {
             if p.status.is_none() {
                 signal(p.child.id(), libc::SIGTERM);

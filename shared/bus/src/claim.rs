@@ -76,11 +76,15 @@ pub enum Role {
     Plant(String),
     /// The recorder that acknowledges the clock under this observer name (`--observer-name`).
     Recorder(String),
+    /// The swarm's bridge to other hosts on this host (`echelon-bridge`). It also holds, for
+    /// the processes of other hosts whose topics it brings here, their names (mocap, brains,
+    /// plants): a second one started here is refused, naming the bridge.
+    Bridge,
 }
 
 impl Role {
     /// The name of its claim file: `launcher`, `mocap`, `brain.<vehicle>`, `plant.<vehicle>`,
-    /// `recorder.<name>` (a name never holds a '.').
+    /// `recorder.<name>`, `bridge` (a name never holds a '.').
     pub fn file_name(&self) -> String {
         match self {
             Self::Launcher => "launcher".into(),
@@ -88,6 +92,7 @@ impl Role {
             Self::Brain(v) => format!("brain.{v}"),
             Self::Plant(v) => format!("plant.{v}"),
             Self::Recorder(n) => format!("recorder.{n}"),
+            Self::Bridge => "bridge".into(),
         }
     }
 
@@ -96,6 +101,7 @@ impl Role {
         match name.split_once('.') {
             None if name == "launcher" => Some(Self::Launcher),
             None if name == "mocap" => Some(Self::Mocap),
+            None if name == "bridge" => Some(Self::Bridge),
             Some(("brain", v)) => Some(Self::Brain(v.into())),
             Some(("plant", v)) => Some(Self::Plant(v.into())),
             Some(("recorder", n)) => Some(Self::Recorder(n.into())),
@@ -107,7 +113,7 @@ impl Role {
     /// Checks the vehicle or observer name it holds.
     pub fn check(&self) -> Result<(), NameError> {
         match self {
-            Self::Launcher | Self::Mocap => Ok(()),
+            Self::Launcher | Self::Mocap | Self::Bridge => Ok(()),
             Self::Brain(n) | Self::Plant(n) | Self::Recorder(n) => validate_name(n),
         }
     }
@@ -115,7 +121,7 @@ impl Role {
     /// The flag a refused claimant can change besides `--swarm`.
     fn other_flag(&self) -> &'static str {
         match self {
-            Self::Launcher | Self::Mocap => "",
+            Self::Launcher | Self::Mocap | Self::Bridge => "",
             Self::Brain(_) | Self::Plant(_) => " (or --vehicle)",
             Self::Recorder(_) => " (or --observer-name)",
         }
@@ -132,6 +138,7 @@ impl fmt::Display for Role {
             Self::Brain(v) => write!(f, "vehicle {v}'s brain"),
             Self::Plant(v) => write!(f, "vehicle {v}'s plant"),
             Self::Recorder(n) => write!(f, "recorder {n:?}"),
+            Self::Bridge => f.write_str("the bridge (echelon-bridge)"),
         }
     }
 }

@@ -91,9 +91,9 @@ pub use claim::{CLAIMS_DIR, Claim, ClaimError, Holder, Role, claim_holder, claim
 pub use discovery::DiscoverError;
 pub use housekeeping::{CleanupReport, Housekeeping, HousekeepingConfig, HousekeepingUpdate};
 pub use namespace::{
-    DEFAULT_ROOT_BASE, HALF_MADE_MIN_AGE, MAX_ROOT_DIR_LEN, READABLE_PREFIX_MAX, ROOT_ENV, SHM_DIR,
-    namespace_prefix, namespace_root_in, remove_half_made_segments, root_base_from_env,
-    shm_files_of,
+    DEFAULT_ROOT_BASE, HALF_MADE_MIN_AGE, HOST_ENV, MAX_ROOT_DIR_LEN, READABLE_PREFIX_MAX,
+    ROOT_ENV, SHM_DIR, host_from_env, namespace_prefix, namespace_prefix_on, namespace_root_in,
+    remove_half_made_segments, root_base_from_env, shm_files_of, shm_files_on,
 };
 pub use node::{Bus, BusOpenError};
 pub use owner::{ForeignPublisher, MAX_FOREIGN};
@@ -101,7 +101,8 @@ pub use permissions::private_files;
 pub use publisher::{PublishError, Publisher, PublisherOpenError};
 pub use qos::{Qos, namespace_json, qos_of};
 pub use removal::{
-    NamespaceRemoval, NamespaceRemoveError, remove_namespace_in, remove_swarm_namespace,
+    NamespaceRemoval, NamespaceRemoveError, remove_namespace_in, remove_namespace_on,
+    remove_swarm_namespace,
 };
 pub use signals::prepare_signal_handling;
 pub use subscriber::{RxCounters, Subscriber, SubscriberOpenError};

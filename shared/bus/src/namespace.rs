@@ -26,6 +26,12 @@ use crate::{NameError, validate_name};
 
 /// Environment variable naming the folder under which every swarm's root folder is made.
 pub const ROOT_ENV: &str = "ECHELON_IOX_ROOT";
+/// Environment variable naming the host a process runs on, for one machine that plays several
+/// hosts of a swarm (network namespaces in the bridge's tests): when set, it is part of the
+/// iceoryx2 prefix ([`namespace_prefix_on`]), so two "hosts" on one machine never share a file in
+/// the flat `/dev/shm` even with one swarm name. Real hosts have a `/dev/shm` each and need not
+/// set it.
+pub const HOST_ENV: &str = "ECHELON_HOST";
 /// Folder under which every swarm's root folder is made when [`ROOT_ENV`] is not set.
 ///
 /// Short on purpose: see [`MAX_ROOT_DIR_LEN`].
@@ -75,8 +81,40 @@ fn base36(mut v: u64) -> String {
 /// socket path holds at most 107 bytes. Why prefix-free: '.' cannot appear in a swarm name or a
 /// hash, so no swarm's prefix is a prefix of another's, and a prefix match in the flat
 /// `/dev/shm` selects exactly one swarm's files.
+///
+/// With [`HOST_ENV`] set (and not empty) the prefix is [`namespace_prefix_on`] that host.
 pub fn namespace_prefix(swarm: &str) -> Result<String, NameError> {
+    namespace_prefix_on(host_from_env().as_deref(), swarm)
+}
+
+/// The host named by [`HOST_ENV`], if set and not empty.
+pub fn host_from_env() -> Option<String> {
+    std::env::var(HOST_ENV).ok().filter(|h| !h.is_empty())
+}
+
+/// The iceoryx2 prefix of a swarm on host `host`: without a host, as [`namespace_prefix`] says;
+/// with one, always the hashed form `e<h>.` with `h` the hash of `<host>/<swarm>` (a host name
+/// is a valid name too, so it holds no '/' and the pair is unambiguous). Prefix-free among
+/// themselves and against the host-less forms as before.
+///
+/// ```
+/// use echelon_bus::namespace_prefix_on;
+///
+/// # fn main() -> Result<(), echelon_bus::NameError> {
+/// assert_eq!(namespace_prefix_on(None, "lab")?, "e.lab.");
+/// let a = namespace_prefix_on(Some("a"), "lab")?;
+/// let b = namespace_prefix_on(Some("b"), "lab")?;
+/// assert!(a != b && a.starts_with('e') && a.len() <= 15);
+/// # Ok(())
+/// # }
+/// ```
+pub fn namespace_prefix_on(host: Option<&str>, swarm: &str) -> Result<String, NameError> {
     validate_name(swarm)?;
+    if let Some(host) = host {
+        validate_name(host)?;
+        let key = format!("{host}/{swarm}");
+        return Ok(format!("e{}.", base36(fnv1a64(key.as_bytes()))));
+    }
     if swarm.len() <= READABLE_PREFIX_MAX {
         Ok(format!("e.{swarm}."))
     } else {
@@ -99,11 +137,13 @@ pub fn namespace_root_in(base: &Path, swarm: &str) -> Result<PathBuf, NameError>
     Ok(base.join(swarm))
 }
 /// The iceoryx2 config of a swarm's namespace rooted at `<base>/<swarm>/`.
-pub(crate) fn swarm_config(
+/// on host `host` ([`namespace_prefix_on`]; `None`: no host).
+pub(crate) fn swarm_config_on(
     base: &Path,
+    host: Option<&str>,
     swarm: &str,
 ) -> Result<(Config, PathBuf, String), BusOpenError> {
-    let prefix = namespace_prefix(swarm).map_err(BusOpenError::InvalidSwarmName)?;
+    let prefix = namespace_prefix_on(host, swarm).map_err(BusOpenError::InvalidSwarmName)?;
     let root = namespace_root_in(base, swarm).map_err(BusOpenError::InvalidSwarmName)?;
     let invalid_root = || BusOpenError::InvalidRoot { root: root.clone() };
     let root_str = root.to_str().ok_or_else(invalid_root)?;
@@ -237,7 +277,12 @@ impl Drop for HalfMadeSweeper {
 
 /// Names of the files of `swarm`'s prefix in `/dev/shm` (for checks and tests).
 pub fn shm_files_of(swarm: &str) -> Result<Vec<String>, NameError> {
-    let prefix = namespace_prefix(swarm)?;
+    shm_files_on(host_from_env().as_deref(), swarm)
+}
+
+/// [`shm_files_of`] the swarm on host `host` ([`namespace_prefix_on`]).
+pub fn shm_files_on(host: Option<&str>, swarm: &str) -> Result<Vec<String>, NameError> {
+    let prefix = namespace_prefix_on(host, swarm)?;
     let mut names: Vec<String> = std::fs::read_dir(SHM_DIR)
         .into_iter()
         .flatten()

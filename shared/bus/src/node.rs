@@ -12,7 +12,7 @@ use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateE
 
 use crate::error::Words;
 use crate::housekeeping::{self, CleanupReport};
-use crate::namespace::{HalfMadeSweeper, swarm_config};
+use crate::namespace::{HalfMadeSweeper, swarm_config_on};
 use crate::permissions::make_management_file_private;
 use crate::qos::EVENT_ID_MAX;
 use crate::retry::{event_open_is_transient, pubsub_open_is_transient, retry_transient};
@@ -132,10 +132,23 @@ impl Bus {
     /// Opens the bus of `swarm` as node `node_name`, with the swarm's root folder
     /// `<base>/<swarm>/` (`base` must be absolute).
     pub fn open_in(base: &Path, swarm: &str, node_name: &str) -> Result<Bus, BusOpenError> {
+        Self::open_on(base, crate::host_from_env().as_deref(), swarm, node_name)
+    }
+
+    /// Opens the bus of `swarm` on host `host` as node `node_name` ([`Bus::open_in`] with the
+    /// prefix of [`namespace_prefix_on`](crate::namespace_prefix_on) that host): for a program
+    /// that plays several hosts on one machine (the bridge's tests), where the others read
+    /// [`HOST_ENV`](crate::HOST_ENV).
+    pub fn open_on(
+        base: &Path,
+        host: Option<&str>,
+        swarm: &str,
+        node_name: &str,
+    ) -> Result<Bus, BusOpenError> {
         // iceoryx2 warns that no config file was loaded (the wait set reads the global config,
         // which is built in code here): keep its log to errors unless IOX2_LOG_LEVEL says more.
         iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
-        let (config, root, prefix) = swarm_config(base, swarm)?;
+        let (config, root, prefix) = swarm_config_on(base, host, swarm)?;
         let name = NodeName::new(node_name).map_err(|_| BusOpenError::InvalidNodeName {
             name: node_name.to_string(),
         })?;
@@ -154,7 +167,7 @@ impl Bus {
                 source,
             })?;
         drop(sweeper);
-        make_management_file_private(swarm);
+        make_management_file_private(host, swarm);
         Ok(Bus {
             node,
             config,

@@ -160,6 +160,7 @@ impl Bus {
                 })?;
         Ok(Publisher {
             port,
+            service_factory: pubsub,
             notifier,
             service,
             published: 0,
@@ -241,6 +242,8 @@ impl std::error::Error for PublishError {
 /// Publishes `T` on one topic and wakes its listeners.
 pub struct Publisher<T: Message> {
     port: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
+    service_factory:
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
     notifier: Notifier<ipc::Service>,
     service: String,
     published: u64,
@@ -305,6 +308,22 @@ impl<T: Message> Publisher<T> {
                 service: self.service.clone(),
                 source,
             })
+    }
+
+    /// How many subscribers of nodes other than `node` the topic has now (dead processes'
+    /// included until they are cleaned up; a shared-memory read): whether anyone here reads
+    /// what a bridge brings.
+    pub fn subscribers_not_of(&self, node: u128) -> usize {
+        use iceoryx2::prelude::CallbackProgression;
+        use iceoryx2::service::port_factory::PortFactory as _;
+        let mut n = 0;
+        self.service_factory.dynamic_config().list_subscribers(|d| {
+            if d.node_id.value() != node {
+                n += 1;
+            }
+            CallbackProgression::Continue
+        });
+        n
     }
 
     /// Samples published so far by this port.

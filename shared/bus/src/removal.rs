@@ -9,11 +9,8 @@ use iceoryx2::prelude::{CallbackProgression, Node, NodeState, ipc};
 
 use crate::claim::{RootLock, held_claims};
 use crate::error::Words;
-use crate::namespace::swarm_config;
-use crate::{
-    BusOpenError, ClaimError, Holder, NameError, Role, SHM_DIR, namespace_prefix,
-    root_base_from_env,
-};
+use crate::namespace::swarm_config_on;
+use crate::{BusOpenError, ClaimError, Holder, NameError, Role, SHM_DIR, root_base_from_env};
 
 /// Why [`remove_swarm_namespace`] failed.
 #[derive(Debug)]
@@ -125,7 +122,7 @@ impl std::error::Error for NamespaceRemoveError {
 pub struct NamespaceRemoval {
     /// The swarm's root folder (`<base>/<swarm>`), removed or not.
     pub root: PathBuf,
-    /// The swarm's iceoryx2 prefix (`e.<swarm>.`, see [`namespace_prefix`]): the files of the
+    /// The swarm's iceoryx2 prefix (`e.<swarm>.`, see [`namespace_prefix`](crate::namespace_prefix)): the files of the
     /// swarm in `/dev/shm` start with it.
     pub prefix: String,
     /// The root folder existed and was removed.
@@ -182,8 +179,20 @@ pub fn remove_namespace_in(
     base: &Path,
     swarm: &str,
 ) -> Result<NamespaceRemoval, NamespaceRemoveError> {
-    let prefix = namespace_prefix(swarm).map_err(NamespaceRemoveError::InvalidSwarmName)?;
-    let (config, root, _) = swarm_config(base, swarm).map_err(NamespaceRemoveError::Config)?;
+    remove_namespace_on(base, crate::host_from_env().as_deref(), swarm)
+}
+
+/// [`remove_namespace_in`] the namespace of `swarm` on host `host`
+/// ([`namespace_prefix_on`](crate::namespace_prefix_on)).
+pub fn remove_namespace_on(
+    base: &Path,
+    host: Option<&str>,
+    swarm: &str,
+) -> Result<NamespaceRemoval, NamespaceRemoveError> {
+    let prefix =
+        crate::namespace_prefix_on(host, swarm).map_err(NamespaceRemoveError::InvalidSwarmName)?;
+    let (config, root, _) =
+        swarm_config_on(base, host, swarm).map_err(NamespaceRemoveError::Config)?;
     let mut removal = NamespaceRemoval {
         root: root.clone(),
         prefix: prefix.clone(),
@@ -330,7 +339,7 @@ mod tests {
             Some(format!(
                 "nothing to remove (no {}/, no /dev/shm/{}*)",
                 base.join(&swarm).display(),
-                namespace_prefix(&swarm).unwrap_or_default()
+                crate::namespace_prefix(&swarm).unwrap_or_default()
             ))
         );
     }

@@ -170,6 +170,7 @@ impl Bus {
             counters: RxCounters::default(),
             filter: FrameFilter::default(),
             gate: None,
+            exclusion: None,
         })
     }
 
@@ -214,6 +215,9 @@ pub struct RxCounters {
     pub restarts: u64,
     /// iceoryx2 receive failures (the drain stopped there).
     pub receive_errors: u64,
+    /// Skipped, not rejected: from a publisher of the node the subscriber was told to pass over
+    /// ([`Subscriber::excluding_node`]: a bridge does not send back what it brought).
+    pub excluded: u64,
 }
 
 impl RxCounters {
@@ -256,6 +260,49 @@ pub struct Subscriber<T: Message> {
     counters: RxCounters,
     filter: FrameFilter,
     gate: Option<Box<OwnerGate>>,
+    exclusion: Option<Box<Exclusion>>,
+}
+
+/// Publishers already judged by [`Subscriber::excluding_node`]: `(publisher, of the node)`.
+#[derive(Debug)]
+struct Exclusion {
+    node: u128,
+    judged: Vec<(u128, bool)>,
+}
+
+/// How many judged publishers an exclusion remembers (restarted publishers replace the oldest).
+const EXCLUSION_MEMORY: usize = 16;
+
+impl Exclusion {
+    /// Whether publisher `origin` is of the excluded node (looked up once per publisher).
+    fn excludes<T: Message>(
+        &mut self,
+        origin: u128,
+        pubs: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    ) -> bool {
+        use iceoryx2::prelude::CallbackProgression;
+        use iceoryx2::service::port_factory::PortFactory as _;
+        if let Some(&(_, excluded)) = self.judged.iter().find(|(p, _)| *p == origin) {
+            return excluded;
+        }
+        let mut node = None;
+        pubs.dynamic_config().list_publishers(|d| {
+            if d.publisher_id.value() == origin {
+                node = Some(d.node_id.value());
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        });
+        let excluded = node == Some(self.node);
+        if node.is_some() {
+            if self.judged.len() == EXCLUSION_MEMORY {
+                self.judged.remove(0);
+            }
+            self.judged.push((origin, excluded));
+        }
+        excluded
+    }
 }
 
 impl<T: Message> fmt::Debug for Subscriber<T> {
@@ -279,6 +326,12 @@ impl<T: Message> Subscriber<T> {
                 return None;
             }
         };
+        if let Some(exclusion) = &mut self.exclusion
+            && exclusion.excludes(origin, &self.service_factory)
+        {
+            self.counters.excluded += 1;
+            return Some(None);
+        }
         self.counters.received += 1;
         if let Some(gate) = &mut self.gate
             && !gate.admits(origin, &self.service_factory)
@@ -333,6 +386,49 @@ impl<T: Message> Subscriber<T> {
     pub fn service_id(&self) -> String {
         use iceoryx2::service::port_factory::PortFactory as _;
         format!("{:?}", self.service_factory.unique_service_id())
+    }
+
+    /// The same subscriber, passing over every sample of the publishers of node `node` (counted
+    /// in [`RxCounters::excluded`], not as received): a bridge's export of a topic does not
+    /// take back what its own import published there.
+    pub fn excluding_node(mut self, node: u128) -> Self {
+        self.exclusion = Some(Box::new(Exclusion {
+            node,
+            judged: Vec::new(),
+        }));
+        self
+    }
+
+    /// Whether the topic has a publisher of a node other than `node` now (dead processes'
+    /// included until they are cleaned up; a shared-memory read).
+    pub fn has_publisher_not_of(&self, node: u128) -> bool {
+        use iceoryx2::prelude::CallbackProgression;
+        use iceoryx2::service::port_factory::PortFactory as _;
+        let mut found = false;
+        self.service_factory.dynamic_config().list_publishers(|d| {
+            if d.node_id.value() == node {
+                CallbackProgression::Continue
+            } else {
+                found = true;
+                CallbackProgression::Stop
+            }
+        });
+        found
+    }
+
+    /// How many subscribers of nodes other than `node` the topic has now (dead processes'
+    /// included until they are cleaned up; a shared-memory read).
+    pub fn subscribers_not_of(&self, node: u128) -> usize {
+        use iceoryx2::prelude::CallbackProgression;
+        use iceoryx2::service::port_factory::PortFactory as _;
+        let mut n = 0;
+        self.service_factory.dynamic_config().list_subscribers(|d| {
+            if d.node_id.value() != node {
+                n += 1;
+            }
+            CallbackProgression::Continue
+        });
+        n
     }
 
     /// How many publishers the topic has now, dead processes' included until they are cleaned

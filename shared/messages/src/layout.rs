@@ -300,6 +300,35 @@ pub fn layouts_json() -> String {
     out
 }
 
+/// A 64-bit fingerprint of a payload's layout (type name, size, alignment and every field's
+/// name, offset, size, element and count; FNV-1a of their text), for a receiver that gets bytes
+/// from another build (the Zenoh bridge): equal fingerprints, equal layouts. `None` for a type
+/// name that is not a payload of this build.
+///
+/// ```
+/// use echelon_messages::layout::fingerprint;
+///
+/// assert!(fingerprint("echelon::Pose.v1").is_some());
+/// assert_ne!(fingerprint("echelon::Pose.v1"), fingerprint("echelon::Truth.v1"));
+/// assert_eq!(fingerprint("echelon::Pose.v0"), None);
+/// ```
+pub fn fingerprint(type_name: &str) -> Option<u64> {
+    let layout = layouts().into_iter().find(|t| t.type_name == type_name)?;
+    let mut text = format!("{} {} {}", layout.type_name, layout.size, layout.align);
+    for f in &layout.fields {
+        text += &format!(
+            ";{} {} {} {} {}",
+            f.name, f.offset, f.size, f.element, f.count
+        );
+    }
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    Some(h)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -33,6 +33,7 @@
 
 use core::fmt;
 
+use bytemuck::{Pod, Zeroable};
 use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3};
@@ -80,7 +81,11 @@ mod libc_timespec {
 }
 
 /// What the bus needs to know about a payload: its topic kind, its frame number and its checks.
-pub trait Message: ZeroCopySend + Copy + fmt::Debug + Default + 'static {
+///
+/// Every payload is also [`bytemuck::Pod`] (its derive proves at compile time that the struct has
+/// no padding and only plain fields), so its bytes are exactly its fields: [`Message::as_bytes`]
+/// and [`Message::from_bytes`] carry it where shared memory does not reach (the Zenoh bridge).
+pub trait Message: ZeroCopySend + Copy + fmt::Debug + Default + Pod + 'static {
     /// The topic kind this payload travels on (the bus refuses any other).
     const KIND: TopicKind;
     /// The iceoryx2 type name (same string as the `#[type_name]` attribute).
@@ -95,6 +100,18 @@ pub trait Message: ZeroCopySend + Copy + fmt::Debug + Default + 'static {
     fn set_stamp_wall_ns(&mut self, ns: u64);
     /// True when every floating-point field is finite.
     fn is_finite(&self) -> bool;
+
+    /// The payload's bytes, in memory order (what iceoryx2's shared memory holds).
+    fn as_bytes(&self) -> &[u8] {
+        bytemuck::bytes_of(self)
+    }
+
+    /// A payload from exactly `size_of::<Self>()` bytes (any alignment); `None` for any other
+    /// length. Every bit pattern is a value (integers and floats only): the receiver's checks
+    /// (finite numbers, frames) judge it as they judge a sample from shared memory.
+    fn from_bytes(bytes: &[u8]) -> Option<Self> {
+        bytemuck::try_pod_read_unaligned(bytes).ok()
+    }
 }
 
 /// True when every element is finite (usable in `const fn`).
@@ -177,7 +194,7 @@ macro_rules! impl_message {
 
 /// The true state of one airframe: plant -> mocap emulator, brain, recorder.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("echelon::Truth.v1")]
 pub struct Truth {
     /// Motion-capture frame number this state belongs to (the latest frame the plant knows).
@@ -296,7 +313,7 @@ impl_message!(Truth, TopicKind::Truth, "echelon::Truth.v1");
 
 /// One rigid body as the motion capture sees it: mocap -> brains, recorder.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("echelon::Pose.v1")]
 pub struct Pose {
     /// Motion-capture frame number.
@@ -424,7 +441,7 @@ impl TryFrom<u8> for CommandMode {
 
 /// The actuation a brain asks of its plant: brain -> its plant.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("echelon::Command.v1")]
 pub struct Command {
     /// Frame number of the pose this command answers.
@@ -500,7 +517,7 @@ impl_message!(Command, TopicKind::Cmd, "echelon::Command.v1");
 /// A follower's trajectory generator, eqs (3)-(6), (12), (17), (20), (34): follower -> recorder,
 /// tools.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("echelon::Reference.v1")]
 pub struct Reference {
     /// Frame number of the leader pose this reference was computed from.
@@ -673,7 +690,7 @@ impl TryFrom<u8> for Role {
 
 /// A brain's health and progress: every brain -> the others, recorder, tools.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("echelon::Status.v1")]
 pub struct Status {
     /// Frame number of the last pose the brain processed.
@@ -790,7 +807,7 @@ impl_message!(Status, TopicKind::Status, "echelon::Status.v1");
 /// plants integrate `[t_k, t_k + dt_s]` and publish truth for k + 1); in real time it only
 /// tells the frame rate and time base.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("echelon::Tick.v1")]
 pub struct Tick {
     /// The motion-capture frame number just published.
@@ -851,7 +868,7 @@ impl_message!(Tick, TopicKind::Frame, "echelon::Tick.v1");
 /// of [`FaultOccurrence`] ([`FaultEvent::of`], [`FaultEvent::occurrence`]); its codes are
 /// `echelon_core::faults`'s.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("echelon::FaultEvent.v1")]
 pub struct FaultEvent {
     /// The frame at which it happened ([`FaultOccurrence::frame`]).
