@@ -5,6 +5,7 @@
 
 pub mod faults;
 pub mod hosts;
+pub mod relay;
 
 use echelon_core::summary::RunSummary;
 use std::path::{Path, PathBuf};

@@ -195,3 +195,216 @@ fn lockstep_across_two_hosts_is_the_one_host_flight_bit_for_bit() {
     }
     assert_eq!(compared, 3 * (FRAMES - 1) as usize);
 }
+
+/// What a test does to the link between the leader's host and the others for 2 s.
+#[derive(Debug, Clone, Copy)]
+enum Cut {
+    /// `ip link set … down`, then up.
+    LinkDown,
+    /// The leader host's bridge killed with SIGKILL, then started again with the same flags.
+    BridgeKilled,
+}
+
+/// How long the cut lasts.
+const CUT: Duration = Duration::from_secs(2);
+/// Wall time a real-time swarm gets to reach formation, and to come back to it.
+const REAL_TIME_BUDGET: Duration = Duration::from_secs(90);
+
+/// The newest state of each brain, from its status on host b, with the frame it changed.
+#[derive(Default)]
+struct Seen {
+    state: BTreeMap<String, (BrainState, u64)>,
+    /// Frames (of the mocap, on host b) at which each follower first held after the cut.
+    first_hold: BTreeMap<String, u64>,
+    /// The newest leader status frame that reached host b.
+    leader_frame: u64,
+    /// Consecutive frames f1 and f2 were both in formation.
+    formation_frames: u64,
+}
+
+impl Seen {
+    fn take(&mut self, subs: &mut [(String, Subscriber<Status>)], watching_for_hold: bool) {
+        for (v, sub) in subs.iter_mut() {
+            sub.drain(|s| {
+                let st = BrainState::try_from(s.state).unwrap_or(BrainState::Waiting);
+                if v == "leader" {
+                    self.leader_frame = self.leader_frame.max(s.frame);
+                } else if watching_for_hold && st == BrainState::Hold {
+                    self.first_hold.entry(v.clone()).or_insert(s.frame);
+                }
+                self.state.insert(v.clone(), (st, s.frame));
+            });
+        }
+        let both = ["f1", "f2"].iter().all(|f| {
+            self.state
+                .get(*f)
+                .is_some_and(|(s, _)| *s == BrainState::Formation)
+        });
+        self.formation_frames = if both { self.formation_frames + 1 } else { 0 };
+    }
+}
+
+/// The Section 4 swarm in real time, the leader (brain and plant) on host a, the mocap and both
+/// followers on host b, cut apart for 2 s (`cut`). The followers hold within 3 frames of the
+/// leader's last status that reached them; the leader's plant, without commands (its poses
+/// come from b), goes into its failsafe; when the link returns everything rejoins without a
+/// restart: both followers back in formation, the leader's brain and plant the same processes.
+fn cut_for_2_s(cut: Cut) {
+    let Some(mut hosts) = Hosts::new("bridgecut", &["a", "b"]) else {
+        return;
+    };
+    let rt = |extra: &[&str]| -> Vec<String> {
+        ["--scenario", "section-4", "--clock", "real-time"]
+            .iter()
+            .chain(extra)
+            .map(|s| s.to_string())
+            .collect()
+    };
+    let endpoint = format!("tcp/{}:7447", hosts.hub_address_for(1));
+    let bridge_a_args = ["--host", "a", "--listen", endpoint.as_str()];
+    let mut bridge_a = hosts.start(0, "bridge-a", "echelon-bridge", &bridge_a_args);
+    hosts.start(
+        1,
+        "bridge-b",
+        "echelon-bridge",
+        &["--host", "b", "--connect", &endpoint],
+    );
+    let mut procs = vec![
+        hosts.start(
+            0,
+            "plant-leader",
+            "plant-proc",
+            &refs(&rt(&["--vehicle", "leader"])),
+        ),
+        hosts.start(
+            0,
+            "leader",
+            "leader-proc",
+            &refs(&rt(&["--vehicle", "leader"])),
+        ),
+    ];
+    for f in ["f1", "f2"] {
+        procs.push(hosts.start(
+            1,
+            &format!("plant-{f}"),
+            "plant-proc",
+            &refs(&rt(&["--vehicle", f])),
+        ));
+        procs.push(hosts.start(1, f, "follower-proc", &refs(&rt(&["--vehicle", f]))));
+    }
+    procs.push(hosts.start(1, "mocap", "mocap-emulator", &refs(&rt(&[]))));
+    let bus_b = hosts.bus(1, "test-observer");
+    let bus_a = hosts.bus(0, "test-observer");
+    let mut statuses: Vec<(String, Subscriber<Status>)> = VEHICLES
+        .iter()
+        .map(|v| {
+            let s = bus_b
+                .subscriber::<Status>(v, TopicKind::Status)
+                .expect("status");
+            (v.to_string(), s)
+        })
+        .collect();
+    let mut leader_truth = bus_a
+        .subscriber::<Truth>("leader", TopicKind::Truth)
+        .expect("leader truth");
+    let mut seen = Seen::default();
+    let alive = |hosts: &mut Hosts, procs: &[usize]| {
+        for &p in procs {
+            assert!(
+                hosts.swarm.wait(p, Duration::ZERO).is_none(),
+                "a process exited\n{}",
+                hosts.swarm.report()
+            );
+        }
+    };
+    // 1. In formation, 100 frames on end.
+    let started = Instant::now();
+    while seen.formation_frames < 100 {
+        assert!(
+            started.elapsed() < REAL_TIME_BUDGET,
+            "not in formation after {REAL_TIME_BUDGET:?}: {:?}\n{}",
+            seen.state,
+            hosts.swarm.report()
+        );
+        alive(&mut hosts, &procs);
+        seen.take(&mut statuses, false);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // 2. The cut.
+    let pids: Vec<u32> = procs.iter().map(|&p| hosts.swarm.pid(p)).collect();
+    seen.take(&mut statuses, false);
+    match cut {
+        Cut::LinkDown => hosts.set_link(1, false),
+        Cut::BridgeKilled => hosts.swarm.signal(bridge_a, libc::SIGKILL),
+    }
+    let cut_at = Instant::now();
+    let mut failsafe = false;
+    while cut_at.elapsed() < CUT {
+        seen.take(&mut statuses, true);
+        leader_truth.drain(|t| failsafe |= t.flags & Truth::FAILSAFE != 0);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let last_leader = seen.leader_frame;
+    match cut {
+        Cut::LinkDown => hosts.set_link(1, true),
+        Cut::BridgeKilled => {
+            assert!(hosts.swarm.wait(bridge_a, Duration::from_secs(5)).is_some());
+            bridge_a = hosts.start(0, "bridge-a2", "echelon-bridge", &bridge_a_args);
+        }
+    }
+    assert!(
+        failsafe,
+        "the leader's plant never went into its failsafe in the {CUT:?} without commands"
+    );
+    for f in ["f1", "f2"] {
+        let hold = seen.first_hold.get(f).copied().unwrap_or_else(|| {
+            panic!(
+                "{f} never held while cut off its leader ({:?})\n{}",
+                seen.state,
+                hosts.swarm.report()
+            )
+        });
+        assert!(
+            hold <= last_leader + 3,
+            "{f} held at frame {hold}, the leader's last status at {last_leader}"
+        );
+    }
+    // 3. Back: both followers in formation again, 100 frames on end, nothing restarted.
+    let back = Instant::now();
+    seen.formation_frames = 0;
+    let mut failsafe_after = true;
+    while seen.formation_frames < 100 {
+        assert!(
+            back.elapsed() < REAL_TIME_BUDGET,
+            "not back in formation {REAL_TIME_BUDGET:?} after the cut: {:?}\n{}",
+            seen.state,
+            hosts.swarm.report()
+        );
+        alive(&mut hosts, &procs);
+        seen.take(&mut statuses, false);
+        leader_truth.drain(|t| failsafe_after = t.flags & Truth::FAILSAFE != 0);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(
+        !failsafe_after,
+        "the leader's plant is still in its failsafe"
+    );
+    let now: Vec<u32> = procs.iter().map(|&p| hosts.swarm.pid(p)).collect();
+    assert_eq!(pids, now, "a process was replaced");
+    assert!(hosts.swarm.wait(bridge_a, Duration::ZERO).is_none());
+    eprintln!(
+        "{cut:?}: leader's last status at frame {last_leader}, holds at {:?}, back in formation {:?} after the cut ended",
+        seen.first_hold,
+        back.elapsed()
+    );
+}
+
+#[test]
+fn the_link_cut_for_2_s_in_real_time() {
+    cut_for_2_s(Cut::LinkDown);
+}
+
+#[test]
+fn the_leader_hosts_bridge_killed_and_restarted_in_real_time() {
+    cut_for_2_s(Cut::BridgeKilled);
+}
