@@ -34,8 +34,10 @@ use crate::keys::{Side, Token, data_key};
 use crate::options::BridgeConfig;
 use crate::ports::{ExportPort, Outgoing, open_export};
 
-/// How often the local topics are looked at again.
-const SCAN: Duration = Duration::from_millis(20);
+/// How often the local topics are looked at again (a look lists every service of the swarm
+/// and maps each one's shared memory: every 20 ms it cost the bridge 40 % of a vCPU; the look
+/// before a topic's first sample keeps the start in order whatever this is).
+const SCAN: Duration = Duration::from_millis(200);
 
 /// The topics published here and brought out (shared with the import, which brings in no topic
 /// of this set: two hosts publishing one topic is a conflict, said and not merged).
@@ -274,12 +276,34 @@ impl Exporter<'_> {
         Ok(())
     }
 
-    /// Declares export `i` on Zenoh: its publisher, its `publishes` token, its history.
+    /// Declares export `i` on Zenoh: its history (a queryable), its publisher, and last its
+    /// `publishes` token (Zenoh keeps the order of declarations on a link: a host that sees the
+    /// token and asks for the newest sample finds the queryable).
     fn bring_out(&mut self, i: usize) -> Result<(), RunError> {
         let e = &self.exports[i];
         let key = data_key(&self.config.swarm, &e.vehicle, e.kind);
         let encoding = e.port.encoding();
         let fingerprint = e.port.fingerprint();
+        let newest: Arc<Mutex<Option<Vec<u8>>>> = Arc::new(Mutex::new(None));
+        let answer = Arc::clone(&newest);
+        let reply_key = key.clone();
+        let reply_encoding = encoding.clone();
+        let queryable = self
+            .session
+            .declare_queryable(key.clone())
+            .callback(move |query| {
+                let bytes = answer.lock().ok().and_then(|n| n.clone());
+                if let Some(bytes) = bytes {
+                    // A failed reply is the asker's loss only (it gets the next sample live).
+                    let _ = query
+                        .reply(reply_key.clone(), bytes)
+                        .encoding(reply_encoding.clone())
+                        .attachment(fingerprint.to_vec())
+                        .wait();
+                }
+            })
+            .wait()
+            .map_err(|err| RunError::Failed(format!("declaring the history of {key:?}: {err}")))?;
         let publisher = self
             .session
             .declare_publisher(key.clone())
@@ -304,25 +328,6 @@ impl Exporter<'_> {
             .map_err(|err| {
                 RunError::Failed(format!("declaring the liveliness of {key:?}: {err}"))
             })?;
-        let newest: Arc<Mutex<Option<Vec<u8>>>> = Arc::new(Mutex::new(None));
-        let answer = Arc::clone(&newest);
-        let reply_key = key.clone();
-        let queryable = self
-            .session
-            .declare_queryable(key.clone())
-            .callback(move |query| {
-                let bytes = answer.lock().ok().and_then(|n| n.clone());
-                if let Some(bytes) = bytes {
-                    // A failed reply is the asker's loss only (it gets the next sample live).
-                    let _ = query
-                        .reply(reply_key.clone(), bytes)
-                        .encoding(encoding.clone())
-                        .attachment(fingerprint.to_vec())
-                        .wait();
-                }
-            })
-            .wait()
-            .map_err(|err| RunError::Failed(format!("declaring the history of {key:?}: {err}")))?;
         let e = &mut self.exports[i];
         e.out = Some(Out {
             publisher,

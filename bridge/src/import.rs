@@ -242,8 +242,17 @@ impl Importer<'_> {
             })
             .wait()
             .map_err(|e| RunError::Failed(format!("subscribing to {key:?} on Zenoh: {e}")))?;
-        self.subscriptions.insert(topic, (sub, until));
-        // Its newest sample, for a reader that came after it was published.
+        self.subscriptions.insert(topic.clone(), (sub, until));
+        self.ask_newest(&topic)
+    }
+
+    /// Asks the hosts that publish `topic` for its newest sample (iceoryx2's history of one,
+    /// across): for a reader here that came after it was published. Asked when the topic is
+    /// first wanted here and again when a host announces it (a question asked before the link
+    /// was up, or before that host published, has no answer).
+    fn ask_newest(&self, topic: &(TopicKind, String)) -> Result<(), RunError> {
+        let (kind, vehicle) = (topic.0, topic.1.clone());
+        let key = data_key(&self.config.swarm, &vehicle, kind);
         let tx = self.tx.clone();
         self.session
             .get(key.clone())
@@ -260,7 +269,10 @@ impl Importer<'_> {
     fn token_up(&mut self, t: Token) -> Result<(), RunError> {
         let topic = (t.kind, t.vehicle.clone());
         if let Some(i) = self.imports.get_mut(&topic) {
-            if !i.hosts.contains(&t.host) {
+            if i.hosts.is_empty() {
+                // Made by its first sample, before its token.
+                i.hosts.push(t.host);
+            } else if !i.hosts.contains(&t.host) {
                 say!(
                     "echelon-bridge: {}/{} is published on hosts {} and {}: both brought in",
                     t.vehicle,
@@ -272,6 +284,22 @@ impl Importer<'_> {
             }
             return Ok(());
         }
+        if self.bring_in(topic.clone(), Some(t.host))? && self.subscriptions.contains_key(&topic) {
+            self.ask_newest(&topic)?;
+        }
+        Ok(())
+    }
+
+    /// Makes the import of `topic` (from `host`, when its token named it; a sample can come
+    /// before its token, which travels apart from it): takes its owner's name here and opens
+    /// its publisher. `false` when it cannot be brought in (its name is held here, or it is
+    /// published here).
+    fn bring_in(
+        &mut self,
+        topic: (TopicKind, String),
+        host: Option<String>,
+    ) -> Result<bool, RunError> {
+        let from = host.clone().unwrap_or_else(|| "(not yet named)".into());
         let here = self
             .published_here
             .lock()
@@ -281,42 +309,41 @@ impl Importer<'_> {
             self.refuse(
                 &topic,
                 format!(
-                    "{}/{} is published here and on host {}: not brought in (two processes of one name)",
-                    t.vehicle, t.kind, t.host
+                    "{}/{} is published here and on host {from}: not brought in (two processes of one name)",
+                    topic.1, topic.0
                 ),
             );
-            return Ok(());
+            return Ok(false);
         }
-        let role = owner_of(&t.vehicle, t.kind);
+        let role = owner_of(&topic.1, topic.0);
         if let Some(role) = &role
-            && !self.hold(role, &topic, &t.host)?
+            && !self.hold(role, &topic, &from)?
         {
-            return Ok(());
+            return Ok(false);
         }
-        let port = open_import(self.bus, &t.vehicle, t.kind).map_err(|m| {
+        let port = open_import(self.bus, &topic.1, topic.0).map_err(|m| {
             RunError::Failed(format!(
-                "opening {}/{} here for host {}: {m}",
-                t.vehicle, t.kind, t.host
+                "opening {}/{} here for host {from}: {m}",
+                topic.1, topic.0
             ))
         })?;
         say!(
-            "echelon-bridge: bringing in {}/{} from host {}",
-            t.vehicle,
-            t.kind,
-            t.host
+            "echelon-bridge: bringing in {}/{} from host {from}",
+            topic.1,
+            topic.0
         );
         self.refused_topics.remove(&topic);
         self.imports.insert(
             topic,
             Import {
-                hosts: vec![t.host],
+                hosts: host.into_iter().collect(),
                 port,
                 newest_frame: None,
                 published: 0,
                 role,
             },
         );
-        Ok(())
+        Ok(true)
     }
 
     /// Takes (or shares) the claim of `role` for a topic brought in; `false` when a live
@@ -410,8 +437,14 @@ impl Importer<'_> {
         bytes: &[u8],
         attachment: Option<&[u8]>,
     ) -> Result<(), RunError> {
-        let Some(i) = self.imports.get_mut(&(kind, vehicle.clone())) else {
+        let topic = (kind, vehicle.clone());
+        let known = self.imports.contains_key(&topic)
+            || (self.subscriptions.contains_key(&topic) && self.bring_in(topic.clone(), None)?);
+        if !known {
             self.stats.unannounced += 1;
+            return Ok(());
+        }
+        let Some(i) = self.imports.get_mut(&topic) else {
             return Ok(());
         };
         if history && i.newest_frame.is_some() {

@@ -2,14 +2,15 @@
 //! latency between two hosts is made in user space. [`Relay::start`] listens on an address in a
 //! host's network namespace (its threads enter it with `setns(2)`, which moves the calling
 //! thread alone) and forwards every connection to a target address, holding every chunk of
-//! bytes for the delay in each direction. Dropping the relay stops its threads and closes its
-//! connections.
+//! bytes for the delay in each direction ([`Relay::set_delay`] changes it for the bytes that
+//! arrive from then on; bytes never overtake each other). Dropping the relay stops its threads
+//! and closes its connections.
 
 use std::collections::VecDeque;
 use std::io::{Read, Write};
 use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
 use std::os::fd::AsRawFd;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -17,6 +18,7 @@ use std::time::{Duration, Instant};
 /// A running relay.
 pub struct Relay {
     stop: Arc<AtomicBool>,
+    delay_us: Arc<AtomicU64>,
     address: SocketAddr,
     netns: String,
     accept: Option<JoinHandle<()>>,
@@ -37,7 +39,7 @@ fn enter(netns: &str) -> std::io::Result<()> {
 /// Bytes in flight one way, each chunk with the instant it may leave.
 type Queue = Arc<(Mutex<VecDeque<(Instant, Vec<u8>)>>, Condvar)>;
 
-fn pump(mut from: TcpStream, mut to: TcpStream, delay: Duration, stop: Arc<AtomicBool>) {
+fn pump(mut from: TcpStream, mut to: TcpStream, delay_us: Arc<AtomicU64>, stop: Arc<AtomicBool>) {
     let queue: Queue = Arc::new((Mutex::new(VecDeque::new()), Condvar::new()));
     let q = Arc::clone(&queue);
     let stop_w = Arc::clone(&stop);
@@ -78,6 +80,7 @@ fn pump(mut from: TcpStream, mut to: TcpStream, delay: Duration, stop: Arc<Atomi
             Ok(0) => break,
             Ok(n) => {
                 let (lock, cv) = &*queue;
+                let delay = Duration::from_micros(delay_us.load(Ordering::Relaxed));
                 lock.lock()
                     .expect("relay queue")
                     .push_back((Instant::now() + delay, buf[..n].to_vec()));
@@ -101,6 +104,8 @@ impl Relay {
     /// each direction by `delay`.
     pub fn start(netns: &str, listen: SocketAddr, target: SocketAddr, delay: Duration) -> Relay {
         let stop = Arc::new(AtomicBool::new(false));
+        let delay_us = Arc::new(AtomicU64::new(delay.as_micros() as u64));
+        let delay_a = Arc::clone(&delay_us);
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let ns = netns.to_string();
         let stop_a = Arc::clone(&stop);
@@ -132,10 +137,9 @@ impl Relay {
                             continue;
                         };
                         let (s1, s2) = (Arc::clone(&stop_a), Arc::clone(&stop_a));
-                        pumps.push(std::thread::spawn(move || {
-                            pump(inbound, outbound, delay, s1)
-                        }));
-                        pumps.push(std::thread::spawn(move || pump(o2, i2, delay, s2)));
+                        let (d1, d2) = (Arc::clone(&delay_a), Arc::clone(&delay_a));
+                        pumps.push(std::thread::spawn(move || pump(inbound, outbound, d1, s1)));
+                        pumps.push(std::thread::spawn(move || pump(o2, i2, d2, s2)));
                     }
                     Err(_) => std::thread::sleep(Duration::from_millis(10)),
                 }
@@ -150,10 +154,17 @@ impl Relay {
             .unwrap_or_else(|e| panic!("relay on {listen} in {netns}: {e}"));
         Relay {
             stop,
+            delay_us,
             address: listen,
             netns: netns.to_string(),
             accept: Some(accept),
         }
+    }
+
+    /// Holds the bytes that arrive from now on for `delay` in each direction.
+    pub fn set_delay(&self, delay: Duration) {
+        self.delay_us
+            .store(delay.as_micros() as u64, Ordering::Relaxed);
     }
 
     /// Where it listens, as a Zenoh endpoint (`tcp/ADDR:PORT`).

@@ -4,14 +4,23 @@
 //! passes between them but their link.
 
 use std::collections::BTreeMap;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use echelon_bus::{Bus, CLOCK_SOURCE, Subscriber, TopicKind};
-use echelon_messages::{BrainState, Status, Tick, Truth};
+use echelon_messages::{BrainState, Pose, Status, Tick, Truth};
 use echelon_tests::Swarm;
 use echelon_tests::hosts::Hosts;
 
 const VEHICLES: [&str; 3] = ["leader", "f1", "f2"];
+
+/// One test of this file at a time: each flies 8 to 12 processes (two swarms for the lockstep
+/// comparison), in real time for most, and several at once on 2 cores starve each other.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|p| p.into_inner())
+}
 const COMMON: [&str; 4] = ["--scenario", "section-4", "--clock", "lockstep"];
 /// Frames flown: the trigger (35) fires and the followers fly in formation for most of it.
 const FRAMES: u64 = 1200;
@@ -29,6 +38,8 @@ fn refs(v: &[String]) -> Vec<&str> {
 struct Flight {
     truths: BTreeMap<(String, u64), Truth>,
     last_status: BTreeMap<String, Status>,
+    /// Frames per second of wall time from frame 0 on (printed, never judged).
+    frames_per_s: f64,
 }
 
 /// Flies until the mocap (process `mocap` of `swarm`) has published `FRAMES` frames, as the
@@ -53,7 +64,9 @@ fn observe(bus: &Bus, swarm: &mut Swarm, mocap: usize) -> Flight {
     let mut flight = Flight {
         truths: BTreeMap::new(),
         last_status: BTreeMap::new(),
+        frames_per_s: 0.0,
     };
+    let mut first: Option<Instant> = None;
     let deadline = Instant::now() + Duration::from_secs(240);
     let mut newest = 0;
     while newest + 1 < FRAMES {
@@ -73,11 +86,15 @@ fn observe(bus: &Bus, swarm: &mut Swarm, mocap: usize) -> Flight {
             }
         }
         if let Some(t) = tick.latest() {
+            first.get_or_insert_with(Instant::now);
             newest = t.frame;
             ack.publish(&t.acknowledgement()).expect("acknowledging");
         } else if swarm.wait(mocap, Duration::from_millis(1)).is_some() {
             panic!("the mocap exited at frame {newest}\n{}", swarm.report());
         }
+    }
+    if let Some(f) = first {
+        flight.frames_per_s = newest as f64 / f.elapsed().as_secs_f64();
     }
     flight
 }
@@ -102,6 +119,7 @@ fn state_bits(t: &Truth) -> Vec<u64> {
 /// frame, for every vehicle; and f1 flies in formation from across the link.
 #[test]
 fn lockstep_across_two_hosts_is_the_one_host_flight_bit_for_bit() {
+    let _serial = serial();
     let Some(mut hosts) = Hosts::new("bridge2", &["a", "b"]) else {
         return;
     };
@@ -194,6 +212,10 @@ fn lockstep_across_two_hosts_is_the_one_host_flight_bit_for_bit() {
         }
     }
     assert_eq!(compared, 3 * (FRAMES - 1) as usize);
+    eprintln!(
+        "lockstep, {FRAMES} frames: one host {:.0} frames/s, two hosts {:.0} frames/s",
+        reference.frames_per_s, across.frames_per_s
+    );
 }
 
 /// What a test does to the link between the leader's host and the others for 2 s.
@@ -250,6 +272,7 @@ impl Seen {
 /// come from b), goes into its failsafe; when the link returns everything rejoins without a
 /// restart: both followers back in formation, the leader's brain and plant the same processes.
 fn cut_for_2_s(cut: Cut) {
+    let _serial = serial();
     let Some(mut hosts) = Hosts::new("bridgecut", &["a", "b"]) else {
         return;
     };
@@ -407,4 +430,352 @@ fn the_link_cut_for_2_s_in_real_time() {
 #[test]
 fn the_leader_hosts_bridge_killed_and_restarted_in_real_time() {
     cut_for_2_s(Cut::BridgeKilled);
+}
+
+/// Frames over which the added-latency test averages the errors at each delay, after
+/// [`SETTLE_FRAMES`] at that delay.
+const MEASURED_FRAMES: usize = 250;
+/// Frames flown at a new delay before its errors count.
+const SETTLE_FRAMES: usize = 100;
+/// The added latencies, one way, of one flight, in this order (0 again at the end: the errors
+/// also fall with the time flown in formation, and the last step shows which part was delay).
+const DELAYS_MS: [u64; 5] = [0, 5, 20, 50, 0];
+/// Bounds of the added-latency test at every delay, m: the followers' mean formation error and
+/// the leader's mean tracking error (measured 2026-12-20 in two runs: at most 0.014 m and
+/// 0.22 m; README, "Across hosts").
+const MAX_FORMATION_ERROR_M: f64 = 0.05;
+const MAX_TRACKING_ERROR_M: f64 = 0.5;
+
+/// `formation.status_stale_frames` for a link with `delay` each way: the default 2 plus the
+/// frames (20 ms) of the leader's round trip, its poses out and its status back.
+fn stale_frames_for(delay: Duration) -> u32 {
+    2 + (2 * delay.as_millis()).div_ceil(20) as u32
+}
+
+/// The Section 4 swarm in real time with the leader on host a and the mocap and both followers
+/// on host b, the two bridges talking through a relay that holds every byte for a delay in each
+/// direction: 0, 5, 20 and 50 ms in turn, in one flight. The leader's loop (its poses from b,
+/// its truth to b) is twice the delay longer, and its status reaches the followers that much
+/// later, so the scenario's `formation.status_stale_frames` is [`stale_frames_for`] the
+/// largest delay (7; the default 2 holds a follower whose leader's status is 3 frames old, as
+/// it is at 20 ms). At each delay, after [`SETTLE_FRAMES`], it averages over
+/// [`MEASURED_FRAMES`] frames the followers' formation error and the leader's tracking error
+/// (their own statuses); every one of those frames must be in formation.
+#[test]
+fn added_latency_of_0_5_20_and_50_ms_each_way() {
+    let _serial = serial();
+    let Some(mut hosts) = Hosts::new("bridgelat", &["a", "b"]) else {
+        return;
+    };
+    let largest = Duration::from_millis(DELAYS_MS.iter().copied().max().unwrap_or(0));
+    let section_4 = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/section-4.toml"),
+    )
+    .expect("section-4.toml");
+    let text = section_4.replacen(
+        "[formation]\n",
+        &format!(
+            "[formation]\nstatus_stale_frames = {}\n",
+            stale_frames_for(largest)
+        ),
+        1,
+    );
+    assert_ne!(text, section_4, "section-4.toml has no [formation] table");
+    let scenario = echelon_tests::write_scenario(hosts.swarm.dir.path(), "slow-link", &text);
+    let rt = |extra: &[&str]| -> Vec<String> {
+        ["--scenario", scenario.as_str(), "--clock", "real-time"]
+            .iter()
+            .chain(extra)
+            .map(|s| s.to_string())
+            .collect()
+    };
+    let a_end = format!("{}:7447", hosts.hub_address_for(1));
+    let relay = echelon_tests::relay::Relay::start(
+        &hosts.hosts[1].netns,
+        "127.0.0.1:17447".parse().expect("address"),
+        a_end.parse().expect("address"),
+        Duration::ZERO,
+    );
+    hosts.start(
+        0,
+        "bridge-a",
+        "echelon-bridge",
+        &["--host", "a", "--listen", &format!("tcp/{a_end}")],
+    );
+    hosts.start(
+        1,
+        "bridge-b",
+        "echelon-bridge",
+        &["--host", "b", "--connect", &relay.endpoint()],
+    );
+    hosts.start(
+        0,
+        "plant-leader",
+        "plant-proc",
+        &refs(&rt(&["--vehicle", "leader"])),
+    );
+    hosts.start(
+        0,
+        "leader",
+        "leader-proc",
+        &refs(&rt(&["--vehicle", "leader"])),
+    );
+    for f in ["f1", "f2"] {
+        hosts.start(
+            1,
+            &format!("plant-{f}"),
+            "plant-proc",
+            &refs(&rt(&["--vehicle", f])),
+        );
+        hosts.start(1, f, "follower-proc", &refs(&rt(&["--vehicle", f])));
+    }
+    hosts.start(1, "mocap", "mocap-emulator", &refs(&rt(&[])));
+    let bus = hosts.bus(1, "test-observer");
+    let mut subs: Vec<(String, Subscriber<Status>)> = VEHICLES
+        .iter()
+        .map(|v| {
+            (
+                v.to_string(),
+                bus.subscriber::<Status>(v, TopicKind::Status)
+                    .expect("status"),
+            )
+        })
+        .collect();
+    let mut newest: BTreeMap<String, Status> = BTreeMap::new();
+    let mut last_frame = 0;
+    // Frames in formation on end before the first delay; then, per delay, frames flown at it.
+    let mut in_formation = 0usize;
+    let mut step = 0usize;
+    let mut at_delay = 0usize;
+    let (mut formation_err, mut tracking_err) = (Vec::new(), Vec::new());
+    let mut results = Vec::new();
+    let started = Instant::now();
+    while step < DELAYS_MS.len() {
+        assert!(
+            started.elapsed() < REAL_TIME_BUDGET + Duration::from_secs(60),
+            "{in_formation} frames in formation, delay step {step} at frame {last_frame} after {:?}: {:?}\n{}",
+            started.elapsed(),
+            newest
+                .values()
+                .map(|s| (s.frame, s.state))
+                .collect::<Vec<_>>(),
+            hosts.swarm.report()
+        );
+        for (v, sub) in subs.iter_mut() {
+            if let Some(s) = sub.latest() {
+                newest.insert(v.clone(), s);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+        let (Some(f1), Some(f2), Some(l)) =
+            (newest.get("f1"), newest.get("f2"), newest.get("leader"))
+        else {
+            continue;
+        };
+        if f1.frame == last_frame || f1.frame != f2.frame {
+            continue;
+        }
+        last_frame = f1.frame;
+        let both = [f1, f2]
+            .iter()
+            .all(|s| BrainState::try_from(s.state).ok() == Some(BrainState::Formation));
+        if in_formation < 100 {
+            in_formation = if both { in_formation + 1 } else { 0 };
+            continue;
+        }
+        let delay = Duration::from_millis(DELAYS_MS[step]);
+        at_delay += 1;
+        if at_delay > SETTLE_FRAMES {
+            assert!(
+                both,
+                "{delay:?}: out of formation at frame {last_frame}\n{}",
+                hosts.swarm.report()
+            );
+            formation_err.extend([f1.formation_error_m, f2.formation_error_m]);
+            tracking_err.push(l.tracking_error_m);
+        }
+        if at_delay == SETTLE_FRAMES + MEASURED_FRAMES {
+            let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+            results.push((DELAYS_MS[step], mean(&formation_err), mean(&tracking_err)));
+            formation_err.clear();
+            tracking_err.clear();
+            at_delay = 0;
+            step += 1;
+            if let Some(next) = DELAYS_MS.get(step) {
+                relay.set_delay(Duration::from_millis(*next));
+            }
+        }
+    }
+    for (d, f, t) in &results {
+        eprintln!(
+            "added latency {d} ms each way: formation error {f:.4} m, leader tracking error {t:.4} m (mean of {MEASURED_FRAMES} frames, status_stale_frames = {})",
+            stale_frames_for(largest)
+        );
+    }
+    assert_eq!(results.len(), DELAYS_MS.len());
+    for (d, f, t) in &results {
+        assert!(
+            *f <= MAX_FORMATION_ERROR_M && *t <= MAX_TRACKING_ERROR_M,
+            "at {d} ms: formation error {f:.4} m (bound {MAX_FORMATION_ERROR_M}), leader tracking error {t:.4} m (bound {MAX_TRACKING_ERROR_M})"
+        );
+    }
+    drop(relay);
+}
+
+/// Another language on another host: `examples/zenoh_tap.py` (PyPI's `eclipse-zenoh`) on host c,
+/// a Zenoh client of host a's bridge, prints the live poses of a real-time swarm whose mocap
+/// and leader fly on host a and whose followers fly on host b. Every vehicle appears, nothing is
+/// refused, and every line is a pose host a's bus published: its frame, and its position to the
+/// millimetre the script prints.
+#[test]
+fn a_python_zenoh_tap_on_a_third_host_prints_the_swarms_poses() {
+    let _serial = serial();
+    let have = Command::new("python3")
+        .args(["-c", "import zenoh, numpy"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !have {
+        echelon_tests::skip_outside_ci(
+            "a_python_zenoh_tap_on_a_third_host_prints_the_swarms_poses",
+            "python3 cannot import zenoh (PyPI eclipse-zenoh) and numpy",
+            ".ci/run installs eclipse-zenoh==1.10.2",
+        );
+        return;
+    }
+    let Some(mut hosts) = Hosts::new("bridgetap", &["a", "b", "c"]) else {
+        return;
+    };
+    let rt = |extra: &[&str]| -> Vec<String> {
+        ["--scenario", "section-4", "--clock", "real-time"]
+            .iter()
+            .chain(extra)
+            .map(|s| s.to_string())
+            .collect()
+    };
+    let to_b = format!("tcp/{}:7447", hosts.hub_address_for(1));
+    let to_c = format!("tcp/{}:7447", hosts.hub_address_for(2));
+    hosts.start(
+        0,
+        "bridge-a",
+        "echelon-bridge",
+        &["--host", "a", "--listen", &to_b, "--listen", &to_c],
+    );
+    hosts.start(
+        1,
+        "bridge-b",
+        "echelon-bridge",
+        &["--host", "b", "--connect", &to_b],
+    );
+    hosts.start(
+        0,
+        "plant-leader",
+        "plant-proc",
+        &refs(&rt(&["--vehicle", "leader"])),
+    );
+    hosts.start(
+        0,
+        "leader",
+        "leader-proc",
+        &refs(&rt(&["--vehicle", "leader"])),
+    );
+    for f in ["f1", "f2"] {
+        hosts.start(
+            1,
+            &format!("plant-{f}"),
+            "plant-proc",
+            &refs(&rt(&["--vehicle", f])),
+        );
+        hosts.start(1, f, "follower-proc", &refs(&rt(&["--vehicle", f])));
+    }
+    hosts.start(0, "mocap", "mocap-emulator", &refs(&rt(&[])));
+    let bus = hosts.bus(0, "test-observer");
+    let mut poses: Vec<(String, Subscriber<Pose>)> = VEHICLES
+        .iter()
+        .map(|v| {
+            (
+                v.to_string(),
+                bus.subscriber::<Pose>(v, TopicKind::Pose).expect("pose"),
+            )
+        })
+        .collect();
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/zenoh_tap.py");
+    let name = hosts.name();
+    let out_path = hosts.swarm.dir.path().join("tap.out");
+    let out = std::fs::File::create(&out_path).expect("tap output");
+    let err = std::fs::File::create(hosts.swarm.dir.path().join("tap.err")).expect("tap log");
+    let mut tap = Command::new("ip")
+        .args(["netns", "exec", &hosts.hosts[2].netns, "python3"])
+        .arg(&script)
+        .args(["--swarm", &name, "--connect", &to_c, "--count", "300"])
+        .env(
+            "PYTHONPATH",
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../python"),
+        )
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .stdin(Stdio::null())
+        .stdout(out)
+        .stderr(err)
+        .spawn()
+        .expect("starting the tap");
+    let mut seen: BTreeMap<(String, u64), Pose> = BTreeMap::new();
+    let started = Instant::now();
+    let status = loop {
+        for (v, sub) in poses.iter_mut() {
+            sub.drain(|p| {
+                seen.insert((v.clone(), p.frame), p);
+            });
+        }
+        if let Ok(Some(s)) = tap.try_wait() {
+            break s;
+        }
+        if started.elapsed() > Duration::from_secs(60) {
+            let _ = tap.kill();
+            let _ = tap.wait();
+            panic!(
+                "the tap printed no 300 poses in 60 s:\n{}\n{}",
+                std::fs::read_to_string(&out_path).unwrap_or_default(),
+                hosts.swarm.report()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    for (v, sub) in poses.iter_mut() {
+        sub.drain(|p| {
+            seen.insert((v.clone(), p.frame), p);
+        });
+    }
+    let printed = std::fs::read_to_string(&out_path).expect("tap output");
+    let log = std::fs::read_to_string(hosts.swarm.dir.path().join("tap.err")).unwrap_or_default();
+    assert!(status.success(), "the tap exited {status}: {log}");
+    assert!(log.contains("300 poses, 0 refused"), "{log}");
+    let lines: Vec<&str> = printed.lines().collect();
+    assert_eq!(lines.len(), 300, "{printed}");
+    let mut vehicles = std::collections::BTreeSet::new();
+    for line in lines {
+        let w: Vec<&str> = line.split_whitespace().collect();
+        // <vehicle> frame <n> t <s> position <x> <y> <z>, or <vehicle> frame <n> t <s> untracked
+        assert!(w.len() >= 6 && w[1] == "frame", "{line:?}");
+        let frame: u64 = w[2].parse().expect("frame");
+        let p = seen
+            .get(&(w[0].to_string(), frame))
+            .unwrap_or_else(|| panic!("{line:?}: no such pose on host a's bus"));
+        if p.is_tracked() {
+            assert!(
+                w.len() == 9 && w[5] == "position",
+                "{line:?} of a tracked pose"
+            );
+            let at = p.position_ned_m;
+            for k in 0..3 {
+                assert_eq!(w[6 + k], format!("{:.3}", at[k]), "{line:?} against {at:?}");
+            }
+        } else {
+            assert!(
+                w.len() == 6 && w[5] == "untracked",
+                "{line:?} of an untracked pose"
+            );
+        }
+        vehicles.insert(w[0].to_string());
+    }
+    assert_eq!(vehicles.len(), 3, "poses of {vehicles:?} only");
 }
