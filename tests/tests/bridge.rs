@@ -779,3 +779,68 @@ fn a_python_zenoh_tap_on_a_third_host_prints_the_swarms_poses() {
     }
     assert_eq!(vehicles.len(), 3, "poses of {vehicles:?} only");
 }
+
+/// Names have owners across hosts: while f1's brain flies on host a, a second `follower-proc
+/// --vehicle f1` started on host b is refused with exit code 3, naming b's bridge (which holds
+/// f1's brain's name on b for host a), and the first flies on.
+#[test]
+fn a_vehicle_already_flying_on_another_host_is_refused() {
+    let _serial = serial();
+    let Some(mut hosts) = Hosts::new("bridgedup", &["a", "b"]) else {
+        return;
+    };
+    let endpoint = format!("tcp/{}:7447", hosts.hub_address_for(1));
+    hosts.start(
+        0,
+        "bridge-a",
+        "echelon-bridge",
+        &["--host", "a", "--listen", &endpoint],
+    );
+    let bridge_b = hosts.start(
+        1,
+        "bridge-b",
+        "echelon-bridge",
+        &["--host", "b", "--connect", &endpoint],
+    );
+    let rt = |extra: &[&str]| -> Vec<String> {
+        ["--scenario", "section-4", "--clock", "real-time"]
+            .iter()
+            .chain(extra)
+            .map(|s| s.to_string())
+            .collect()
+    };
+    let first = hosts.start(0, "f1", "follower-proc", &refs(&rt(&["--vehicle", "f1"])));
+    let started = Instant::now();
+    while !hosts
+        .swarm
+        .log(bridge_b)
+        .contains("bringing in f1/status from host a")
+    {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "host b never brought in f1's status\n{}",
+            hosts.swarm.report()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let second = hosts.start(
+        1,
+        "f1-again",
+        "follower-proc",
+        &refs(&rt(&["--vehicle", "f1"])),
+    );
+    let exit = hosts.swarm.wait(second, Duration::from_secs(30));
+    assert_eq!(
+        exit.and_then(|e| e.code()),
+        Some(3),
+        "{}",
+        hosts.swarm.report()
+    );
+    let log = hosts.swarm.log(second);
+    let pid = hosts.swarm.pid(bridge_b).to_string();
+    assert!(log.contains("f1") && log.contains(&pid), "not named: {log}");
+    assert!(
+        hosts.swarm.wait(first, Duration::ZERO).is_none(),
+        "the first f1 exited"
+    );
+}
