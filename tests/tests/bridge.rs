@@ -33,6 +33,31 @@ fn refs(v: &[String]) -> Vec<&str> {
     v.iter().map(String::as_str).collect()
 }
 
+/// The flags of a real-time flight of `scenario` (a name or a file).
+fn real_time(scenario: &str) -> Vec<String> {
+    ["--scenario", scenario, "--clock", "real-time"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+}
+
+/// Starts vehicle `v`'s plant and brain (`leader-proc` for the leader, else `follower-proc`)
+/// on host `host` with `common` (the scenario and the clock) and `--vehicle v`; returns their
+/// indices.
+fn start_vehicle(hosts: &mut Hosts, host: usize, v: &str, common: &[String]) -> [usize; 2] {
+    let mut args = common.to_vec();
+    args.extend(["--vehicle".to_string(), v.to_string()]);
+    let brain = if v == "leader" {
+        "leader-proc"
+    } else {
+        "follower-proc"
+    };
+    [
+        hosts.start(host, &format!("plant-{v}"), "plant-proc", &refs(&args)),
+        hosts.start(host, v, brain, &refs(&args)),
+    ]
+}
+
 /// What a lockstep flight did: every plant's truth of every frame, and each follower's last
 /// status.
 struct Flight {
@@ -158,26 +183,9 @@ fn lockstep_across_two_hosts_is_the_one_host_flight_bit_for_bit() {
         "echelon-bridge",
         &["--host", "b", "--connect", &listen],
     );
-    hosts.start(
-        1,
-        "plant-f1",
-        "plant-proc",
-        &refs(&with(&["--vehicle", "f1"])),
-    );
-    hosts.start(1, "f1", "follower-proc", &refs(&with(&["--vehicle", "f1"])));
+    start_vehicle(&mut hosts, 1, "f1", &with(&[]));
     for v in ["leader", "f2"] {
-        hosts.start(
-            0,
-            &format!("plant-{v}"),
-            "plant-proc",
-            &refs(&with(&["--vehicle", v])),
-        );
-        let brain = if v == "leader" {
-            "leader-proc"
-        } else {
-            "follower-proc"
-        };
-        hosts.start(0, v, brain, &refs(&with(&["--vehicle", v])));
+        start_vehicle(&mut hosts, 0, v, &with(&[]));
     }
     let mocap = hosts.start(0, "mocap", "mocap-emulator", &refs(&mocap_args()));
     let bus = hosts.bus(0, "test-observer");
@@ -276,13 +284,7 @@ fn cut_for_2_s(cut: Cut) {
     let Some(mut hosts) = Hosts::new("bridgecut", &["a", "b"]) else {
         return;
     };
-    let rt = |extra: &[&str]| -> Vec<String> {
-        ["--scenario", "section-4", "--clock", "real-time"]
-            .iter()
-            .chain(extra)
-            .map(|s| s.to_string())
-            .collect()
-    };
+    let rt = real_time("section-4");
     let endpoint = format!("tcp/{}:7447", hosts.hub_address_for(1));
     let bridge_a_args = ["--host", "a", "--listen", endpoint.as_str()];
     let mut bridge_a = hosts.start(0, "bridge-a", "echelon-bridge", &bridge_a_args);
@@ -292,30 +294,11 @@ fn cut_for_2_s(cut: Cut) {
         "echelon-bridge",
         &["--host", "b", "--connect", &endpoint],
     );
-    let mut procs = vec![
-        hosts.start(
-            0,
-            "plant-leader",
-            "plant-proc",
-            &refs(&rt(&["--vehicle", "leader"])),
-        ),
-        hosts.start(
-            0,
-            "leader",
-            "leader-proc",
-            &refs(&rt(&["--vehicle", "leader"])),
-        ),
-    ];
+    let mut procs = start_vehicle(&mut hosts, 0, "leader", &rt).to_vec();
     for f in ["f1", "f2"] {
-        procs.push(hosts.start(
-            1,
-            &format!("plant-{f}"),
-            "plant-proc",
-            &refs(&rt(&["--vehicle", f])),
-        ));
-        procs.push(hosts.start(1, f, "follower-proc", &refs(&rt(&["--vehicle", f]))));
+        procs.extend(start_vehicle(&mut hosts, 1, f, &rt));
     }
-    procs.push(hosts.start(1, "mocap", "mocap-emulator", &refs(&rt(&[]))));
+    procs.push(hosts.start(1, "mocap", "mocap-emulator", &refs(&rt)));
     let bus_b = hosts.bus(1, "test-observer");
     let bus_a = hosts.bus(0, "test-observer");
     let mut statuses: Vec<(String, Subscriber<Status>)> = VEHICLES
@@ -482,13 +465,7 @@ fn added_latency_of_0_5_20_and_50_ms_each_way() {
     );
     assert_ne!(text, section_4, "section-4.toml has no [formation] table");
     let scenario = echelon_tests::write_scenario(hosts.swarm.dir.path(), "slow-link", &text);
-    let rt = |extra: &[&str]| -> Vec<String> {
-        ["--scenario", scenario.as_str(), "--clock", "real-time"]
-            .iter()
-            .chain(extra)
-            .map(|s| s.to_string())
-            .collect()
-    };
+    let rt = real_time(&scenario);
     let a_end = format!("{}:7447", hosts.hub_address_for(1));
     let relay = echelon_tests::relay::Relay::start(
         &hosts.hosts[1].netns,
@@ -508,28 +485,11 @@ fn added_latency_of_0_5_20_and_50_ms_each_way() {
         "echelon-bridge",
         &["--host", "b", "--connect", &relay.endpoint()],
     );
-    hosts.start(
-        0,
-        "plant-leader",
-        "plant-proc",
-        &refs(&rt(&["--vehicle", "leader"])),
-    );
-    hosts.start(
-        0,
-        "leader",
-        "leader-proc",
-        &refs(&rt(&["--vehicle", "leader"])),
-    );
+    start_vehicle(&mut hosts, 0, "leader", &rt);
     for f in ["f1", "f2"] {
-        hosts.start(
-            1,
-            &format!("plant-{f}"),
-            "plant-proc",
-            &refs(&rt(&["--vehicle", f])),
-        );
-        hosts.start(1, f, "follower-proc", &refs(&rt(&["--vehicle", f])));
+        start_vehicle(&mut hosts, 1, f, &rt);
     }
-    hosts.start(1, "mocap", "mocap-emulator", &refs(&rt(&[])));
+    hosts.start(1, "mocap", "mocap-emulator", &refs(&rt));
     let bus = hosts.bus(1, "test-observer");
     let mut subs: Vec<(String, Subscriber<Status>)> = VEHICLES
         .iter()
@@ -646,13 +606,7 @@ fn a_python_zenoh_tap_on_a_third_host_prints_the_swarms_poses() {
     let Some(mut hosts) = Hosts::new("bridgetap", &["a", "b", "c"]) else {
         return;
     };
-    let rt = |extra: &[&str]| -> Vec<String> {
-        ["--scenario", "section-4", "--clock", "real-time"]
-            .iter()
-            .chain(extra)
-            .map(|s| s.to_string())
-            .collect()
-    };
+    let rt = real_time("section-4");
     let to_b = format!("tcp/{}:7447", hosts.hub_address_for(1));
     let to_c = format!("tcp/{}:7447", hosts.hub_address_for(2));
     hosts.start(
@@ -667,28 +621,11 @@ fn a_python_zenoh_tap_on_a_third_host_prints_the_swarms_poses() {
         "echelon-bridge",
         &["--host", "b", "--connect", &to_b],
     );
-    hosts.start(
-        0,
-        "plant-leader",
-        "plant-proc",
-        &refs(&rt(&["--vehicle", "leader"])),
-    );
-    hosts.start(
-        0,
-        "leader",
-        "leader-proc",
-        &refs(&rt(&["--vehicle", "leader"])),
-    );
+    start_vehicle(&mut hosts, 0, "leader", &rt);
     for f in ["f1", "f2"] {
-        hosts.start(
-            1,
-            &format!("plant-{f}"),
-            "plant-proc",
-            &refs(&rt(&["--vehicle", f])),
-        );
-        hosts.start(1, f, "follower-proc", &refs(&rt(&["--vehicle", f])));
+        start_vehicle(&mut hosts, 1, f, &rt);
     }
-    hosts.start(0, "mocap", "mocap-emulator", &refs(&rt(&[])));
+    hosts.start(0, "mocap", "mocap-emulator", &refs(&rt));
     let bus = hosts.bus(0, "test-observer");
     let mut poses: Vec<(String, Subscriber<Pose>)> = VEHICLES
         .iter()
@@ -802,14 +739,13 @@ fn a_vehicle_already_flying_on_another_host_is_refused() {
         "echelon-bridge",
         &["--host", "b", "--connect", &endpoint],
     );
-    let rt = |extra: &[&str]| -> Vec<String> {
-        ["--scenario", "section-4", "--clock", "real-time"]
-            .iter()
-            .chain(extra)
-            .map(|s| s.to_string())
-            .collect()
-    };
-    let first = hosts.start(0, "f1", "follower-proc", &refs(&rt(&["--vehicle", "f1"])));
+    let rt = real_time("section-4");
+    let first = hosts.start(
+        0,
+        "f1",
+        "follower-proc",
+        &refs(&[rt.clone(), vec!["--vehicle".into(), "f1".into()]].concat()),
+    );
     let started = Instant::now();
     while !hosts
         .swarm
@@ -827,7 +763,7 @@ fn a_vehicle_already_flying_on_another_host_is_refused() {
         1,
         "f1-again",
         "follower-proc",
-        &refs(&rt(&["--vehicle", "f1"])),
+        &refs(&[rt.clone(), vec!["--vehicle".into(), "f1".into()]].concat()),
     );
     let exit = hosts.swarm.wait(second, Duration::from_secs(30));
     assert_eq!(

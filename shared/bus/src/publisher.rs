@@ -314,16 +314,7 @@ impl<T: Message> Publisher<T> {
     /// included until they are cleaned up; a shared-memory read): whether anyone here reads
     /// what a bridge brings.
     pub fn subscribers_not_of(&self, node: u128) -> usize {
-        use iceoryx2::prelude::CallbackProgression;
-        use iceoryx2::service::port_factory::PortFactory as _;
-        let mut n = 0;
-        self.service_factory.dynamic_config().list_subscribers(|d| {
-            if d.node_id.value() != node {
-                n += 1;
-            }
-            CallbackProgression::Continue
-        });
-        n
+        crate::subscriber::subscribers_not_of(&self.service_factory, node)
     }
 
     /// Samples published so far by this port.

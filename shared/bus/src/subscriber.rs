@@ -263,6 +263,23 @@ pub struct Subscriber<T: Message> {
     exclusion: Option<Box<Exclusion>>,
 }
 
+/// How many subscribers of nodes other than `node` the service of `factory` lists now.
+pub(crate) fn subscribers_not_of<T: Message>(
+    factory: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    node: u128,
+) -> usize {
+    use iceoryx2::prelude::CallbackProgression;
+    use iceoryx2::service::port_factory::PortFactory as _;
+    let mut n = 0;
+    factory.dynamic_config().list_subscribers(|d| {
+        if d.node_id.value() != node {
+            n += 1;
+        }
+        CallbackProgression::Continue
+    });
+    n
+}
+
 /// Publishers already judged by [`Subscriber::excluding_node`]: `(publisher, of the node)`.
 #[derive(Debug)]
 struct Exclusion {
@@ -419,16 +436,7 @@ impl<T: Message> Subscriber<T> {
     /// How many subscribers of nodes other than `node` the topic has now (dead processes'
     /// included until they are cleaned up; a shared-memory read).
     pub fn subscribers_not_of(&self, node: u128) -> usize {
-        use iceoryx2::prelude::CallbackProgression;
-        use iceoryx2::service::port_factory::PortFactory as _;
-        let mut n = 0;
-        self.service_factory.dynamic_config().list_subscribers(|d| {
-            if d.node_id.value() != node {
-                n += 1;
-            }
-            CallbackProgression::Continue
-        });
-        n
+        subscribers_not_of(&self.service_factory, node)
     }
 
     /// How many publishers the topic has now, dead processes' included until they are cleaned
