@@ -780,3 +780,66 @@ fn a_vehicle_already_flying_on_another_host_is_refused() {
         "the first f1 exited"
     );
 }
+
+/// `--topics` narrows what a host brings out: host b's bridge, told `--topics f1/status`, brings
+/// out f1's status, which host a then brings in and publishes, and none of f1's other topics
+/// (its reference, its truth, its commands), though they have publishers on b (where the mocap
+/// flies too, and so the brain publishes a status every frame).
+#[test]
+fn topics_narrows_what_a_host_brings_out() {
+    let _serial = serial();
+    let Some(mut hosts) = Hosts::new("bridgetop", &["a", "b"]) else {
+        return;
+    };
+    let endpoint = format!("tcp/{}:7447", hosts.hub_address_for(1));
+    let bridge_a = hosts.start(
+        0,
+        "bridge-a",
+        "echelon-bridge",
+        &["--host", "a", "--listen", &endpoint],
+    );
+    let bridge_b = hosts.start(
+        1,
+        "bridge-b",
+        "echelon-bridge",
+        &[
+            "--host",
+            "b",
+            "--connect",
+            &endpoint,
+            "--topics",
+            "f1/status",
+        ],
+    );
+    let rt = real_time("section-4");
+    start_vehicle(&mut hosts, 1, "f1", &rt);
+    hosts.start(1, "mocap", "mocap-emulator", &refs(&rt));
+    // Read on host a, so that a's bridge subscribes to them.
+    let bus = hosts.bus(0, "test-observer");
+    let mut status = bus
+        .subscriber::<Status>("f1", TopicKind::Status)
+        .expect("status");
+    let _reference = bus
+        .subscriber::<echelon_messages::Reference>("f1", TopicKind::Reference)
+        .expect("reference");
+    let _truth = bus
+        .subscriber::<Truth>("f1", TopicKind::Truth)
+        .expect("truth");
+    let started = Instant::now();
+    let mut statuses = 0;
+    while statuses < 20 {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "{statuses} statuses of f1 reached host a in 30 s\n{}",
+            hosts.swarm.report()
+        );
+        status.drain(|_| statuses += 1);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let (a, b) = (hosts.swarm.log(bridge_a), hosts.swarm.log(bridge_b));
+    assert!(b.contains("bringing out f1/status"), "{b}");
+    for other in ["f1/reference", "f1/truth", "f1/cmd"] {
+        assert!(!b.contains(&format!("bringing out {other}")), "{b}");
+        assert!(!a.contains(&format!("bringing in {other}")), "{a}");
+    }
+}
