@@ -22,8 +22,8 @@ pub struct BridgeArgs {
     /// Zenoh endpoint to listen on, e.g. tcp/10.0.0.1:7447 (repeatable).
     #[arg(long, value_name = "ENDPOINT")]
     pub listen: Vec<String>,
-    /// Zenoh endpoint to connect to: another host's bridge, or a Zenoh router (repeatable;
-    /// retried until it answers).
+    /// Zenoh endpoint to connect to: another host's bridge, or a Zenoh router (repeatable; in
+    /// peer mode retried until it answers, in client mode the bridge stops if none answers).
     #[arg(long, value_name = "ENDPOINT")]
     pub connect: Vec<String>,
     /// Zenoh mode: "peer" (bridges talk to each other, or through a router) or "client" (only
