@@ -24,6 +24,7 @@ use echelon_runtime::exit::RunError;
 use echelon_runtime::signals::StopFlag;
 use zenoh::Session;
 use zenoh::Wait as _;
+use zenoh::bytes::ZBytes;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
@@ -64,8 +65,9 @@ struct Out {
     publisher: Publisher<'static>,
     _token: LivelinessToken,
     _queryable: Queryable<()>,
-    newest: Arc<Mutex<Option<Vec<u8>>>>,
-    fingerprint: [u8; 8],
+    /// The newest sample sent, for the queryable (a `ZBytes` clone shares its buffer).
+    newest: Arc<Mutex<Option<ZBytes>>>,
+    fingerprint: ZBytes,
 }
 
 struct Export {
@@ -284,7 +286,9 @@ impl Exporter<'_> {
         let key = data_key(&self.config.swarm, &e.vehicle, e.kind);
         let encoding = e.port.encoding();
         let fingerprint = e.port.fingerprint();
-        let newest: Arc<Mutex<Option<Vec<u8>>>> = Arc::new(Mutex::new(None));
+        let newest: Arc<Mutex<Option<ZBytes>>> = Arc::new(Mutex::new(None));
+        let fingerprint = ZBytes::from(fingerprint.to_vec());
+        let reply_fingerprint = fingerprint.clone();
         let answer = Arc::clone(&newest);
         let reply_key = key.clone();
         let reply_encoding = encoding.clone();
@@ -298,7 +302,7 @@ impl Exporter<'_> {
                     let _ = query
                         .reply(reply_key.clone(), bytes)
                         .encoding(reply_encoding.clone())
-                        .attachment(fingerprint.to_vec())
+                        .attachment(reply_fingerprint.clone())
                         .wait();
                 }
             })
@@ -359,13 +363,14 @@ impl Exporter<'_> {
             }
             let e = &mut self.exports[o.export];
             let Some(out) = &e.out else { continue };
+            let bytes = ZBytes::from(o.bytes);
             if let Ok(mut n) = out.newest.lock() {
-                *n = Some(o.bytes.clone());
+                *n = Some(bytes.clone());
             }
             match out
                 .publisher
-                .put(o.bytes)
-                .attachment(out.fingerprint.to_vec())
+                .put(bytes)
+                .attachment(out.fingerprint.clone())
                 .wait()
             {
                 Ok(()) => {

@@ -116,8 +116,7 @@ pub(crate) fn open_export(
     import_node: u128,
 ) -> Result<Box<dyn ExportPort>, String> {
     let owner: Option<Role> = match kind {
-        TopicKind::Cmd | TopicKind::Pose => crate::keys::owner_of(vehicle, kind),
-        TopicKind::Frame => crate::keys::owner_of(vehicle, kind),
+        TopicKind::Cmd | TopicKind::Pose | TopicKind::Frame => crate::keys::owner_of(vehicle, kind),
         _ => None,
     };
     with_payload!(kind, T => {

@@ -34,7 +34,7 @@ pub struct Hosts {
     pub swarm: Swarm,
     /// The hosts, the first one the hub.
     pub hosts: Vec<Host>,
-    /// Whether the network namespaces were made.
+    /// The network namespaces made so far (deleted when dropped).
     made: Vec<String>,
 }
 

@@ -248,11 +248,13 @@ struct Seen {
     first_hold: BTreeMap<String, u64>,
     /// The newest leader status frame that reached host b.
     leader_frame: u64,
-    /// Consecutive frames f1 and f2 were both in formation.
+    /// Consecutive frames (of f1's statuses) f1 and f2 were both in formation.
     formation_frames: u64,
 }
 
 impl Seen {
+    /// Takes every status that arrived. `formation_frames` counts f1's frames (not calls)
+    /// with both followers' newest state in formation.
     fn take(&mut self, subs: &mut [(String, Subscriber<Status>)], watching_for_hold: bool) {
         for (v, sub) in subs.iter_mut() {
             sub.drain(|s| {
@@ -263,14 +265,16 @@ impl Seen {
                     self.first_hold.entry(v.clone()).or_insert(s.frame);
                 }
                 self.state.insert(v.clone(), (st, s.frame));
+                if v == "f1" {
+                    let both = ["f1", "f2"].iter().all(|f| {
+                        self.state
+                            .get(*f)
+                            .is_some_and(|(s, _)| *s == BrainState::Formation)
+                    });
+                    self.formation_frames = if both { self.formation_frames + 1 } else { 0 };
+                }
             });
         }
-        let both = ["f1", "f2"].iter().all(|f| {
-            self.state
-                .get(*f)
-                .is_some_and(|(s, _)| *s == BrainState::Formation)
-        });
-        self.formation_frames = if both { self.formation_frames + 1 } else { 0 };
     }
 }
 

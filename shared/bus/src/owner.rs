@@ -39,6 +39,23 @@ pub struct ForeignPublisher {
     pub owner_pid: Option<u32>,
 }
 
+/// The node of publisher `origin` on the service of `pubs`, if the service still lists it.
+pub(crate) fn publisher_node<T: Message>(
+    origin: u128,
+    pubs: &PortFactory<ipc::Service, T, ()>,
+) -> Option<iceoryx2::identifiers::UniqueNodeId> {
+    let mut node = None;
+    pubs.dynamic_config().list_publishers(|d| {
+        if d.publisher_id.value() == origin {
+            node = Some(d.node_id);
+            CallbackProgression::Stop
+        } else {
+            CallbackProgression::Continue
+        }
+    });
+    node
+}
+
 /// The owner check (see the module doc).
 #[derive(Debug)]
 pub(crate) struct OwnerGate {
@@ -125,15 +142,7 @@ impl OwnerGate {
             return false;
         }
         // A publisher not seen before: whose node is it, and whose does the claim name?
-        let mut node = None;
-        pubs.dynamic_config().list_publishers(|d| {
-            if d.publisher_id.value() == origin {
-                node = Some(d.node_id);
-                CallbackProgression::Stop
-            } else {
-                CallbackProgression::Continue
-            }
-        });
+        let node = publisher_node(origin, pubs);
         let of_owner = |owner: Option<u128>| node.is_some_and(|n| Some(n.value()) == owner);
         if !of_owner(self.owner_node) {
             match read_claim(&self.claim) {

@@ -297,20 +297,10 @@ impl Exclusion {
         origin: u128,
         pubs: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
     ) -> bool {
-        use iceoryx2::prelude::CallbackProgression;
-        use iceoryx2::service::port_factory::PortFactory as _;
         if let Some(&(_, excluded)) = self.judged.iter().find(|(p, _)| *p == origin) {
             return excluded;
         }
-        let mut node = None;
-        pubs.dynamic_config().list_publishers(|d| {
-            if d.publisher_id.value() == origin {
-                node = Some(d.node_id.value());
-                CallbackProgression::Stop
-            } else {
-                CallbackProgression::Continue
-            }
-        });
+        let node = crate::owner::publisher_node(origin, pubs).map(|n| n.value());
         let excluded = node == Some(self.node);
         if node.is_some() {
             if self.judged.len() == EXCLUSION_MEMORY {

@@ -313,7 +313,21 @@ pub fn layouts_json() -> String {
 /// assert_eq!(fingerprint("echelon::Pose.v0"), None);
 /// ```
 pub fn fingerprint(type_name: &str) -> Option<u64> {
-    let layout = layouts().into_iter().find(|t| t.type_name == type_name)?;
+    // Computed once per process: a receiver asks for every sample it checks.
+    static ALL: std::sync::OnceLock<Vec<(&'static str, u64)>> = std::sync::OnceLock::new();
+    ALL.get_or_init(|| {
+        layouts()
+            .iter()
+            .map(|t| (t.type_name, fingerprint_of(t)))
+            .collect()
+    })
+    .iter()
+    .find(|(name, _)| *name == type_name)
+    .map(|(_, h)| *h)
+}
+
+/// FNV-1a of a layout's text (see [`fingerprint`]).
+fn fingerprint_of(layout: &TypeLayout) -> u64 {
     let mut text = format!("{} {} {}", layout.type_name, layout.size, layout.align);
     for f in &layout.fields {
         text += &format!(
@@ -326,7 +340,7 @@ pub fn fingerprint(type_name: &str) -> Option<u64> {
         h ^= u64::from(b);
         h = h.wrapping_mul(0x0100_0000_01b3);
     }
-    Some(h)
+    h
 }
 
 #[cfg(test)]
