@@ -487,14 +487,23 @@ impl Importer<'_> {
     }
 
     /// Subscribes on Zenoh to the topics brought in that are read here, and drops the
-    /// subscriptions no reader wanted for [`UNSUBSCRIBE_AFTER`].
+    /// subscriptions no reader wanted for [`UNSUBSCRIBE_AFTER`]. A reader that came after the topic's newest sample gets it now: a lockstep plant
+    /// publishes its first truth once, and the mocap waits for it.
     fn follow_interest(&mut self) -> Result<(), RunError> {
-        let read: Vec<(TopicKind, String)> = self
-            .imports
-            .iter()
-            .filter(|(_, i)| i.port.readers_here(self.export_node) > 0)
-            .map(|(t, _)| t.clone())
-            .collect();
+        let mut read = Vec::new();
+        for (topic, i) in self.imports.iter_mut() {
+            let readers = i.port.readers_here(self.export_node);
+            // Cheap when nothing changed (iceoryx2 compares a counter); a reader count alone
+            // would miss one reader replacing another.
+            // A failure (a reader killed mid-connection) is not the bridge's: the next sample's
+            // publish connects again and says what fails.
+            if readers > 0 && i.published > 0 {
+                let _ = i.port.update_connections();
+            }
+            if readers > 0 {
+                read.push(topic.clone());
+            }
+        }
         for topic in read {
             self.want(topic)?;
         }

@@ -140,6 +140,9 @@ pub(crate) trait ImportPort {
     ) -> Result<Result<u64, Refusal>, String>;
     /// How many subscribers of nodes other than `node` (the bridge's export) read it here.
     fn readers_here(&self, node: u128) -> usize;
+    /// Connects the readers that came since the last sample and hands them the newest
+    /// (iceoryx2 does so only at the next publish, which in lockstep may wait for them).
+    fn update_connections(&self) -> Result<(), String>;
 }
 
 impl<T: Message> ImportPort for Publisher<T> {
@@ -161,6 +164,9 @@ impl<T: Message> ImportPort for Publisher<T> {
     }
     fn readers_here(&self, node: u128) -> usize {
         self.subscribers_not_of(node)
+    }
+    fn update_connections(&self) -> Result<(), String> {
+        Publisher::update_connections(self).map_err(|e| e.to_string())
     }
 }
 
