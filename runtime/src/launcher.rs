@@ -20,6 +20,7 @@ use crate::exit::RunError;
 use crate::external_brain::ExternalBrain;
 use crate::fault_schedule::{FaultEnv, FaultScheduler};
 use crate::placement::CpuPlacement;
+use crate::share::{HostFrom, HostShare, share_of};
 use crate::signals::StopFlag;
 use crate::supervisor::{ProcessSpec, Supervisor};
 use echelon_bus::{
@@ -178,6 +179,12 @@ pub struct RunArgs {
     /// before it (or write --foxglove=ADDR).
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = crate::foxglove::DEFAULT_LISTEN)]
     pub foxglove: Option<String>,
+    /// In a scenario that spans hosts (`[[hosts]]`): the host this is. `echelon run --host NAME`
+    /// on each host starts that host's vehicles and its bridge (`echelon-bridge`); the first
+    /// host also runs the mocap and the recorder and prints the summary. Default:
+    /// $ECHELON_HOST.
+    #[arg(long, value_name = "NAME")]
+    pub host: Option<String>,
 }
 
 /// Removes the recorders' reserve files (`.<recording>.reserve`) left in `run_dir`.
@@ -312,13 +319,16 @@ const OBSERVER_LAG: u64 = 8;
 /// that answered frame `frame - 2` published its truth for `frame`, every brain that answered
 /// `frame - 2` its status for `frame - 1` (a brain's status comes before its command, a plant's
 /// truth after its brain's command or its wait for it). Those that did not answer `frame - 2`
-/// are gone or dropped and not waited for.
+/// are gone or dropped and not waited for. With `references`, every brain that published its
+/// reference for `frame - 2` also its reference for `frame - 1` (which it publishes after its
+/// status: on one host both are out before the plants move on, across hosts not always).
 fn settle_frame(
     watched: &mut [Watched],
     vehicles: &[String],
     down: &BTreeSet<FaultTarget>,
     frame: u64,
     timeout: Duration,
+    references: bool,
 ) -> bool {
     let deadline = Instant::now() + timeout;
     loop {
@@ -330,7 +340,10 @@ fn settle_frame(
             let brain_down = down.contains(&FaultTarget::Brain(v.clone()));
             let truth = plant_down || w.truths.back().is_none_or(|t| t.frame + 1 != frame);
             let status = brain_down || w.statuses.back().is_none_or(|s| s.frame + 2 != frame);
-            truth && status
+            let reference = !references
+                || brain_down
+                || w.references.back().is_none_or(|r| r.frame + 2 != frame);
+            truth && status && reference
         });
         if done {
             return true;
@@ -421,6 +434,21 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         );
     }
     let clock = args.clock.unwrap_or(scenario.clock);
+    let env_host = echelon_bus::host_from_env();
+    let host = match (&args.host, &env_host) {
+        (Some(h), _) => Some((h.as_str(), HostFrom::Flag)),
+        (None, Some(h)) => Some((h.as_str(), HostFrom::Env)),
+        (None, None) => None,
+    };
+    let here = share_of(&scenario, host).map_err(RunError::Usage)?;
+    if let Some(h) = &here {
+        refuse_across_hosts(h, args, &faults)?;
+    }
+    // What this launcher starts and watches: every vehicle on one host; on the mocap's host of a
+    // scenario that spans hosts it watches them all (the summary is gathered there) but starts
+    // its own; on another host it starts and watches its own.
+    let flies_here = |v: &str| here.as_ref().is_none_or(|h| h.flies(v));
+    let gathers_summary = here.as_ref().is_none_or(|h| h.runs_mocap);
     for o in &args.observers {
         check_name(o).map_err(|m| RunError::Usage(format!("--observer {o:?}: {m}")))?;
         if ["launcher", "recorder"].contains(&o.as_str()) {
@@ -458,11 +486,17 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     // One launcher per swarm name, and none over a swarm some of whose names are taken (a
     // hand-started vehicle on the same name): refused (exit 3) before anything is made.
     let claim = crate::owners::claim(&swarm, echelon_bus::Role::Launcher)?;
-    let mut roles = vec![echelon_bus::Role::Mocap];
-    if !args.no_record {
-        roles.push(echelon_bus::Role::Recorder("recorder".into()));
+    let mut roles = Vec::new();
+    if gathers_summary {
+        roles.push(echelon_bus::Role::Mocap);
+        if !args.no_record {
+            roles.push(echelon_bus::Role::Recorder("recorder".into()));
+        }
     }
-    for v in &scenario.vehicles {
+    if here.is_some() {
+        roles.push(echelon_bus::Role::Bridge);
+    }
+    for v in scenario.vehicles.iter().filter(|v| flies_here(&v.name)) {
         roles.push(echelon_bus::Role::Brain(v.name.clone()));
         roles.push(echelon_bus::Role::Plant(v.name.clone()));
     }
@@ -496,18 +530,45 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         },
         run_dir.display()
     );
+    if let Some(h) = &here {
+        crate::say!(
+            "echelon: host {:?}: {}{}",
+            h.host,
+            if h.vehicles.is_empty() {
+                "no vehicle".to_string()
+            } else {
+                format!("vehicles {}", h.vehicles.join(", "))
+            },
+            if h.runs_mocap {
+                ", the mocap and the recorder; the summary is gathered here".to_string()
+            } else {
+                format!(
+                    "; the mocap, the recorder and the summary are on host {:?}",
+                    h.mocap_host
+                )
+            }
+        );
+    }
+    // The vehicles this launcher watches: all of them where the summary is gathered.
+    let watched_vehicles: Vec<&echelon_core::scenario::VehicleConfig> = scenario
+        .vehicles
+        .iter()
+        .filter(|v| gathers_summary || flies_here(&v.name))
+        .collect();
 
     // Watch the bus before anything flies.
     let bus = Bus::open(&swarm, "launcher").map_err(|e| RunError::failed("opening the bus", e))?;
     let observer = "launcher";
-    let mut ack: Publisher<Tick> = bus
-        .publisher::<Tick>(observer, TopicKind::Frame)
+    // Only the mocap's host acknowledges frames: the clock waits for the launcher there.
+    let mut ack: Option<Publisher<Tick>> = gathers_summary
+        .then(|| bus.publisher::<Tick>(observer, TopicKind::Frame))
+        .transpose()
         .map_err(|e| RunError::failed("acknowledgement publisher", e))?;
     let mut tick_sub = bus
         .subscriber::<Tick>(CLOCK_SOURCE, TopicKind::Frame)
         .map_err(|e| RunError::failed("clock subscriber", e))?;
     let mut watched = Vec::new();
-    for v in &scenario.vehicles {
+    for v in &watched_vehicles {
         let e = |w: &str| format!("{w} subscriber of {}", v.name);
         watched.push(Watched {
             truth: bus
@@ -565,15 +626,16 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
         names,
     )?;
     // `echelon inject`'s requests for this swarm.
-    let mut requests = bus
-        .subscriber::<FaultEvent>(FAULT_SOURCE, TopicKind::Fault)
+    // (Only where the faults are applied: the mocap's host of a scenario that spans hosts.)
+    let mut requests = gathers_summary
+        .then(|| bus.subscriber::<FaultEvent>(FAULT_SOURCE, TopicKind::Fault))
+        .transpose()
         .map_err(|e| RunError::failed("fault request subscriber", e))?;
-    let followers: Vec<bool> = scenario
-        .vehicles
+    let followers: Vec<bool> = watched_vehicles
         .iter()
         .map(|v| v.leader.is_some())
         .collect();
-    let vehicle_names: Vec<String> = scenario.vehicles.iter().map(|v| v.name.clone()).collect();
+    let vehicle_names: Vec<String> = watched_vehicles.iter().map(|v| v.name.clone()).collect();
     let mut acked: Option<u64> = None;
     let mut pacing = false;
 
@@ -611,7 +673,21 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     // not be written (a full disk) and the recording stopped.
     let mut recorder_lines = None;
     let mut recording_stopped: Option<RecordingStopped> = None;
-    if !args.no_record {
+    // First, so that the processes of this host reach the others' from their first sample.
+    if let Some(h) = &here {
+        let mut bridge_args = vec!["--swarm".to_string(), swarm.clone()];
+        bridge_args.extend(h.bridge_args.iter().cloned());
+        sup.spawn(spec(
+            "echelon-bridge".into(),
+            ProcessKind::Bridge,
+            None,
+            "echelon-bridge",
+            bridge_args,
+            "bridge.log".into(),
+        ))?;
+    }
+    let records = !args.no_record && gathers_summary;
+    if records {
         let rec_args = vec![
             "--swarm".to_string(),
             swarm.clone(),
@@ -673,15 +749,22 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
             mocap_args.extend(["--patient-observers".to_string(), observer.to_string()]);
         }
     }
-    sup.spawn(spec(
-        "mocap-emulator".into(),
-        ProcessKind::Mocap,
-        None,
-        "mocap-emulator",
-        mocap_args,
-        "mocap-emulator.log".into(),
-    ))?;
-    for (v, ext) in scenario.vehicles.iter().zip(&external) {
+    if gathers_summary {
+        sup.spawn(spec(
+            "mocap-emulator".into(),
+            ProcessKind::Mocap,
+            None,
+            "mocap-emulator",
+            mocap_args,
+            "mocap-emulator.log".into(),
+        ))?;
+    }
+    for (v, ext) in scenario
+        .vehicles
+        .iter()
+        .zip(&external)
+        .filter(|(v, _)| flies_here(&v.name))
+    {
         // The hand-over part on the command line, so that the log shows it (the brain would
         // read the same from the scenario).
         let handover = match scenario.handover_of(&v.name) {
@@ -723,7 +806,7 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     }
     // Plants last: in lockstep their first truths start the clock, so every brain is up by then.
     let plant_wait = plant_wait_ms.to_string();
-    for v in &scenario.vehicles {
+    for v in scenario.vehicles.iter().filter(|v| flies_here(&v.name)) {
         let mut plant_args = common(&["--vehicle", &v.name]);
         if clock == ClockMode::Lockstep {
             plant_args.extend(["--barrier-timeout-ms".to_string(), plant_wait.clone()]);
@@ -744,6 +827,11 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     let mut last_tick: Option<Tick> = None;
     let mut processed: Option<u64> = None;
     let started = Instant::now();
+    // Another host's launcher may be started a while before the mocap's, by hand.
+    let first_frame_within = Duration::from_secs(match &here {
+        Some(h) if !h.runs_mocap => 120,
+        _ => 30,
+    });
     // The wall time of the newest new frame, for the stall timeout.
     let mut last_progress = Instant::now();
     let stall_timeout = Duration::from_secs_f64(scenario.supervision.stall_timeout_s);
@@ -787,11 +875,21 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                 heard_from_recorder(&line, &mut recording_stopped, tty);
             }
         }
-        if last_tick.is_none() && started.elapsed() > Duration::from_secs(30) {
-            return Err(RunError::Failed(format!(
-                "no frame from the mocap emulator after 30 s; see the logs in {}",
-                logs.display()
-            )));
+        if last_tick.is_none() && started.elapsed() > first_frame_within {
+            return Err(RunError::Failed(match &here {
+                Some(h) if !h.runs_mocap => format!(
+                    "no frame from the mocap emulator of host {:?} after {} s: is `echelon run --host {}` flying there, and do the bridges reach each other? See the logs in {} (bridge.log)",
+                    h.mocap_host,
+                    first_frame_within.as_secs(),
+                    h.mocap_host,
+                    logs.display()
+                ),
+                _ => format!(
+                    "no frame from the mocap emulator after {} s; see the logs in {}",
+                    first_frame_within.as_secs(),
+                    logs.display()
+                ),
+            }));
         }
         // While the launcher paces the clock by the brains' statuses it polls them.
         let outcome = waiter
@@ -812,6 +910,20 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                 && processed.is_none_or(|p| prev.frame > p)
             {
                 let k = prev.frame;
+                // Across hosts a remote brain's status and reference of frame k may come after
+                // the clock's frame k + 1 (its bridge may carry its plant's truth, which let the
+                // clock on, first): in lockstep, wait for them as the fault scheduler does, so
+                // that the summary is the one-host summary (no faults fly across hosts).
+                if clock == ClockMode::Lockstep && here.is_some() && gathers_summary {
+                    settle_frame(
+                        &mut watched,
+                        &vehicle_names,
+                        &BTreeSet::new(),
+                        tick.frame,
+                        Duration::from_millis(plant_wait_ms),
+                        true,
+                    );
+                }
                 let samples: Vec<Option<VehicleSample>> = watched
                     .iter()
                     .map(|w| {
@@ -845,7 +957,9 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                         })
                     })
                     .collect();
-                summary.add_frame(prev.time_s, &samples);
+                if gathers_summary {
+                    summary.add_frame(prev.time_s, &samples);
+                }
                 let in_formation = samples.iter().zip(&followers).all(|(s, follower)| {
                     !follower || s.is_some_and(|s| s.state == BrainState::Formation.as_str())
                 });
@@ -864,17 +978,19 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
             }
         }
         if let Some(t) = last_tick {
-            requests.drain(|e| {
-                if let Some(o) = e.occurrence()
-                    && o.phase == Phase::Requested
-                {
-                    let fault = Fault::live(&o, scenario.mocap.rate_hz);
-                    scheduler.inject(fault, o.frame.max(t.frame + 1));
-                }
-            });
+            if let Some(r) = requests.as_mut() {
+                r.drain(|e| {
+                    if let Some(o) = e.occurrence()
+                        && o.phase == Phase::Requested
+                    {
+                        let fault = Fault::live(&o, scenario.mocap.rate_hz);
+                        scheduler.inject(fault, o.frame.max(t.frame + 1));
+                    }
+                });
+            }
             if !scheduler.is_idle() {
                 let mut settle = |frame: u64, down: &BTreeSet<FaultTarget>, timeout: Duration| {
-                    settle_frame(&mut watched, &vehicle_names, down, frame, timeout)
+                    settle_frame(&mut watched, &vehicle_names, down, frame, timeout, false)
                 };
                 let mut env = FaultEnv {
                     sup: &mut sup,
@@ -899,13 +1015,15 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                 .fold(t.frame, u64::min)
                 .max(acked.unwrap_or(0));
             acked = Some(frame);
-            ack.publish(&Tick {
-                frame,
-                time_s: t.time_s,
-                dt_s: t.dt_s,
-                ..Tick::default()
-            })
-            .map_err(|e| RunError::failed("acknowledging", e))?;
+            if let Some(ack) = ack.as_mut() {
+                ack.publish(&Tick {
+                    frame,
+                    time_s: t.time_s,
+                    dt_s: t.dt_s,
+                    ..Tick::default()
+                })
+                .map_err(|e| RunError::failed("acknowledging", e))?;
+            }
             if !args.quiet
                 && last_line.elapsed() > Duration::from_millis(if tty { 250 } else { 5000 })
             {
@@ -916,7 +1034,7 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                     .fold(0.0_f64, |a, b| a.max(*b));
                 let states: Vec<String> = watched
                     .iter()
-                    .zip(&scenario.vehicles)
+                    .zip(&watched_vehicles)
                     .map(|(w, v)| {
                         let st = w
                             .statuses
@@ -1006,8 +1124,14 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     let result = summary.finish();
     // The table is printed before the summary file is written, but a closed standard output
     // must not lose the file: its error is returned after.
-    let printed = crate::out!("{}", result.table())
-        .and_then(|()| match (&recording_stopped, args.no_record) {
+    let printed = match &here {
+        Some(h) if !h.runs_mocap => crate::outln!(
+            "summary: gathered on host {:?}, which runs the mocap",
+            h.mocap_host
+        ),
+        _ => crate::out!("{}", result.table()),
+    }
+    .and_then(|()| match (&recording_stopped, !records) {
             (_, true) => Ok(()),
             (None, false) => crate::outln!(
                 "recording: {} (echelon plot / report / export it)",
@@ -1083,6 +1207,38 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     summary_written?;
     printed?;
     Ok(result)
+}
+
+/// What a launcher of a scenario that spans hosts refuses: faults (it applies them to the
+/// processes it started, and those of a fault may fly on another host), and on any host but the
+/// mocap's what only the mocap's host does (`--summary`, `--observer`).
+fn refuse_across_hosts(
+    here: &HostShare,
+    args: &RunArgs,
+    faults: &[echelon_core::faults::Fault],
+) -> Result<(), RunError> {
+    if !faults.is_empty() {
+        return Err(RunError::Usage(format!(
+            "the scenario spans hosts and has {} [[faults]]: faults are not applied across hosts yet (fly them on one host)",
+            faults.len()
+        )));
+    }
+    if here.runs_mocap {
+        return Ok(());
+    }
+    let only_there = |flag: &str| {
+        RunError::Usage(format!(
+            "{flag}: the summary and the clock are on host {:?} (the mocap's); give it to `echelon run --host {}` there",
+            here.mocap_host, here.mocap_host
+        ))
+    };
+    if args.summary.is_some() {
+        return Err(only_there("--summary"));
+    }
+    if !args.observers.is_empty() {
+        return Err(only_there("--observer"));
+    }
+    Ok(())
 }
 
 /// One line of the recorder's standard output: a stopped recording is said once, with when and

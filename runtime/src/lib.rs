@@ -5,7 +5,8 @@
 //! [`brain`] (a leader or a follower; [`external_brain`] is a scenario's own brain command, such
 //! as the Python follower), and [`launcher`] (`echelon run`, whose processes
 //! [`supervisor`] starts, restarts and stops; [`campaign`] flies many runs of it), and
-//! [`rogue`], the rogue publishers of the faults `flood` and `nan`. Each binary's `main`
+//! [`rogue`], the rogue publishers of the faults `flood` and `nan`; [`share`] is which part of a
+//! scenario that spans hosts flies here. Each binary's `main`
 //! parses its arguments with clap and calls `run` here; [`exit`] maps errors to exit codes in
 //! one place. Every process's diagnostics on standard error go through [`say!`] (from the bus
 //! crate, re-exported here), which never panics: a line that cannot be written (a full disk, a
@@ -40,6 +41,7 @@ pub mod placement;
 pub mod plant;
 pub mod procfs;
 pub mod rogue;
+pub mod share;
 pub mod signals;
 pub mod supervisor;
 

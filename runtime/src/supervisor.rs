@@ -498,35 +498,47 @@ impl Supervisor {
     }
 
     /// SIGTERM (and SIGCONT, for a frozen one) to every live process (in reverse start order),
-    /// SIGKILL after `grace`, reap all;
-    /// no process is restarted from now on. Returns the names of those killed.
+    /// SIGKILL after `grace`, reap all; a bridge only once the others have gone (each wave with
+    /// its own `grace`). No process is restarted from now on. Returns the names of those killed.
     pub fn stop_all(&mut self, grace: Duration) -> Vec<String> {
         self.stopping = true;
-        for p in self.procs.iter_mut().rev() {
+        // A host's bridge last: what its processes published last (the clock's final frame)
+        // still reaches the other hosts.
+        let mut killed = self.stop_where(grace, |k| k != ProcessKind::Bridge);
+        killed.extend(self.stop_where(grace, |k| k == ProcessKind::Bridge));
+        killed
+    }
+
+    /// Stops the processes whose kind passes `which` (SIGTERM, SIGKILL after `grace`); the
+    /// names of those killed.
+    fn stop_where(&mut self, grace: Duration, which: impl Fn(ProcessKind) -> bool) -> Vec<String> {
+        let mut any = false;
+        for p in self.procs.iter_mut().rev().filter(|p| which(p.spec.kind)) {
             match &p.life {
                 Life::Running(c) => {
                     // A frozen process (SIGSTOP) handles its SIGTERM once it runs again.
                     send(c.id(), libc::SIGTERM);
                     send(c.id(), libc::SIGCONT);
+                    any = true;
                 }
                 // Its restart was due after the end: it had not failed for good.
                 Life::Restarting(_) => p.life = Life::Stopped,
                 _ => {}
             }
         }
-        let deadline = Instant::now() + grace;
         let mut killed = Vec::new();
+        if !any {
+            return killed;
+        }
+        let deadline = Instant::now() + grace;
         loop {
             self.poll();
-            if !self
-                .procs
-                .iter()
-                .any(|p| matches!(p.life, Life::Running(_)))
-            {
+            let running = |p: &&Proc| which(p.spec.kind) && matches!(p.life, Life::Running(_));
+            if !self.procs.iter().any(|p| running(&p)) {
                 break;
             }
             if Instant::now() >= deadline {
-                for p in &mut self.procs {
+                for p in self.procs.iter_mut().filter(|p| which(p.spec.kind)) {
                     if let Life::Running(c) = &mut p.life {
                         let _ = c.kill();
                         let _ = c.wait();

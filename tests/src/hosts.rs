@@ -1,9 +1,11 @@
-//! Several hosts on one machine, for the bridge's tests: each host is a Linux network namespace
-//! of its own (made by the test, as root), joined to the first host by a veth pair with test
-//! addresses, with its own iceoryx2 root folder and host name (`ECHELON_HOST`, and so its own
-//! prefix in `/dev/shm`): nothing passes between two hosts but what goes over their link.
-//! Dropping [`Hosts`] stops every process it started, removes every host's iceoryx2 namespace,
-//! and deletes the network namespaces (and with them the veth pairs), also when the test failed.
+//! Several hosts on one machine, for the bridge's tests and benchmarks: each host is a Linux
+//! network namespace of its own (made as root), joined to the first host by a veth pair with
+//! test addresses, with its own iceoryx2 root folder and host name (`ECHELON_HOST`, and so its
+//! own prefix in `/dev/shm`): nothing passes between two hosts but what goes over their link.
+//! [`Net`] is the hosts alone (dropping it deletes the network namespaces, and with them the
+//! veth pairs, and the root folders); [`Hosts`] is a [`Net`] with a test's [`Swarm`] on it:
+//! dropping it stops every process it started, removes every host's iceoryx2 namespace, and
+//! then drops the [`Net`], also when the test failed.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -28,14 +30,21 @@ pub struct Host {
 }
 
 /// Hosts joined in a star around the first one: host `i > 0` is `10.99.i.2`, and the first host
-/// is `10.99.i.1` on the link to it.
-pub struct Hosts {
-    /// The processes, all of the one swarm.
-    pub swarm: Swarm,
+/// is `10.99.i.1` on the link to it. No processes: whoever starts processes on them stops those
+/// before dropping this (which deletes the namespaces and the hosts' root folders).
+pub struct Net {
     /// The hosts, the first one the hub.
     pub hosts: Vec<Host>,
     /// The network namespaces made so far (deleted when dropped).
     made: Vec<String>,
+}
+
+/// Hosts with a test's swarm on them (see the module's docs).
+pub struct Hosts {
+    /// The processes, all of the one swarm.
+    pub swarm: Swarm,
+    /// The hosts.
+    pub net: Net,
 }
 
 fn ip(args: &[&str]) -> Result<(), String> {
@@ -60,35 +69,25 @@ pub fn can_make_hosts() -> bool {
     unsafe { libc::geteuid() == 0 }
 }
 
-impl Hosts {
-    /// Makes hosts `names` for test `tag`, or `None` (after the notice of
-    /// [`crate::skip_outside_ci`], which fails under CI) when not root.
-    pub fn new(tag: &str, names: &[&str]) -> Option<Hosts> {
-        if !can_make_hosts() {
-            crate::skip_outside_ci(
-                tag,
-                "making network namespaces needs root",
-                "CI runs as root",
-            );
-            return None;
-        }
+impl Net {
+    /// Makes hosts `names` (as root), or says what failed (what was made so far is removed).
+    pub fn new(names: &[&str]) -> Result<Net, String> {
         static N: AtomicU32 = AtomicU32::new(0);
         let n = N.fetch_add(1, Ordering::Relaxed);
         let pid = std::process::id();
-        let swarm = Swarm::new(tag);
-        let mut me = Hosts {
-            swarm,
+        let mut me = Net {
             hosts: Vec::new(),
             made: Vec::new(),
         };
         for (i, name) in names.iter().enumerate() {
             let netns = format!("e{pid}x{n}{name}");
-            ip(&["netns", "add", &netns]).expect("making a network namespace");
+            ip(&["netns", "add", &netns])?;
             me.made.push(netns.clone());
-            ip(&["-n", &netns, "link", "set", "lo", "up"]).expect("loopback up");
+            ip(&["-n", &netns, "link", "set", "lo", "up"])?;
             // Short: `<root>/<swarm>/` must fit iceoryx2's socket paths.
             let root = PathBuf::from(format!("/tmp/eh{pid}x{n}{name}"));
-            std::fs::create_dir_all(&root).expect("host root folder");
+            std::fs::create_dir_all(&root)
+                .map_err(|e| format!("host root folder {}: {e}", root.display()))?;
             me.hosts.push(Host {
                 name: name.to_string(),
                 netns,
@@ -108,8 +107,7 @@ impl Hosts {
             ip(&[
                 "link", "add", &hub_end, "netns", &hub, "type", "veth", "peer", "name", &end,
                 "netns", &me_ns,
-            ])
-            .expect("making a veth pair");
+            ])?;
             let (hub_addr, addr) = (format!("10.99.{i}.1"), format!("10.99.{i}.2"));
             ip(&[
                 "-n",
@@ -119,9 +117,8 @@ impl Hosts {
                 &format!("{hub_addr}/24"),
                 "dev",
                 &hub_end,
-            ])
-            .expect("hub address");
-            ip(&["-n", &hub, "link", "set", &hub_end, "up"]).expect("hub link up");
+            ])?;
+            ip(&["-n", &hub, "link", "set", &hub_end, "up"])?;
             ip(&[
                 "-n",
                 &me_ns,
@@ -130,21 +127,15 @@ impl Hosts {
                 &format!("{addr}/24"),
                 "dev",
                 &end,
-            ])
-            .expect("host address");
-            ip(&["-n", &me_ns, "link", "set", &end, "up"]).expect("host link up");
+            ])?;
+            ip(&["-n", &me_ns, "link", "set", &end, "up"])?;
             if i == 1 {
                 me.hosts[0].address = hub_addr;
             }
             me.hosts[i].address = addr;
             me.hosts[i].link = Some(end);
         }
-        Some(me)
-    }
-
-    /// The swarm's name.
-    pub fn name(&self) -> String {
-        self.swarm.name.clone()
+        Ok(me)
     }
 
     /// The first host's address on the link to host `i`.
@@ -167,27 +158,25 @@ impl Hosts {
         )
     }
 
-    /// Starts `bin` with `args` (and `--swarm`) on host `i`; its index in [`Hosts::swarm`].
-    pub fn start(&mut self, i: usize, label: &str, bin: &str, args: &[&str]) -> usize {
-        let (wrapper, env) = self.on(i);
-        self.swarm.start_wrapped(label, &wrapper, &env, bin, args)
-    }
-
-    /// Opens the swarm's bus on host `i` as node `node` (this test process is not in the
+    /// Opens swarm `swarm`'s bus on host `i` as node `node` (the calling process is not in the
     /// host's network namespace, which shared memory does not need).
-    pub fn bus(&self, i: usize, node: &str) -> echelon_bus::Bus {
+    pub fn bus(
+        &self,
+        i: usize,
+        swarm: &str,
+        node: &str,
+    ) -> Result<echelon_bus::Bus, echelon_bus::BusOpenError> {
         let h = &self.hosts[i];
-        echelon_bus::Bus::open_on(&h.root, Some(&h.name), &self.swarm.name, node)
-            .expect("opening a host's bus")
+        echelon_bus::Bus::open_on(&h.root, Some(&h.name), swarm, node)
     }
 
     /// Sets host `i`'s link to the first host down (`false`) or up.
-    pub fn set_link(&self, i: usize, up: bool) {
+    pub fn set_link(&self, i: usize, up: bool) -> Result<(), String> {
         let h = &self.hosts[i];
         let link = h
             .link
             .as_deref()
-            .expect("the first host has no link of its own");
+            .ok_or("the first host has no link of its own")?;
         ip(&[
             "-n",
             &h.netns,
@@ -196,19 +185,22 @@ impl Hosts {
             link,
             if up { "up" } else { "down" },
         ])
-        .expect("setting a link");
+    }
+
+    /// Removes swarm `swarm`'s iceoryx2 namespace on every host (after its processes are
+    /// gone); says what could not be removed.
+    pub fn remove_swarm(&self, swarm: &str) {
+        for h in &self.hosts {
+            if let Err(e) = echelon_bus::remove_namespace_on(&h.root, Some(&h.name), swarm) {
+                eprintln!("host {}: cannot remove the swarm's namespace: {e}", h.name);
+            }
+        }
     }
 }
 
-impl Drop for Hosts {
+impl Drop for Net {
     fn drop(&mut self) {
-        self.swarm.stop_all();
         for h in &self.hosts {
-            if let Err(e) =
-                echelon_bus::remove_namespace_on(&h.root, Some(&h.name), &self.swarm.name)
-            {
-                eprintln!("host {}: cannot remove the swarm's namespace: {e}", h.name);
-            }
             let _ = std::fs::remove_dir(&h.root);
         }
         for ns in &self.made {
@@ -216,5 +208,80 @@ impl Drop for Hosts {
                 eprintln!("{e}");
             }
         }
+    }
+}
+
+impl Hosts {
+    /// Makes hosts `names` for test `tag`, or `None` (after the notice of
+    /// [`crate::skip_outside_ci`], which fails under CI) when not root.
+    pub fn new(tag: &str, names: &[&str]) -> Option<Hosts> {
+        if !can_make_hosts() {
+            crate::skip_outside_ci(
+                tag,
+                "making network namespaces needs root",
+                "CI runs as root",
+            );
+            return None;
+        }
+        let net = Net::new(names).unwrap_or_else(|e| panic!("making the hosts: {e}"));
+        Some(Hosts {
+            swarm: Swarm::new(tag),
+            net,
+        })
+    }
+
+    /// The hosts, the first one the hub.
+    pub fn hosts(&self) -> &[Host] {
+        &self.net.hosts
+    }
+
+    /// The swarm's name.
+    pub fn name(&self) -> String {
+        self.swarm.name.clone()
+    }
+
+    /// The first host's address on the link to host `i`.
+    pub fn hub_address_for(&self, i: usize) -> String {
+        self.net.hub_address_for(i)
+    }
+
+    /// The command prefix and environment of a process on host `i`.
+    pub fn on(&self, i: usize) -> (Vec<String>, Vec<(String, String)>) {
+        self.net.on(i)
+    }
+
+    /// Starts `bin` with `args` (and `--swarm`) on host `i`; its index in [`Hosts::swarm`].
+    pub fn start(&mut self, i: usize, label: &str, bin: &str, args: &[&str]) -> usize {
+        let (wrapper, env) = self.on(i);
+        self.swarm.start_wrapped(label, &wrapper, &env, bin, args)
+    }
+
+    /// Starts `bin` with exactly `args` on host `i` (for `echelon run ... --swarm NAME`, whose
+    /// subcommand comes first); its index in [`Hosts::swarm`].
+    pub fn start_exactly(&mut self, i: usize, label: &str, bin: &str, args: &[&str]) -> usize {
+        let (wrapper, env) = self.on(i);
+        self.swarm
+            .start_wrapped_exactly(label, &wrapper, &env, bin, args)
+    }
+
+    /// Opens the swarm's bus on host `i` as node `node` (this test process is not in the
+    /// host's network namespace, which shared memory does not need).
+    pub fn bus(&self, i: usize, node: &str) -> echelon_bus::Bus {
+        self.net
+            .bus(i, &self.swarm.name, node)
+            .expect("opening a host's bus")
+    }
+
+    /// Sets host `i`'s link to the first host down (`false`) or up.
+    pub fn set_link(&self, i: usize, up: bool) {
+        self.net.set_link(i, up).expect("setting a link");
+    }
+}
+
+impl Drop for Hosts {
+    fn drop(&mut self) {
+        self.swarm.stop_all();
+        self.net.remove_swarm(&self.swarm.name);
+        // then the fields: the swarm (nothing left to stop), the net (namespaces deleted)
     }
 }

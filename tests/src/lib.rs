@@ -142,6 +142,26 @@ pub fn skip_outside_ci(test: &str, why: &str, ci_fix: &str) {
     eprintln!("SKIPPED {test}: {why}");
 }
 
+/// The path of a `python3` that imports every one of `modules` (its `sys.executable`, so that a
+/// process started with it is Python itself, whose pid is the one to stop), or `None`.
+pub fn python_with(modules: &[&str]) -> Option<PathBuf> {
+    let out = Command::new("python3")
+        .arg("-c")
+        .arg(format!(
+            "import sys\n{}\nprint(sys.executable)",
+            modules
+                .iter()
+                .map(|m| format!("import {m}"))
+                .collect::<Vec<_>>()
+                .join("\n")
+        ))
+        .stderr(Stdio::null())
+        .output()
+        .ok()?;
+    let path = String::from_utf8(out.stdout).ok()?;
+    (out.status.success() && !path.trim().is_empty()).then(|| PathBuf::from(path.trim()))
+}
+
 /// A swarm name unique to this test and process: short, as iceoryx2's socket paths are.
 pub fn unique_swarm(tag: &str) -> String {
     static N: AtomicU32 = AtomicU32::new(0);
@@ -223,10 +243,17 @@ impl Swarm {
 
     /// Starts binary `bin` with `args` (the swarm is passed as `--swarm`); returns its index.
     pub fn start(&mut self, label: &str, bin: &str, args: &[&str]) -> usize {
-        let name = self.name.clone();
-        let mut all = vec!["--swarm", name.as_str()];
-        all.extend_from_slice(args);
-        self.start_exactly(label, bin, &all)
+        let all = self.with_swarm(args);
+        self.start_exactly(label, bin, &refs(&all))
+    }
+
+    /// `--swarm NAME` and `args`.
+    fn with_swarm(&self, args: &[&str]) -> Vec<String> {
+        ["--swarm", self.name.as_str()]
+            .iter()
+            .chain(args)
+            .map(|s| s.to_string())
+            .collect()
     }
 
     /// Starts binary `bin` with `args` (the swarm is passed as `--swarm`) and its standard
@@ -238,10 +265,8 @@ impl Swarm {
         args: &[&str],
         stderr: Stdio,
     ) -> usize {
-        let name = self.name.clone();
-        let mut all = vec!["--swarm", name.as_str()];
-        all.extend_from_slice(args);
-        self.spawn(label, bin, &all, Some(stderr))
+        let all = self.with_swarm(args);
+        self.spawn(label, bin, &refs(&all), Some(stderr))
     }
 
     /// Starts binary `bin` with exactly `args` (for `echelon run ... --swarm NAME`, whose
@@ -264,10 +289,20 @@ impl Swarm {
         bin: &str,
         args: &[&str],
     ) -> usize {
-        let name = self.name.clone();
-        let mut all = vec!["--swarm", name.as_str()];
-        all.extend_from_slice(args);
-        self.spawn_wrapped(label, wrapper, env, bin, &all, None)
+        let all = self.with_swarm(args);
+        self.start_wrapped_exactly(label, wrapper, env, bin, &refs(&all))
+    }
+
+    /// [`Swarm::start_wrapped`] with exactly `args` (for `echelon run ... --swarm NAME`).
+    pub fn start_wrapped_exactly(
+        &mut self,
+        label: &str,
+        wrapper: &[String],
+        env: &[(String, String)],
+        bin: &str,
+        args: &[&str],
+    ) -> usize {
+        self.spawn_wrapped(label, wrapper, env, bin, args, None)
     }
 
     fn spawn_wrapped(
@@ -579,19 +614,24 @@ pub fn echelon_run(tag: &str, args: &[&str]) -> Run {
 /// text is equal bits). On a mismatch it names the first line that differs and writes the new
 /// summary beside the reference as `<name>.new`, for review.
 pub fn assert_matches_reference(run: &Run, name: &str) {
+    assert_summary_matches_reference(&run.summary_json, name);
+}
+
+/// [`assert_matches_reference`] of a summary's JSON text (`echelon run --summary FILE`'s).
+pub fn assert_summary_matches_reference(summary_json: &str, name: &str) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("reference")
         .join(name);
     let want = std::fs::read_to_string(&path)
         .unwrap_or_else(|e| panic!("reading reference summary {}: {e}", path.display()));
-    if want.trim_end() == run.summary_json.trim_end() {
+    if want.trim_end() == summary_json.trim_end() {
         return;
     }
     let new = path.with_extension("json.new");
-    let _ = std::fs::write(&new, &run.summary_json);
+    let _ = std::fs::write(&new, summary_json);
     let (line, (a, b)) = want
         .lines()
-        .zip(run.summary_json.lines())
+        .zip(summary_json.lines())
         .enumerate()
         .find(|(_, (a, b))| a != b)
         .map(|(i, p)| (i + 1, p))
@@ -601,6 +641,11 @@ pub fn assert_matches_reference(run: &Run, name: &str) {
         path.display(),
         new.display()
     );
+}
+
+/// The strings of `v` as `&str`s.
+pub fn refs(v: &[String]) -> Vec<&str> {
+    v.iter().map(String::as_str).collect()
 }
 
 /// Writes a scenario (TOML text) into `dir` and returns its path as a string.

@@ -8,9 +8,10 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use echelon_bus::{Bus, CLOCK_SOURCE, Subscriber, TopicKind};
+use echelon_core::scenario::{HostConfig, Scenario};
 use echelon_messages::{BrainState, Pose, Status, Tick, Truth};
-use echelon_tests::Swarm;
 use echelon_tests::hosts::Hosts;
+use echelon_tests::{Swarm, assert_summary_matches_reference, refs, write_scenario};
 
 const VEHICLES: [&str; 3] = ["leader", "f1", "f2"];
 
@@ -27,10 +28,6 @@ const FRAMES: u64 = 1200;
 
 fn with(extra: &[&str]) -> Vec<String> {
     COMMON.iter().chain(extra).map(|s| s.to_string()).collect()
-}
-
-fn refs(v: &[String]) -> Vec<&str> {
-    v.iter().map(String::as_str).collect()
 }
 
 /// The flags of a real-time flight of `scenario` (a name or a file).
@@ -278,6 +275,91 @@ impl Seen {
     }
 }
 
+/// `echelon run --host a` and `echelon run --host b` of one scenario file (Section 4 with f1 and
+/// f2 on host b, seed 1, 60 s in lockstep) fly one swarm: each starts its host's share and its
+/// bridge, b's launcher ends with the flight and says where the summary is, and the summary
+/// that a's launcher gathers is, byte for byte, the committed one-host reference of the same
+/// seed (`tests/reference/section-4-seed-1-60s.json`, which `section_4_experiment_in_lockstep`
+/// checks on one host).
+#[test]
+fn echelon_run_on_each_host_flies_the_one_host_summary() {
+    let _serial = serial();
+    let Some(mut hosts) = Hosts::new("runhosts", &["a", "b"]) else {
+        return;
+    };
+    let mut scenario = Scenario::parse_builtin("section-4").expect("built-in");
+    scenario.hosts = [0, 1]
+        .into_iter()
+        .map(|i| HostConfig {
+            name: hosts.hosts()[i].name.clone(),
+            endpoint: format!("tcp/{}:7447", hosts.hosts()[i].address),
+            listen: None,
+        })
+        .collect();
+    for v in &mut scenario.vehicles[1..] {
+        v.host = Some("b".into());
+    }
+    let dir = hosts.swarm.dir.path().to_path_buf();
+    let file = write_scenario(&dir, "two-hosts", &scenario.to_toml());
+    let swarm = hosts.name();
+    let summary = dir.join("summary.json").display().to_string();
+    let run = |host: &str| -> Vec<String> {
+        let run_dir = dir.join(format!("run-{host}")).display().to_string();
+        [
+            "run",
+            &file,
+            "--host",
+            host,
+            "--swarm",
+            &swarm,
+            "--clock",
+            "lockstep",
+            "--seed",
+            "1",
+            "--duration-s",
+            "60",
+            "--barrier-timeout-ms",
+            "20000",
+            "--quiet",
+            "--run-dir",
+            &run_dir,
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    };
+    // b first: its launcher waits for a's clock.
+    let b = hosts.start_exactly(1, "run-b", "echelon", &refs(&run("b")));
+    let mut on_a = run("a");
+    on_a.extend(["--summary".to_string(), summary.clone()]);
+    let a = hosts.start_exactly(0, "run-a", "echelon", &refs(&on_a));
+    for (i, host) in [(a, "a"), (b, "b")] {
+        let status = hosts.swarm.wait(i, Duration::from_secs(240));
+        assert!(
+            status.is_some_and(|s| s.success()),
+            "echelon run --host {host}: {status:?}\n{}",
+            hosts.swarm.report()
+        );
+    }
+    let log_b = hosts.swarm.log(b);
+    assert!(
+        log_b
+            .contains("vehicles f1, f2; the mocap, the recorder and the summary are on host \"a\"")
+            && log_b.contains("summary: gathered on host \"a\""),
+        "{log_b}"
+    );
+    for bridge in ["run-a", "run-b"] {
+        let log = std::fs::read_to_string(dir.join(bridge).join("logs").join("bridge.log"))
+            .expect("the bridge's log");
+        assert!(
+            log.contains("echelon-bridge: stopped:") && log.contains(" 0 refused"),
+            "{log}"
+        );
+    }
+    let summary_json = std::fs::read_to_string(&summary).expect("a's summary");
+    assert_summary_matches_reference(&summary_json, "section-4-seed-1-60s.json");
+}
+
 /// The Section 4 swarm in real time, the leader (brain and plant) on host a, the mocap and both
 /// followers on host b, cut apart for 2 s (`cut`). The followers hold within 3 frames of the
 /// leader's last status that reached them; the leader's plant, without commands (its poses
@@ -472,7 +554,7 @@ fn added_latency_of_0_5_20_and_50_ms_each_way() {
     let rt = real_time(&scenario);
     let a_end = format!("{}:7447", hosts.hub_address_for(1));
     let relay = echelon_tests::relay::Relay::start(
-        &hosts.hosts[1].netns,
+        &hosts.hosts()[1].netns,
         "127.0.0.1:17447".parse().expect("address"),
         a_end.parse().expect("address"),
         Duration::ZERO,
@@ -646,7 +728,7 @@ fn a_python_zenoh_tap_on_a_third_host_prints_the_swarms_poses() {
     let out = std::fs::File::create(&out_path).expect("tap output");
     let err = std::fs::File::create(hosts.swarm.dir.path().join("tap.err")).expect("tap log");
     let mut tap = Command::new("ip")
-        .args(["netns", "exec", &hosts.hosts[2].netns, "python3"])
+        .args(["netns", "exec", &hosts.hosts()[2].netns, "python3"])
         .arg(&script)
         .args(["--swarm", &name, "--connect", &to_c, "--count", "300"])
         .env(
@@ -846,4 +928,212 @@ fn topics_narrows_what_a_host_brings_out() {
         assert!(!b.contains(&format!("bringing out {other}")), "{b}");
         assert!(!a.contains(&format!("bringing in {other}")), "{a}");
     }
+}
+
+/// A `python3` with PyPI's `eclipse-zenoh`, or `None` after the skip notice (never under CI).
+fn python_with_zenoh(test: &str) -> Option<String> {
+    let python = echelon_tests::python_with(&["zenoh"]);
+    if python.is_none() {
+        echelon_tests::skip_outside_ci(
+            test,
+            "python3 cannot import zenoh (PyPI eclipse-zenoh)",
+            ".ci/run installs eclipse-zenoh==1.10.2",
+        );
+    }
+    python.map(|p| p.display().to_string())
+}
+
+/// Waits up to 30 s for process `i`'s log to contain `line`.
+fn wait_for_log(hosts: &mut Hosts, i: usize, line: &str) {
+    let started = Instant::now();
+    while !hosts.swarm.log(i).contains(line) {
+        assert!(
+            started.elapsed() < Duration::from_secs(30)
+                && hosts.swarm.wait(i, Duration::ZERO).is_none(),
+            "no {line:?} from process {i} in 30 s\n{}",
+            hosts.swarm.report()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// A Zenoh router, PyPI eclipse-zenoh's session in mode "router" (what `zenohd` runs), listening
+/// on `sys.argv[1]`.
+const ROUTER: &str = r#"
+import signal, sys, threading, zenoh
+c = zenoh.Config()
+c.insert_json5("mode", '"router"')
+c.insert_json5("listen/endpoints", '["' + sys.argv[1] + '"]')
+c.insert_json5("scouting/multicast/enabled", "false")
+done = threading.Event()
+signal.signal(signal.SIGTERM, lambda *_: done.set())
+with zenoh.open(c) as s:
+    print("router listening on", sys.argv[1], flush=True)
+    done.wait()
+"#;
+
+/// Through a Zenoh router: both bridges in `--mode client`, connected to a router on host a
+/// and to nothing else (clients talk only through their router). The Section 4 swarm in
+/// lockstep with f1 on host b flies every frame: the barrier waits for b's plant through the
+/// router, every one of f1's truths reaches host a, and f1 flies in formation.
+#[test]
+fn through_a_zenoh_router_with_the_bridges_as_its_clients() {
+    let _serial = serial();
+    let test = "through_a_zenoh_router_with_the_bridges_as_its_clients";
+    let Some(python) = python_with_zenoh(test) else {
+        return;
+    };
+    let Some(mut hosts) = Hosts::new("bridgerouter", &["a", "b"]) else {
+        return;
+    };
+    let router = format!("tcp/{}:7447", hosts.hub_address_for(1));
+    let r = hosts.start_exactly(0, "router", &python, &["-c", ROUTER, &router]);
+    wait_for_log(&mut hosts, r, "router listening");
+    for (i, host) in [(0, "a"), (1, "b")] {
+        hosts.start(
+            i,
+            &format!("bridge-{host}"),
+            "echelon-bridge",
+            &["--host", host, "--mode", "client", "--connect", &router],
+        );
+    }
+    start_vehicle(&mut hosts, 1, "f1", &with(&[]));
+    for v in ["leader", "f2"] {
+        start_vehicle(&mut hosts, 0, v, &with(&[]));
+    }
+    let mocap = hosts.start(0, "mocap", "mocap-emulator", &refs(&mocap_args()));
+    let bus = hosts.bus(0, "test-observer");
+    let flight = observe(&bus, &mut hosts.swarm, mocap);
+    drop(bus);
+    let f1 = &flight.last_status["f1"];
+    assert_eq!(
+        BrainState::try_from(f1.state).ok(),
+        Some(BrainState::Formation),
+        "f1 on host b is not in formation at frame {}\n{}",
+        f1.frame,
+        hosts.swarm.report()
+    );
+    let missing: Vec<u64> = (0..FRAMES - 1)
+        .filter(|f| !flight.truths.contains_key(&("f1".to_string(), *f)))
+        .collect();
+    assert!(
+        missing.is_empty(),
+        "f1's truth of frames {missing:?} never reached host a"
+    );
+}
+
+/// Another build's samples are refused, counted and never reinterpreted: a PyPI eclipse-zenoh
+/// program on host b (`tests/scripts/zenoh_foreign_build.py`) announces itself as a bridge
+/// publishing f9's status and sends rounds of one valid status and three that differ from this
+/// build's (another type's name, 8 bytes too many, another layout's fingerprint). Host a's
+/// bridge publishes every valid one there (the control: the path works) and none of the others
+/// (their frames are marked), says each reason once, and counts them all.
+#[test]
+fn another_builds_samples_are_refused_and_counted() {
+    let _serial = serial();
+    let test = "another_builds_samples_are_refused_and_counted";
+    let Some(python) = python_with_zenoh(test) else {
+        return;
+    };
+    let Some(mut hosts) = Hosts::new("bridgeforeign", &["a", "b"]) else {
+        return;
+    };
+    let endpoint = format!("tcp/{}:7447", hosts.hub_address_for(1));
+    let bridge_a = hosts.start(
+        0,
+        "bridge-a",
+        "echelon-bridge",
+        &["--host", "a", "--listen", &endpoint],
+    );
+    let bus = hosts.bus(0, "test-observer");
+    let mut status = bus
+        .subscriber::<Status>("f9", TopicKind::Status)
+        .expect("status");
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scripts/zenoh_foreign_build.py")
+        .display()
+        .to_string();
+    let name = hosts.name();
+    let foreign = hosts.start_exactly(
+        1,
+        "foreign",
+        &python,
+        &[
+            &script,
+            "--swarm",
+            &name,
+            "--connect",
+            &endpoint,
+            "--host",
+            "py",
+        ],
+    );
+    let mut frames: Vec<u64> = Vec::new();
+    let started = Instant::now();
+    while frames.len() < 50 {
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "{} valid statuses of f9 reached host a's bus in 60 s\n{}",
+            frames.len(),
+            hosts.swarm.report()
+        );
+        status.drain(|s| frames.push(s.frame));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    hosts.swarm.signal(foreign, libc::SIGTERM);
+    assert!(
+        hosts
+            .swarm
+            .wait(foreign, Duration::from_secs(20))
+            .is_some_and(|s| s.success()),
+        "{}",
+        hosts.swarm.report()
+    );
+    std::thread::sleep(Duration::from_millis(200));
+    status.drain(|s| frames.push(s.frame));
+    hosts.swarm.signal(bridge_a, libc::SIGTERM);
+    assert!(
+        hosts
+            .swarm
+            .wait(bridge_a, Duration::from_secs(20))
+            .is_some_and(|s| s.success()),
+        "{}",
+        hosts.swarm.report()
+    );
+    let marked: Vec<u64> = frames.iter().copied().filter(|f| *f >= 1_000_000).collect();
+    assert!(
+        marked.is_empty(),
+        "refused samples were published: frames {marked:?}"
+    );
+    assert!(frames.windows(2).all(|w| w[0] < w[1]), "{frames:?}");
+    let log = hosts.swarm.log(bridge_a);
+    for reason in [
+        "type \"echelon::Tick.v1\"",
+        "136 bytes where the payload is 128",
+        "(another version of Echelon)",
+    ] {
+        assert!(
+            log.lines()
+                .any(|l| l.contains("refused a sample of f9/status from host py")
+                    && l.contains(reason)),
+            "no refusal naming {reason:?}:\n{log}"
+        );
+    }
+    // Every round whose valid status arrived sent its three others after it, in order on one
+    // link: all but (perhaps) the last round's were refused before the bridge stopped.
+    let stopped = log
+        .lines()
+        .find(|l| l.contains("echelon-bridge: stopped:"))
+        .unwrap_or_else(|| panic!("no stop line:\n{log}"));
+    let refused: u64 = stopped
+        .split(", ")
+        .find_map(|p| p.strip_suffix(" refused"))
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no refused count in {stopped:?}"));
+    let valid = frames.len() as u64;
+    assert!(
+        refused >= 3 * (valid - 1),
+        "{refused} refused for {valid} valid statuses: {stopped}"
+    );
+    eprintln!("{valid} valid statuses published, {refused} refused: {stopped}");
 }

@@ -296,6 +296,10 @@ pub struct VehicleConfig {
     /// empty, nor its program an empty string.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub brain_command: Option<Vec<String>>,
+    /// The host it flies on (its brain and its plant), one of [`Scenario::hosts`]: `echelon run
+    /// --host NAME` starts the vehicles of NAME. Default: the first host.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<String>,
 }
 
 impl VehicleConfig {
@@ -318,6 +322,7 @@ impl VehicleConfig {
             handover: None,
             supervision: None,
             brain_command: None,
+            host: None,
         }
     }
 }
@@ -380,6 +385,33 @@ pub struct Scenario {
     /// successor. A leader or successor may name one; nothing is checked of what it flies.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub external: Vec<ExternalVehicle>,
+    /// The hosts of a swarm that spans machines, joined by their bridges (`echelon-bridge`):
+    /// `echelon run --host NAME` on each starts that host's share of the scenario and its
+    /// bridge. The first host runs the motion-capture emulator and the recorder, and gathers
+    /// the summary. Empty (the default): the whole swarm flies on one host.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub hosts: Vec<HostConfig>,
+}
+
+/// One host of a swarm that spans machines ([`Scenario::hosts`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HostConfig {
+    /// Its name in the swarm (as a vehicle's name: letters, digits, '-' and '_').
+    pub name: String,
+    /// Where its bridge is reached, a Zenoh endpoint `tcp/ADDRESS:PORT` (e.g.
+    /// `tcp/10.0.0.2:7447`): the other hosts' bridges connect to it.
+    pub endpoint: String,
+    /// Where its bridge listens, when not on `endpoint` itself (e.g. `tcp/0.0.0.0:7447`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub listen: Option<String>,
+}
+
+impl HostConfig {
+    /// Where its bridge listens: `listen`, else `endpoint`.
+    pub fn listen_endpoint(&self) -> &str {
+        self.listen.as_deref().unwrap_or(&self.endpoint)
+    }
 }
 
 /// A vehicle of the swarm outside the scenario ([`Scenario::external`]).
@@ -433,7 +465,25 @@ impl Scenario {
             faults: Vec::new(),
             vehicles,
             external: Vec::new(),
+            hosts: Vec::new(),
         }
+    }
+
+    /// The host `vehicle` flies on: its `host`, else the first of [`Scenario::hosts`]; `None`
+    /// when the scenario names no hosts.
+    pub fn host_of<'a>(&'a self, vehicle: &'a VehicleConfig) -> Option<&'a str> {
+        vehicle.host.as_deref().or_else(|| self.mocap_host())
+    }
+
+    /// The host of the motion-capture emulator, the recorder and the summary: the first of
+    /// [`Scenario::hosts`]; `None` when the scenario names no hosts.
+    pub fn mocap_host(&self) -> Option<&str> {
+        self.hosts.first().map(|h| h.name.as_str())
+    }
+
+    /// The host named `name`.
+    pub fn host(&self, name: &str) -> Option<&HostConfig> {
+        self.hosts.iter().find(|h| h.name == name)
     }
 
     /// The vehicle named `name`.

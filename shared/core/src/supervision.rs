@@ -1,7 +1,8 @@
 //! Supervision: when `echelon run` restarts a process of its swarm that failed, and when it
 //! gives up on a run. The scenario's `[supervision]` table ([`Supervision`]) sets a policy for
 //! every process, each field overridable per process kind (`[supervision.brain]`,
-//! `[supervision.plant]`, `[supervision.mocap]`, `[supervision.recorder]`) and per vehicle
+//! `[supervision.plant]`, `[supervision.mocap]`, `[supervision.recorder]`,
+//! `[supervision.bridge]`) and per vehicle
 //! (`supervision = { ... }` in a `[[vehicles]]` entry, for its brain and its plant):
 //!
 //! ```toml
@@ -63,16 +64,29 @@ pub enum ProcessKind {
     Mocap,
     /// The recorder: `[supervision.recorder]`.
     Recorder,
+    /// A host's bridge (`echelon-bridge`), in a scenario that spans hosts:
+    /// `[supervision.bridge]`.
+    Bridge,
 }
 
 impl ProcessKind {
-    /// Its sub-table's name: `brain`, `plant`, `mocap`, `recorder`.
+    /// Every kind.
+    pub const ALL: [ProcessKind; 5] = [
+        Self::Brain,
+        Self::Plant,
+        Self::Mocap,
+        Self::Recorder,
+        Self::Bridge,
+    ];
+
+    /// Its sub-table's name: `brain`, `plant`, `mocap`, `recorder`, `bridge`.
     pub fn as_str(self) -> &'static str {
         match self {
             Self::Brain => "brain",
             Self::Plant => "plant",
             Self::Mocap => "mocap",
             Self::Recorder => "recorder",
+            Self::Bridge => "bridge",
         }
     }
 }
@@ -138,6 +152,9 @@ pub struct Supervision {
     /// Overrides for the recorder.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub recorder: Option<PolicyOverride>,
+    /// Overrides for the bridges (`echelon-bridge`) of a scenario that spans hosts.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bridge: Option<PolicyOverride>,
 }
 
 impl Default for Supervision {
@@ -152,6 +169,7 @@ impl Default for Supervision {
             plant: None,
             mocap: None,
             recorder: None,
+            bridge: None,
         }
     }
 }
@@ -164,6 +182,7 @@ impl Supervision {
             ProcessKind::Plant => self.plant.as_ref(),
             ProcessKind::Mocap => self.mocap.as_ref(),
             ProcessKind::Recorder => self.recorder.as_ref(),
+            ProcessKind::Bridge => self.bridge.as_ref(),
         }
     }
 

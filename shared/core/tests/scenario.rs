@@ -5,7 +5,8 @@ use echelon_core::brain::Role;
 use echelon_core::generator::FormationOffset;
 use echelon_core::handover::Handover;
 use echelon_core::scenario::{
-    BUILTIN, ExternalVehicle, HandoverOffsetConfig, Scenario, ScenarioErrorKind as K, VehicleConfig,
+    BUILTIN, ExternalVehicle, HandoverOffsetConfig, HostConfig, Scenario, ScenarioErrorKind as K,
+    VehicleConfig,
 };
 
 fn section_4() -> Scenario {
@@ -475,4 +476,90 @@ fn an_external_brain_command_is_kept_and_its_errors_are_named() {
         "py.toml: vehicles[1].brain_command: an external brain's command needs a program: \
          [\"python3\", \"brain.py\"], not []"
     );
+}
+
+fn host(name: &str, endpoint: &str) -> HostConfig {
+    HostConfig {
+        name: name.into(),
+        endpoint: endpoint.into(),
+        listen: None,
+    }
+}
+
+#[test]
+fn hosts_place_vehicles_and_the_mocap() {
+    let mut s = section_4();
+    assert_eq!(s.mocap_host(), None);
+    assert_eq!(s.host_of(&s.vehicles[1]), None);
+    s.hosts = vec![
+        host("a", "tcp/10.0.0.1:7447"),
+        HostConfig {
+            listen: Some("tcp/0.0.0.0:7447".into()),
+            ..host("b", "tcp/10.0.0.2:7447")
+        },
+    ];
+    s.vehicles[1].host = Some("b".into());
+    s.validate().expect("valid");
+    assert_eq!(s.mocap_host(), Some("a"));
+    assert_eq!(s.host_of(&s.vehicles[0]), Some("a"));
+    assert_eq!(s.host_of(&s.vehicles[1]), Some("b"));
+    let b = s.host("b").expect("b");
+    assert_eq!(b.listen_endpoint(), "tcp/0.0.0.0:7447");
+    assert_eq!(
+        s.host("a").expect("a").listen_endpoint(),
+        "tcp/10.0.0.1:7447"
+    );
+    // It survives the TOML round trip (the run folder's copy carries it to every process).
+    let back = Scenario::parse(&s.to_toml(), None).expect("parse");
+    assert_eq!(back, s);
+}
+
+#[test]
+fn bad_hosts_are_refused_by_kind_and_field() {
+    let mut s = section_4();
+    s.vehicles[2].host = Some("b".into());
+    let e = s.validate().expect_err("no hosts");
+    assert_eq!(
+        (e.kind, e.field.as_str()),
+        (K::UnknownHost, "vehicles[2].host")
+    );
+    assert!(e.to_string().contains("no [[hosts]]"), "{e}");
+
+    s.hosts = vec![host("a", "tcp/10.0.0.1:7447")];
+    let e = s.validate().expect_err("unknown host");
+    assert_eq!(
+        (e.kind, e.field.as_str()),
+        (K::UnknownHost, "vehicles[2].host")
+    );
+    assert!(e.to_string().contains("(a)"), "{e}");
+
+    let mut s = section_4();
+    s.hosts = vec![
+        host("a", "tcp/10.0.0.1:7447"),
+        host("a", "tcp/10.0.0.2:7447"),
+    ];
+    assert_eq!(refused(&s), (K::DuplicateName, "hosts[1].name".into()));
+    s.hosts = vec![host("a.b", "tcp/10.0.0.1:7447")];
+    assert_eq!(refused(&s), (K::BadName, "hosts[0].name".into()));
+    for bad in [
+        "10.0.0.1:7447",
+        "udp/10.0.0.1:7447",
+        "tcp/10.0.0.1",
+        "tcp/:7447",
+        "tcp/h:port",
+    ] {
+        s.hosts = vec![host("a", bad)];
+        let e = s.validate().expect_err(bad);
+        assert_eq!(
+            (e.kind, e.field.as_str()),
+            (K::BadEndpoint, "hosts[0].endpoint"),
+            "{bad}"
+        );
+        assert!(e.to_string().contains(bad), "{e}");
+    }
+    s.hosts = vec![HostConfig {
+        listen: Some("tcp/0.0.0.0".into()),
+        ..host("a", "tcp/[::1]:7447")
+    }];
+    assert_eq!(refused(&s), (K::BadEndpoint, "hosts[0].listen".into()));
 }

@@ -45,6 +45,7 @@ fn the_default_policy_is_on_failure_three_restarts_half_a_second_doubling_to_8_s
         ProcessKind::Plant,
         ProcessKind::Mocap,
         ProcessKind::Recorder,
+        ProcessKind::Bridge,
     ] {
         assert_eq!(s.restart_policy(kind, None), p, "{kind:?}");
     }

@@ -70,6 +70,10 @@ pub enum ScenarioErrorKind {
     PastEnd,
     /// A vehicle's `brain_command` that cannot be started: empty, an empty program, a NUL byte.
     BadCommand,
+    /// A vehicle's `host` that names no host of `[[hosts]]`.
+    UnknownHost,
+    /// A host's `endpoint` or `listen` that is not `tcp/ADDRESS:PORT`.
+    BadEndpoint,
 }
 
 /// A scenario that cannot be flown: where, why, and which check refused it.

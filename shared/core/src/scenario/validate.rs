@@ -36,6 +36,27 @@ fn positive(field: &str, v: f64) -> Result<(), ScenarioError> {
     }
 }
 
+/// A Zenoh TCP endpoint as the bridge takes it: `tcp/ADDRESS:PORT`, the port a number.
+fn tcp_endpoint(field: &str, endpoint: &str) -> Result<(), ScenarioError> {
+    let bad = |why: &str| {
+        err(
+            K::BadEndpoint,
+            field,
+            format!("{endpoint:?} {why} (expected tcp/ADDRESS:PORT, e.g. tcp/10.0.0.2:7447)"),
+        )
+    };
+    let rest = endpoint
+        .strip_prefix("tcp/")
+        .ok_or_else(|| bad("is not a TCP endpoint"))?;
+    let (address, port) = rest.rsplit_once(':').ok_or_else(|| bad("has no port"))?;
+    if address.is_empty() {
+        return Err(bad("has no address"));
+    }
+    port.parse::<u16>()
+        .map_err(|_| bad("has a port that is not a number from 0 to 65535"))?;
+    Ok(())
+}
+
 impl Scenario {
     /// Validates the scenario into the type every configuration is made from.
     pub fn validated(self) -> Result<ValidScenario, ScenarioError> {
@@ -113,6 +134,7 @@ impl Scenario {
                 }
             }
         }
+        self.validate_hosts()?;
         for (i, v) in self.vehicles.iter().enumerate() {
             self.validate_vehicle(i, v, &mut names)?;
         }
@@ -229,6 +251,26 @@ impl Scenario {
     }
 
     /// One vehicle's own fields (`names` holds the names seen so far).
+    /// `[[hosts]]`: valid, distinct names; endpoints of the form the bridge takes.
+    fn validate_hosts(&self) -> Result<(), ScenarioError> {
+        let mut seen = HashSet::new();
+        for (i, h) in self.hosts.iter().enumerate() {
+            check_name(&format!("hosts[{i}].name"), &h.name)?;
+            if !seen.insert(h.name.as_str()) {
+                return Err(err(
+                    K::DuplicateName,
+                    format!("hosts[{i}].name"),
+                    format!("duplicate host name {:?}", h.name),
+                ));
+            }
+            tcp_endpoint(&format!("hosts[{i}].endpoint"), &h.endpoint)?;
+            if let Some(l) = &h.listen {
+                tcp_endpoint(&format!("hosts[{i}].listen"), l)?;
+            }
+        }
+        Ok(())
+    }
+
     fn validate_vehicle<'a>(
         &self,
         i: usize,
@@ -237,6 +279,20 @@ impl Scenario {
     ) -> Result<(), ScenarioError> {
         let at = |f: &str| format!("vehicles[{i}].{f}");
         check_name(&at("name"), &v.name)?;
+        if let Some(h) = &v.host
+            && self.host(h).is_none()
+        {
+            let known: Vec<&str> = self.hosts.iter().map(|h| h.name.as_str()).collect();
+            return Err(err(
+                K::UnknownHost,
+                at("host"),
+                if known.is_empty() {
+                    format!("{h:?} names no host: the scenario has no [[hosts]]")
+                } else {
+                    format!("{h:?} names no host of [[hosts]] ({})", known.join(", "))
+                },
+            ));
+        }
         if !names.insert(v.name.as_str()) {
             return Err(err(
                 K::DuplicateName,
@@ -512,13 +568,7 @@ impl Scenario {
             1.0,
             " s (a loaded machine can pause a lockstep swarm for a second)",
         )?;
-        let kinds = [
-            ProcessKind::Brain,
-            ProcessKind::Plant,
-            ProcessKind::Mocap,
-            ProcessKind::Recorder,
-        ];
-        let overrides = kinds
+        let overrides = ProcessKind::ALL
             .iter()
             .filter_map(|k| {
                 s.of_kind(*k)
