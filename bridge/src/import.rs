@@ -32,6 +32,8 @@ use crate::ports::{ImportPort, open_import};
 const INTEREST: Duration = Duration::from_millis(20);
 /// How long a brought-in topic stays subscribed on Zenoh after its last reader here left.
 const UNSUBSCRIBE_AFTER: Duration = Duration::from_secs(1);
+/// How long the import waits for the export to open the topics other hosts read.
+const OPEN_WAIT: Duration = Duration::from_secs(2);
 /// Arrivals the bridge holds before Zenoh's receiving waits for it.
 pub(crate) const QUEUE: usize = 4096;
 
@@ -107,6 +109,10 @@ struct Importer<'a> {
     subscriptions: BTreeMap<(TopicKind, String), (Subscriber<()>, Instant)>,
     claims: BTreeMap<Role, ProxyClaim>,
     to_export: SyncSender<OpenRequest>,
+    /// The export's answers to the open requests sent since the last sample, and when the
+    /// first of them was sent.
+    opening: Vec<Receiver<()>>,
+    opening_since: Option<Instant>,
     /// Topics refused (name held here, or published here), said once each.
     refused_topics: BTreeMap<(TopicKind, String), String>,
     stats: ImportStats,
@@ -150,6 +156,8 @@ pub(crate) fn run(
         subscriptions: BTreeMap::new(),
         claims: BTreeMap::new(),
         to_export,
+        opening: Vec::new(),
+        opening_since: None,
         refused_topics: BTreeMap::new(),
         stats: ImportStats::default(),
     };
@@ -190,7 +198,10 @@ impl Importer<'_> {
                 Ok(())
             }
             Arrival::Token(_, false) => Ok(()),
-            Arrival::ReadHere { kind, vehicle } => self.want((kind, vehicle)),
+            Arrival::ReadHere { kind, vehicle } => {
+                self.opened();
+                self.want((kind, vehicle))
+            }
             Arrival::Sample {
                 kind,
                 vehicle,
@@ -198,19 +209,24 @@ impl Importer<'_> {
                 schema,
                 bytes,
                 attachment,
-            } => self.sample(
-                kind,
-                vehicle,
-                history,
-                schema,
-                &bytes,
-                attachment.as_deref(),
-            ),
+            } => {
+                self.opened();
+                self.sample(
+                    kind,
+                    vehicle,
+                    history,
+                    schema,
+                    &bytes,
+                    attachment.as_deref(),
+                )
+            }
         }
     }
 
-    /// Another host reads a topic: the export opens it here (and this thread waits until it
-    /// has, so that what arrives next, the data that starts the swarm among it, finds it open).
+    /// Another host reads a topic: the export opens it here. The answer is waited for before
+    /// the next sample ([`Importer::opened`]), so that what arrives next, the data that starts
+    /// the swarm among it, finds it open; the requests of a burst of tokens (a big swarm's
+    /// start) are sent one after another and answered together.
     fn open_for_reader(&mut self, t: &Token) {
         let (done, opened) = std::sync::mpsc::sync_channel(1);
         let asked = self.to_export.send(OpenRequest {
@@ -219,7 +235,20 @@ impl Importer<'_> {
             done,
         });
         if asked.is_ok() {
-            let _ = opened.recv_timeout(Duration::from_secs(2));
+            self.opening.push(opened);
+            self.opening_since.get_or_insert_with(Instant::now);
+        }
+    }
+
+    /// Waits for the export's answers to the open requests sent (at most [`OPEN_WAIT`] from
+    /// the first).
+    fn opened(&mut self) {
+        let Some(since) = self.opening_since.take() else {
+            return;
+        };
+        let deadline = since + OPEN_WAIT;
+        for r in self.opening.drain(..) {
+            let _ = r.recv_timeout(deadline.saturating_duration_since(Instant::now()));
         }
     }
 
