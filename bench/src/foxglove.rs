@@ -55,7 +55,7 @@ fn measure(
     client: &Path,
 ) -> Result<FoxgloveResult, String> {
     f.wait_ready(ready_timeout(f.vehicles.len()))?;
-    let swarm = f.bus.swarm().to_string();
+    let swarm = f.buses[0].swarm().to_string();
     let log = f.dir.join("foxglove.log");
     let file = std::fs::File::create(&log).map_err(|e| format!("{}: {e}", log.display()))?;
     let mut server = Command::new(env.bins.join("echelon-foxglove"))

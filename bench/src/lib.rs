@@ -6,6 +6,10 @@
 //!   handoff between the same two processes (the floor), pinned to one vCPU and to two.
 //! - [`swarm`]: whole swarms of the real binaries: mocap frame to command in real time, the
 //!   largest swarm that holds 50 Hz, CPU per vehicle and memory per process, lockstep speed.
+//! - [`bridge`]: one swarm across two hosts (network namespaces joined by a veth pair) over
+//!   the Zenoh bridge: one hop through the bridges beside bare Zenoh, the bus and the floor;
+//!   the link's bytes and the bridges' CPU per vehicle; the largest two-host swarm at 50 Hz;
+//!   lockstep speed on two hosts against one.
 //! - [`foxglove`]: the live Foxglove server (`echelon-foxglove`) beside a real-time swarm, one
 //!   Foxglove client (node) subscribed to everything: the server's CPU and the latency from a
 //!   sample's publication to its WebSocket frame in the client.
@@ -16,6 +20,7 @@
 //! Every process a benchmark starts is reaped when its guard ([`procs::Procs`]) drops, also on
 //! panic, and every swarm's iceoryx2 namespace is removed afterwards.
 
+pub mod bridge;
 pub mod foxglove;
 pub mod hop;
 pub mod procs;

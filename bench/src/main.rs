@@ -95,6 +95,41 @@ enum Cmd {
         #[arg(long, default_value = "tests/node/foxglove_client.mjs")]
         client: PathBuf,
     },
+    /// One swarm across two hosts over the Zenoh bridge (root: the hosts are network
+    /// namespaces joined by a veth pair): one hop through the bridges beside bare Zenoh, the
+    /// bus on one host and the futex floor; a real-time two-host swarm's bytes on the link and
+    /// the bridges' CPU per vehicle; the largest two-host swarm at 50 Hz; lockstep speed on two
+    /// hosts against one.
+    Bridge {
+        /// Timed round trips of each hop (after a tenth as many untimed).
+        #[arg(long, default_value_t = 20_000)]
+        messages: usize,
+        /// Real-time two-host swarm sizes measured, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "30")]
+        vehicles: Vec<usize>,
+        /// Window of each of those, wall seconds.
+        #[arg(long, default_value_t = 30.0)]
+        seconds: f64,
+        /// Sizes the two-host scale tries, in order (going up stops at the first failure);
+        /// "none" for no scale.
+        #[arg(long, value_delimiter = ',', default_value = "64,128,192")]
+        scale_sizes: Vec<String>,
+        /// Window of each scale run, wall seconds.
+        #[arg(long, default_value_t = 60.0)]
+        scale_seconds: f64,
+        /// Lockstep swarm size, on one host then on two (0: none).
+        #[arg(long, default_value_t = 30)]
+        lockstep_vehicles: usize,
+        /// Simulated seconds of each lockstep run.
+        #[arg(long, default_value_t = 30.0)]
+        lockstep_sim_s: f64,
+        /// Also write the results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// One end of the bridge bench's hop (started by it, in a host's network namespace).
+    #[command(hide = true)]
+    BridgePeer(echelon_bench::bridge::PeerArgs),
     /// The largest swarm that holds 50 Hz for the window with zero missed and late frames.
     Scale {
         /// Sizes to try, in order (going up stops at the first failure).
@@ -201,6 +236,48 @@ fn run(cli: Cli) -> Result<(), String> {
     let machine = echelon_bench::machine();
     match cli.cmd {
         Cmd::HopPeer(a) => hop::peer(&a),
+        Cmd::BridgePeer(a) => echelon_bench::bridge::peer(&a),
+        Cmd::Bridge {
+            messages,
+            vehicles,
+            seconds: window,
+            scale_sizes,
+            scale_seconds,
+            lockstep_vehicles,
+            lockstep_sim_s,
+            json,
+        } => {
+            use echelon_bench::bridge;
+            let scale_sizes = match &scale_sizes[..] {
+                [none] if none == "none" => Vec::new(),
+                list => list
+                    .iter()
+                    .map(|n| {
+                        n.parse::<usize>()
+                            .map_err(|_| format!("--scale-sizes {n:?}: expected a number"))
+                    })
+                    .collect::<Result<Vec<_>, _>>()?,
+            };
+            let cfg = bridge::BridgeConfig {
+                messages,
+                vehicles,
+                window: seconds("--seconds", window)?,
+                scale_sizes,
+                scale_window: seconds("--scale-seconds", scale_seconds)?,
+                lockstep_vehicles,
+                lockstep_sim_s,
+            };
+            let r = bridge::run_all(&env, &exe, &cfg, &mut |line| {
+                say!("echelon-bench: bridge: {line}")
+            })?;
+            out!("{}", bridge::table(&r));
+            if let Some(path) = json {
+                let text = serde_json::to_string_pretty(&r).map_err(|e| e.to_string())?;
+                std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))?;
+                outln!("wrote {}", path.display());
+            }
+            Ok(())
+        }
         Cmd::PlotPoints {
             real_time,
             lockstep,

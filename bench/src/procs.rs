@@ -42,8 +42,32 @@ impl Procs {
         args: &[String],
         log: Option<&Path>,
     ) -> std::io::Result<u32> {
-        let mut cmd = Command::new(bin);
-        cmd.args(args).stdin(Stdio::null());
+        self.spawn_wrapped(label, &[], &[], bin, args, log)
+    }
+
+    /// Starts `bin` with `args` under `wrapper` (a command that runs it, e.g. `ip netns exec
+    /// NS`, which execs it in place: the pid is `bin`'s) with `env` added; stdout and stderr go
+    /// to `log` (or nowhere).
+    pub fn spawn_wrapped(
+        &mut self,
+        label: &str,
+        wrapper: &[String],
+        env: &[(String, String)],
+        bin: &Path,
+        args: &[String],
+        log: Option<&Path>,
+    ) -> std::io::Result<u32> {
+        let mut cmd = match wrapper.split_first() {
+            Some((first, rest)) => {
+                let mut c = Command::new(first);
+                c.args(rest).arg(bin);
+                c
+            }
+            None => Command::new(bin),
+        };
+        cmd.args(args)
+            .envs(env.iter().map(|(k, v)| (k, v)))
+            .stdin(Stdio::null());
         match log {
             Some(p) => {
                 let f = std::fs::File::create(p)?;
@@ -89,6 +113,22 @@ impl Procs {
                 _ => None,
             })
             .collect()
+    }
+
+    /// Waits up to `timeout` for the process labelled `label` to exit by itself; its status,
+    /// or `None` if it still runs (or no process has that label).
+    pub fn wait_one(&mut self, label: &str, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let deadline = Instant::now() + timeout;
+        let p = self.procs.iter_mut().find(|p| p.label == label)?;
+        loop {
+            if let Ok(Some(st)) = p.child.try_wait() {
+                return Some(st);
+            }
+            if Instant::now() >= deadline {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
     }
 
     /// Waits up to `timeout` for every process to exit by itself; true when all did.

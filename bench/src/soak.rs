@@ -876,8 +876,8 @@ pub fn run(
 ) -> Result<SoakResult, String> {
     cfg.validate()?;
     let mut f = swarm::start(env, cfg.vehicles, Clock::RealTime)?;
-    let name = f.bus.swarm().to_string();
-    let root = f.bus.root().to_path_buf();
+    let name = f.buses[0].swarm().to_string();
+    let root = f.buses[0].root().to_path_buf();
     let dir = f.dir.clone();
     let r = f
         .wait_ready(swarm::ready_timeout(cfg.vehicles))
@@ -1039,8 +1039,8 @@ fn fly(
             }
             res.procs.push(r);
         }
-        (row.shm_files, row.shm_bytes, row.shm_allocated_bytes) = shm_footprint(f.bus.swarm());
-        (row.root_files, row.root_bytes) = dir_footprint(f.bus.root());
+        (row.shm_files, row.shm_bytes, row.shm_allocated_bytes) = shm_footprint(f.buses[0].swarm());
+        (row.root_files, row.root_bytes) = dir_footprint(f.buses[0].root());
         row.log_bytes = log_bytes(&f.dir);
         if let Some((t, c, m, frame)) = prev {
             let dt = now.duration_since(t).as_secs_f64().max(1e-9);

@@ -12,6 +12,7 @@ use echelon_bus::{Bus, CLOCK_SOURCE, Subscriber, TopicKind};
 use echelon_core::scenario::ClockMode;
 use echelon_messages::{Command, Status, Tick};
 use echelon_runtime::placement::{self, CpuPlacement};
+use echelon_tests::hosts::Net;
 use serde::Serialize;
 use std::collections::HashMap;
 use std::fmt::Write as _;
@@ -258,7 +259,8 @@ pub struct LockstepResult {
 
 static RUN: AtomicU32 = AtomicU32::new(0);
 
-fn unique_swarm(tag: &str) -> String {
+/// A swarm name unique to this process and run, starting with `tag`.
+pub(crate) fn unique_swarm(tag: &str) -> String {
     format!(
         "{tag}{}x{}",
         std::process::id(),
@@ -290,32 +292,61 @@ pub(crate) struct Flight {
     pub(crate) cmds: Vec<(usize, Subscriber<Command>)>,
     /// Every brain's status, in the order of `vehicles`.
     pub(crate) statuses: Vec<Subscriber<Status>>,
-    /// The bench's own node on the swarm's bus.
-    pub(crate) bus: Bus,
+    /// The bench's own node on the swarm's bus of each host (one on one host).
+    pub(crate) buses: Vec<Bus>,
     /// The swarm's processes: the mocap, then the plants, then the brains.
     pub(crate) procs: Procs,
-    _namespace: Namespace,
+    /// On one host, the swarm's namespace (on two, the hosts' owner removes it).
+    _namespace: Option<Namespace>,
+}
+
+/// The host a vehicle's plant and brain run on when a swarm spans two hosts: the leaders with
+/// the mocap on the first host, every follower on the second (each follower across the link
+/// from its leader). On one host, 0.
+pub fn host_of(v: &Vehicle, two_hosts: bool) -> usize {
+    usize::from(two_hosts && v.leader.is_some())
 }
 
 /// Writes the scenario of a generated swarm of `n` vehicles and starts its processes (mocap,
 /// plants, brains), with the bench's own node and subscribers on its bus.
 pub(crate) fn start(env: &Env, n: usize, clock: Clock) -> Result<Flight, String> {
-    let swarm = unique_swarm("bs");
-    let namespace = Namespace(swarm.clone());
+    start_on(env, unique_swarm("bs"), n, clock, None)
+}
+
+/// [`start`] of swarm `swarm`, on this host or (`net`) on two hosts as [`host_of`] places the
+/// vehicles, the mocap on the first. On two hosts the bench's node on each host subscribes to
+/// what is published there only (the clock on the first, each brain's commands and status on
+/// its own host), so that it adds nothing to what crosses the link; and the swarm's namespaces
+/// are left to the owner of `net` to remove (after the bridges).
+pub(crate) fn start_on(
+    env: &Env,
+    swarm: String,
+    n: usize,
+    clock: Clock,
+    net: Option<&Net>,
+) -> Result<Flight, String> {
+    let namespace = net.is_none().then(|| Namespace(swarm.clone()));
     let dir = env.work.join(&swarm);
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let vehicles = layout(n);
     let scenario = dir.join("scenario.toml");
     std::fs::write(&scenario, scenario_toml(&swarm, &vehicles, clock.toml()))
         .map_err(|e| e.to_string())?;
-    let bus = Bus::open(&swarm, "bench").map_err(|e| e.to_string())?;
-    let ticks = bus
+    let buses = match net {
+        None => vec![Bus::open(&swarm, "bench").map_err(|e| e.to_string())?],
+        Some(net) => (0..2)
+            .map(|h| net.bus(h, &swarm, "bench").map_err(|e| e.to_string()))
+            .collect::<Result<Vec<_>, _>>()?,
+    };
+    let two = net.is_some();
+    let ticks = buses[0]
         .subscriber::<Tick>(CLOCK_SOURCE, TopicKind::Frame)
         .map_err(|e| e.to_string())?;
     let any_follower = vehicles.iter().any(|v| v.leader.is_some());
     let mut cmds = Vec::new();
     let mut statuses = Vec::new();
     for (i, v) in vehicles.iter().enumerate() {
+        let bus = &buses[host_of(v, two)];
         if v.leader.is_some() || !any_follower {
             cmds.push((
                 i,
@@ -341,10 +372,13 @@ pub(crate) fn start(env: &Env, n: usize, clock: Clock) -> Result<Flight, String>
         a.extend(extra.iter().map(|s| s.to_string()));
         a
     };
-    let spawn = |procs: &mut Procs, label: &str, bin: &str, args: Vec<String>| {
+    let spawn = |procs: &mut Procs, host: usize, label: &str, bin: &str, args: Vec<String>| {
+        let (wrapper, vars) = net.map(|n| n.on(host)).unwrap_or_default();
         procs
-            .spawn(
+            .spawn_wrapped(
                 label,
+                &wrapper,
+                &vars,
                 &env.bins.join(bin),
                 &args,
                 Some(&dir.join(format!("{label}.log"))),
@@ -352,21 +386,24 @@ pub(crate) fn start(env: &Env, n: usize, clock: Clock) -> Result<Flight, String>
             .map(|_| ())
             .map_err(|e| e.to_string())
     };
-    spawn(&mut procs, "mocap", "mocap-emulator", common(&[]))?;
+    spawn(&mut procs, 0, "mocap", "mocap-emulator", common(&[]))?;
     for v in &vehicles {
         spawn(
             &mut procs,
+            host_of(v, two),
             &format!("plant-{}", v.name),
             "plant-proc",
             common(&["--vehicle", &v.name]),
         )?;
     }
     for v in &vehicles {
+        let host = host_of(v, two);
         match &v.leader {
             None => {
                 let wait_for = v.followers.join(",");
                 spawn(
                     &mut procs,
+                    host,
                     &format!("leader-{}", v.name),
                     "leader-proc",
                     common(&["--vehicle", &v.name, "--wait-for", &wait_for]),
@@ -374,6 +411,7 @@ pub(crate) fn start(env: &Env, n: usize, clock: Clock) -> Result<Flight, String>
             }
             Some(_) => spawn(
                 &mut procs,
+                host,
                 &format!("follower-{}", v.name),
                 "follower-proc",
                 common(&["--vehicle", &v.name]),
@@ -386,7 +424,7 @@ pub(crate) fn start(env: &Env, n: usize, clock: Clock) -> Result<Flight, String>
         ticks,
         cmds,
         statuses,
-        bus,
+        buses,
         procs,
         _namespace: namespace,
     })
@@ -497,7 +535,7 @@ impl Flight {
         let busy = machine1.0.saturating_sub(machine0.0) as f64;
         let all = machine1.1.saturating_sub(machine0.1).max(1) as f64;
         let vcpus = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
-        let (shm_files, shm_bytes, shm_allocated_bytes) = shm_footprint(self.bus.swarm());
+        let (shm_files, shm_bytes, shm_allocated_bytes) = shm_footprint(self.buses[0].swarm());
         Cost {
             processes: after.len(),
             cpu_total_pct: pct(total),
@@ -523,13 +561,13 @@ impl Flight {
             ticks,
             cmds,
             statuses,
-            bus,
+            buses,
             mut procs,
             _namespace,
             ..
         } = self;
         drop((ticks, cmds, statuses));
-        drop(bus);
+        drop(buses);
         procs.stop_all(Duration::from_secs(5));
         drop(_namespace);
         if clean {
@@ -566,12 +604,18 @@ pub(crate) fn ready_timeout(n: usize) -> Duration {
 /// measures mocap frame to command and the cost.
 pub fn real_time(env: &Env, n: usize, window: Duration) -> Result<RealTimeResult, String> {
     let mut f = start(env, n, Clock::RealTime)?;
-    let r = measure_real_time(&mut f, window);
+    let r = measure_real_time(&mut f, window, &mut |_| {});
     f.finish(r.is_ok());
     r
 }
 
-fn measure_real_time(f: &mut Flight, window: Duration) -> Result<RealTimeResult, String> {
+/// Measures a started real-time swarm for `window`; `mark(false)` is called as the window
+/// opens and `mark(true)` as it closes (for what the caller measures over the same window).
+pub(crate) fn measure_real_time(
+    f: &mut Flight,
+    window: Duration,
+    mark: &mut dyn FnMut(bool),
+) -> Result<RealTimeResult, String> {
     f.wait_ready(ready_timeout(f.vehicles.len()))?;
     std::thread::sleep(Duration::from_secs(1));
     let period_ns = (1e9 / RATE_HZ) as u64;
@@ -583,6 +627,7 @@ fn measure_real_time(f: &mut Flight, window: Duration) -> Result<RealTimeResult,
     let _ = f.ticks.latest();
     let cpu0 = f.cpu_snapshot();
     let machine0 = machine_jiffies().unwrap_or((0, 0));
+    mark(false);
     let t0 = Instant::now();
     let mut ticks: HashMap<u64, u64> = HashMap::new();
     let mut cmds: Vec<(usize, u64, u64)> = Vec::new();
@@ -596,6 +641,7 @@ fn measure_real_time(f: &mut Flight, window: Duration) -> Result<RealTimeResult,
         }
     }
     let window_s = t0.elapsed().as_secs_f64();
+    mark(true);
     // commands for the last frames may still be on their way
     std::thread::sleep(POLL);
     for (k, (_, c)) in f.cmds.iter_mut().enumerate() {
@@ -714,7 +760,8 @@ pub fn lockstep(
     })
 }
 
-fn measure_lockstep(f: &mut Flight, sim_s: f64) -> Result<LockstepResult, String> {
+/// Measures a started lockstep swarm over `sim_s` simulated seconds.
+pub(crate) fn measure_lockstep(f: &mut Flight, sim_s: f64) -> Result<LockstepResult, String> {
     f.wait_ready(ready_timeout(f.vehicles.len()))?;
     let first = loop {
         std::thread::sleep(POLL);
@@ -768,18 +815,35 @@ pub fn scale(
     env: &Env,
     sizes: &[usize],
     window: Duration,
-    mut progress: impl FnMut(&RealTimeResult),
+    progress: impl FnMut(&RealTimeResult),
 ) -> Result<(Option<usize>, Vec<RealTimeResult>), String> {
-    let mut runs = Vec::new();
+    scale_by(
+        sizes,
+        |n| real_time(env, n, window),
+        |r| r.held_rate,
+        progress,
+    )
+}
+
+/// [`scale`] with the run of one size (`run`) and its verdict (`held`) given: the largest of
+/// `sizes` whose run held, tried in order with the same stopping rule.
+pub fn scale_by<R>(
+    sizes: &[usize],
+    mut run: impl FnMut(usize) -> Result<R, String>,
+    held: impl Fn(&R) -> bool,
+    mut progress: impl FnMut(&R),
+) -> Result<(Option<usize>, Vec<R>), String> {
+    let mut runs: Vec<R> = Vec::new();
     let mut best = None;
     for &n in sizes {
-        let r = real_time(env, n, window)?;
+        let r = run(n)?;
         progress(&r);
-        let held = r.held_rate;
+        let ok = held(&r);
+        let failed_before = runs.iter().any(|r| !held(r));
         runs.push(r);
-        if held {
+        if ok {
             best = Some(best.map_or(n, |b: usize| b.max(n)));
-            if runs.iter().any(|r: &RealTimeResult| !r.held_rate) {
+            if failed_before {
                 break; // going down from a failure: the first success is the answer
             }
         } else if best.is_some() {

@@ -126,3 +126,84 @@ fn soak_smoke() {
     assert!(std::fs::read_to_string(&o.verdict).is_ok_and(|t| t.contains("growth from sample 1")));
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// `echelon-bench bridge` at a tiny size: its hops, a two-host swarm, the scale and lockstep on
+/// one host and two. Needs root (network namespaces): skipped with a notice without, never
+/// under CI.
+#[test]
+fn bridge_smoke() {
+    if !echelon_tests::hosts::can_make_hosts() {
+        echelon_tests::skip_outside_ci(
+            "bridge_smoke",
+            "the bridge bench makes network namespaces, which needs root",
+            "CI runs as root",
+        );
+        return;
+    }
+    let json = std::env::temp_dir().join(format!(
+        "echelon-bench-bridge-smoke-{}.json",
+        std::process::id()
+    ));
+    let out = std::process::Command::new(bins().join("echelon-bench"))
+        .args([
+            "bridge",
+            "--messages",
+            "300",
+            "--vehicles",
+            "3",
+            "--seconds",
+            "2",
+            "--scale-sizes",
+            "3",
+            "--scale-seconds",
+            "2",
+            "--lockstep-vehicles",
+            "3",
+            "--lockstep-sim-s",
+            "2",
+            "--json",
+        ])
+        .arg(&json)
+        .output()
+        .expect("running echelon-bench bridge");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}\n{stdout}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("(floor)") && stdout.contains("lockstep"),
+        "{stdout}"
+    );
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("parse");
+    let _ = std::fs::remove_file(&json);
+    let positive = |v: &serde_json::Value| v.as_f64().is_some_and(|x| x.is_finite() && x > 0.0);
+    let hops = r["hops"].as_array().expect("hops");
+    assert_eq!(hops.len(), 4, "{r}");
+    assert!(
+        hops[3]["what"]
+            .as_str()
+            .is_some_and(|w| w.contains("floor"))
+    );
+    for h in hops {
+        let o = &h["one_way_us"];
+        assert_eq!(o["n"], 300, "{h}");
+        assert!(positive(&o["p50"]) && positive(&o["p99"]), "{h}");
+    }
+    for run in [&r["real_time"][0], &r["scale"][0]] {
+        let link = &run["link"];
+        assert!(positive(&link["bytes_per_s_per_vehicle"]), "{run}");
+        assert!(positive(&link["bridge_cpu_per_vehicle_pct"]), "{run}");
+        assert!(
+            run["run"]["frames"].as_u64().is_some_and(|f| f > 0),
+            "{run}"
+        );
+        assert!(positive(&run["run"]["frame_to_command_us"]["p50"]), "{run}");
+    }
+    let lockstep = r["lockstep"].as_array().expect("lockstep");
+    assert_eq!(lockstep.len(), 2, "{r}");
+    assert!(lockstep.iter().all(|l| positive(&l["speed"])), "{r}");
+}
