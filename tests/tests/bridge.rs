@@ -515,10 +515,12 @@ const DELAYS_MS: [u64; 5] = [0, 5, 20, 50, 0];
 const MAX_FORMATION_ERROR_M: f64 = 0.05;
 const MAX_TRACKING_ERROR_M: f64 = 0.5;
 
-/// `formation.status_stale_frames` for a link with `delay` each way: the default 2 plus the
-/// frames (20 ms) of the leader's round trip, its poses out and its status back.
+/// `formation.status_stale_frames` for a link with `delay` each way: the default 2, plus the
+/// frames (20 ms) of the leader's round trip (its poses out and its status back), plus 2 for the
+/// bridges' own delay on a loaded machine (frame to command p99 27 ms with 3 vehicles across
+/// two hosts, `echelon-bench bridge`, 2026-12-21; with 7 at 50 ms a follower held once).
 fn stale_frames_for(delay: Duration) -> u32 {
-    2 + (2 * delay.as_millis()).div_ceil(20) as u32
+    4 + (2 * delay.as_millis()).div_ceil(20) as u32
 }
 
 /// The Section 4 swarm in real time with the leader on host a and the mocap and both followers
@@ -526,7 +528,7 @@ fn stale_frames_for(delay: Duration) -> u32 {
 /// direction: 0, 5, 20 and 50 ms in turn, in one flight. The leader's loop (its poses from b,
 /// its truth to b) is twice the delay longer, and its status reaches the followers that much
 /// later, so the scenario's `formation.status_stale_frames` is [`stale_frames_for`] the
-/// largest delay (7; the default 2 holds a follower whose leader's status is 3 frames old, as
+/// largest delay (9; the default 2 holds a follower whose leader's status is 3 frames old, as
 /// it is at 20 ms). At each delay, after [`SETTLE_FRAMES`], it averages over
 /// [`MEASURED_FRAMES`] frames the followers' formation error and the leader's tracking error
 /// (their own statuses); every one of those frames must be in formation.
