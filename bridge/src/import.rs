@@ -21,7 +21,7 @@ use echelon_runtime::signals::StopFlag;
 use zenoh::Session;
 use zenoh::Wait as _;
 use zenoh::pubsub::Subscriber;
-use zenoh::sample::{Sample, SampleKind};
+use zenoh::sample::{Locality, Sample, SampleKind};
 
 use crate::export::{OpenRequest, PublishedHere};
 use crate::keys::{Side, Token, data_key, owner_of, tokens_of};
@@ -266,6 +266,9 @@ impl Importer<'_> {
         let sub = self
             .session
             .declare_subscriber(key.clone())
+            // Not this bridge's own puts (a topic read here before it was published here, then
+            // published here too, would come back as a conflict on every sample).
+            .allowed_origin(Locality::Remote)
             .callback(move |s: Sample| {
                 let _ = tx.send(Arrival::of_sample(kind, &v, false, &s));
             })
@@ -285,6 +288,7 @@ impl Importer<'_> {
         let tx = self.tx.clone();
         self.session
             .get(key.clone())
+            .allowed_destination(Locality::Remote)
             .callback(move |reply| {
                 if let Ok(s) = reply.result() {
                     let _ = tx.send(Arrival::of_sample(kind, &vehicle, true, s));

@@ -351,8 +351,11 @@ fn echelon_run_on_each_host_flies_the_one_host_summary() {
     for bridge in ["run-a", "run-b"] {
         let log = std::fs::read_to_string(dir.join(bridge).join("logs").join("bridge.log"))
             .expect("the bridge's log");
+        // No conflicts: a bridge never takes its own samples back (Zenoh's locality).
         assert!(
-            log.contains("echelon-bridge: stopped:") && log.contains(" 0 refused"),
+            log.contains("echelon-bridge: stopped:")
+                && log.contains(" 0 refused")
+                && log.contains(" 0 conflicts"),
             "{log}"
         );
     }
