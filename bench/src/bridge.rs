@@ -516,7 +516,7 @@ pub fn real_time_two_hosts(env: &Env, n: usize, window: Duration) -> Result<TwoH
     let [pa, pb] = site.start_bridges(&env.bins)?;
     let mut f = swarm::start_on(env, name, n, Clock::RealTime, Some(&site.net))?;
     // (when, the bridges' CPU seconds, the link's received and sent bytes and packets)
-    type Mark = (Instant, [f64; 2], (u64, u64, u64));
+    type Mark = (Instant, [f64; 2], Option<(u64, u64, u64)>);
     let mut marks: Vec<Mark> = Vec::new();
     let r = swarm::measure_real_time(&mut f, window, &mut |_| {
         marks.push((
@@ -525,7 +525,7 @@ pub fn real_time_two_hosts(env: &Env, n: usize, window: Duration) -> Result<TwoH
                 cpu_seconds(pa).unwrap_or(f64::NAN),
                 cpu_seconds(pb).unwrap_or(f64::NAN),
             ],
-            site.link_bytes(pb).unwrap_or_default(),
+            site.link_bytes(pb),
         ));
     });
     let exited = site.procs.exited();
@@ -546,6 +546,11 @@ pub fn real_time_two_hosts(env: &Env, n: usize, window: Duration) -> Result<TwoH
     let run = r?;
     let [(t0, c0, l0), (t1, c1, l1)] = marks[..] else {
         return Err("the window was not marked".into());
+    };
+    let (Some(l0), Some(l1)) = (l0, l1) else {
+        return Err(format!(
+            "cannot read host b's link counters from /proc/{pb}/net/dev (bridge b's namespace)"
+        ));
     };
     let s = (t1 - t0).as_secs_f64();
     let bytes = (l1.0 + l1.1).saturating_sub(l0.0 + l0.1) as f64 / s;

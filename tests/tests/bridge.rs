@@ -121,6 +121,29 @@ fn observe(bus: &Bus, swarm: &mut Swarm, mocap: usize) -> Flight {
     flight
 }
 
+/// Flies the Section 4 swarm in lockstep with f1 (brain and plant) on host b and everything
+/// else on host a, the bridges already running, as [`observe`] on host a; checks that f1 ends
+/// in formation.
+fn fly_f1_on_b(hosts: &mut Hosts) -> Flight {
+    start_vehicle(hosts, 1, "f1", &with(&[]));
+    for v in ["leader", "f2"] {
+        start_vehicle(hosts, 0, v, &with(&[]));
+    }
+    let mocap = hosts.start(0, "mocap", "mocap-emulator", &refs(&mocap_args()));
+    let bus = hosts.bus(0, "test-observer");
+    let flight = observe(&bus, &mut hosts.swarm, mocap);
+    drop(bus);
+    let f1 = &flight.last_status["f1"];
+    assert_eq!(
+        BrainState::try_from(f1.state).ok(),
+        Some(BrainState::Formation),
+        "f1 on host b is not in formation at frame {}\n{}",
+        f1.frame,
+        hosts.swarm.report()
+    );
+    flight
+}
+
 fn mocap_args() -> Vec<String> {
     with(&["--expect", "3", "--observers", "obs", "--frames", "100000"])
 }
@@ -180,23 +203,7 @@ fn lockstep_across_two_hosts_is_the_one_host_flight_bit_for_bit() {
         "echelon-bridge",
         &["--host", "b", "--connect", &listen],
     );
-    start_vehicle(&mut hosts, 1, "f1", &with(&[]));
-    for v in ["leader", "f2"] {
-        start_vehicle(&mut hosts, 0, v, &with(&[]));
-    }
-    let mocap = hosts.start(0, "mocap", "mocap-emulator", &refs(&mocap_args()));
-    let bus = hosts.bus(0, "test-observer");
-    let across = observe(&bus, &mut hosts.swarm, mocap);
-    drop(bus);
-
-    let f1 = &across.last_status["f1"];
-    assert_eq!(
-        BrainState::try_from(f1.state).ok(),
-        Some(BrainState::Formation),
-        "f1 on host b is not in formation at frame {}\n{}",
-        f1.frame,
-        hosts.swarm.report()
-    );
+    let across = fly_f1_on_b(&mut hosts);
     let mut compared = 0;
     for v in VEHICLES {
         for frame in 0..FRAMES - 1 {
@@ -690,19 +697,10 @@ fn added_latency_of_0_5_20_and_50_ms_each_way() {
 #[test]
 fn a_python_zenoh_tap_on_a_third_host_prints_the_swarms_poses() {
     let _serial = serial();
-    let have = Command::new("python3")
-        .args(["-c", "import zenoh, numpy"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !have {
-        echelon_tests::skip_outside_ci(
-            "a_python_zenoh_tap_on_a_third_host_prints_the_swarms_poses",
-            "python3 cannot import zenoh (PyPI eclipse-zenoh) and numpy",
-            ".ci/run installs eclipse-zenoh==1.10.2",
-        );
+    let test = "a_python_zenoh_tap_on_a_third_host_prints_the_swarms_poses";
+    let Some(python) = python_with_zenoh(test, &["numpy"]) else {
         return;
-    }
+    };
     let Some(mut hosts) = Hosts::new("bridgetap", &["a", "b", "c"]) else {
         return;
     };
@@ -742,7 +740,7 @@ fn a_python_zenoh_tap_on_a_third_host_prints_the_swarms_poses() {
     let out = std::fs::File::create(&out_path).expect("tap output");
     let err = std::fs::File::create(hosts.swarm.dir.path().join("tap.err")).expect("tap log");
     let mut tap = Command::new("ip")
-        .args(["netns", "exec", &hosts.hosts()[2].netns, "python3"])
+        .args(["netns", "exec", &hosts.hosts()[2].netns, &python])
         .arg(&script)
         .args(["--swarm", &name, "--connect", &to_c, "--count", "300"])
         .env(
@@ -944,13 +942,18 @@ fn topics_narrows_what_a_host_brings_out() {
     }
 }
 
-/// A `python3` with PyPI's `eclipse-zenoh`, or `None` after the skip notice (never under CI).
-fn python_with_zenoh(test: &str) -> Option<String> {
-    let python = echelon_tests::python_with(&["zenoh"]);
+/// A `python3` that imports PyPI's `eclipse-zenoh` (`zenoh`) and `also`, or `None` after the
+/// skip notice (never under CI).
+fn python_with_zenoh(test: &str, also: &[&str]) -> Option<String> {
+    let modules: Vec<&str> = ["zenoh"].iter().chain(also).copied().collect();
+    let python = echelon_tests::python_with(&modules);
     if python.is_none() {
         echelon_tests::skip_outside_ci(
             test,
-            "python3 cannot import zenoh (PyPI eclipse-zenoh)",
+            &format!(
+                "python3 cannot import {} (PyPI eclipse-zenoh)",
+                modules.join(", ")
+            ),
             ".ci/run installs eclipse-zenoh==1.10.2",
         );
     }
@@ -994,7 +997,7 @@ with zenoh.open(c) as s:
 fn through_a_zenoh_router_with_the_bridges_as_its_clients() {
     let _serial = serial();
     let test = "through_a_zenoh_router_with_the_bridges_as_its_clients";
-    let Some(python) = python_with_zenoh(test) else {
+    let Some(python) = python_with_zenoh(test, &[]) else {
         return;
     };
     let Some(mut hosts) = Hosts::new("bridgerouter", &["a", "b"]) else {
@@ -1011,22 +1014,7 @@ fn through_a_zenoh_router_with_the_bridges_as_its_clients() {
             &["--host", host, "--mode", "client", "--connect", &router],
         );
     }
-    start_vehicle(&mut hosts, 1, "f1", &with(&[]));
-    for v in ["leader", "f2"] {
-        start_vehicle(&mut hosts, 0, v, &with(&[]));
-    }
-    let mocap = hosts.start(0, "mocap", "mocap-emulator", &refs(&mocap_args()));
-    let bus = hosts.bus(0, "test-observer");
-    let flight = observe(&bus, &mut hosts.swarm, mocap);
-    drop(bus);
-    let f1 = &flight.last_status["f1"];
-    assert_eq!(
-        BrainState::try_from(f1.state).ok(),
-        Some(BrainState::Formation),
-        "f1 on host b is not in formation at frame {}\n{}",
-        f1.frame,
-        hosts.swarm.report()
-    );
+    let flight = fly_f1_on_b(&mut hosts);
     let missing: Vec<u64> = (0..FRAMES - 1)
         .filter(|f| !flight.truths.contains_key(&("f1".to_string(), *f)))
         .collect();
@@ -1046,7 +1034,7 @@ fn through_a_zenoh_router_with_the_bridges_as_its_clients() {
 fn another_builds_samples_are_refused_and_counted() {
     let _serial = serial();
     let test = "another_builds_samples_are_refused_and_counted";
-    let Some(python) = python_with_zenoh(test) else {
+    let Some(python) = python_with_zenoh(test, &[]) else {
         return;
     };
     let Some(mut hosts) = Hosts::new("bridgeforeign", &["a", "b"]) else {
