@@ -43,7 +43,7 @@ impl BrainTrace {
 
 /// One fault test at a time: each flies 8 to 31 processes, and on 2 cores several at once starve
 /// each other for seconds (and so trip the barrier's timeouts).
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+const SERIAL: &str = "fault-swarms";
 
 /// A running swarm under test.
 pub struct FaultSwarm {
@@ -75,7 +75,7 @@ pub struct FaultSwarm {
     /// that the swarm's namespace can be removed once they are reaped.
     pub swarm: Swarm,
     /// Held until every process above is reaped.
-    _serial: std::sync::MutexGuard<'static, ()>,
+    _serial: crate::lock::TestLock,
 }
 
 /// The clock mode a [`FaultSwarm`] flies in.
@@ -135,7 +135,7 @@ impl FaultSwarm {
         mode: Clock,
         spec: impl FnOnce(&std::path::Path) -> String,
     ) -> Self {
-        let serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+        let serial = crate::lock::exclusive(SERIAL);
         let swarm = Swarm::new(tag);
         let scenario = spec(swarm.dir.path());
         let scenario = scenario.as_str();

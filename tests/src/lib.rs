@@ -5,6 +5,7 @@
 
 pub mod faults;
 pub mod hosts;
+pub mod lock;
 pub mod relay;
 
 use echelon_core::summary::RunSummary;
@@ -32,6 +33,14 @@ pub fn bin_dir() -> &'static Path {
             .and_then(Path::parent)
             .expect("target/<profile>")
             .to_path_buf();
+        // Under `cargo nextest` every test is a process of its own: build once per run (its
+        // NEXTEST_RUN_ID), under a lock, rather than once per test.
+        let nextest = std::env::var("NEXTEST_RUN_ID").ok();
+        let _build = nextest.as_ref().map(|_| lock::exclusive("build"));
+        let stamp = nextest.map(|run| dir.join(format!("echelon-tests-built-{run}")));
+        if stamp.as_ref().is_some_and(|s| s.exists()) {
+            return dir;
+        }
         let release = dir.file_name().is_some_and(|n| n == "release");
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut cmd = Command::new(cargo);
@@ -42,6 +51,20 @@ pub fn bin_dir() -> &'static Path {
         cmd.current_dir(env!("CARGO_MANIFEST_DIR"));
         let st = cmd.status().expect("running cargo build");
         assert!(st.success(), "cargo build --bins failed: {st}");
+        if let Some(stamp) = stamp {
+            // Earlier runs' stamps go; this run's says the build is done.
+            if let Ok(entries) = std::fs::read_dir(&dir) {
+                for e in entries.flatten() {
+                    if e.file_name()
+                        .to_string_lossy()
+                        .starts_with("echelon-tests-built-")
+                    {
+                        let _ = std::fs::remove_file(e.path());
+                    }
+                }
+            }
+            std::fs::write(&stamp, b"").expect("writing the build stamp");
+        }
         dir
     })
 }
@@ -454,14 +477,9 @@ pub struct Run {
     pub summary_json: String,
 }
 
-/// Held by [`echelon_run`] while its swarm flies: exclusively for a real-time swarm.
-static LAUNCHED: std::sync::RwLock<()> = std::sync::RwLock::new(());
-
-/// What a [`Launch`] holds of [`LAUNCHED`].
-enum Turn {
-    Alone(#[allow(dead_code)] std::sync::RwLockWriteGuard<'static, ()>),
-    Shared(#[allow(dead_code)] std::sync::RwLockReadGuard<'static, ()>),
-}
+/// The lock [`echelon_run`] holds while its swarm flies ([`lock`]: across the test processes
+/// of the build): exclusively for a real-time swarm, shared for a lockstep one.
+const LAUNCHED: &str = "launched";
 
 /// An `echelon run` started by [`echelon_start`], flying in its own swarm. Dropped unfinished
 /// (a failing test), it kills the launcher (its children follow: `PR_SET_PDEATHSIG`) and
@@ -475,7 +493,7 @@ pub struct Launch {
     shown: String,
     summary: PathBuf,
     run_dir: PathBuf,
-    _turn: Turn,
+    _turn: lock::TestLock,
 }
 
 /// Starts `echelon run` with `args` in its own swarm (with `--run-dir` in the test's folder
@@ -487,9 +505,9 @@ pub fn echelon_start(tag: &str, args: &[&str]) -> Launch {
     // swarms only slow each other down (see the barrier timeout below), so they share.
     let real_time = !args.contains(&"lockstep");
     let turn = if real_time {
-        Turn::Alone(LAUNCHED.write().unwrap_or_else(|p| p.into_inner()))
+        lock::exclusive(LAUNCHED)
     } else {
-        Turn::Shared(LAUNCHED.read().unwrap_or_else(|p| p.into_inner()))
+        lock::shared(LAUNCHED)
     };
     let dir = TempDir::new(tag);
     let swarm = unique_swarm(tag);

@@ -17,10 +17,8 @@ const VEHICLES: [&str; 3] = ["leader", "f1", "f2"];
 
 /// One test of this file at a time: each flies 8 to 12 processes (two swarms for the lockstep
 /// comparison), in real time for most, and several at once on 2 cores starve each other.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|p| p.into_inner())
+fn serial() -> echelon_tests::lock::TestLock {
+    echelon_tests::lock::exclusive("bridge")
 }
 const COMMON: [&str; 4] = ["--scenario", "section-4", "--clock", "lockstep"];
 /// Frames flown: the trigger (35) fires and the followers fly in formation for most of it.

@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 
 /// One launcher at a time: each flies 7 or 8 processes, and on 2 cores several at once starve
 /// each other.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+const SERIAL: &str = "supervision";
 
 /// How long a launcher may take to do what a test waits for, or to fly a run to its end (a
 /// loaded machine is slow: 240 s of section-4 in lockstep took 49 s of wall time once, against
@@ -42,14 +42,14 @@ struct Launched {
     swarm: Swarm,
     run_dir: PathBuf,
     summary: PathBuf,
-    _serial: std::sync::MutexGuard<'static, ()>,
+    _serial: echelon_tests::lock::TestLock,
 }
 
 impl Launched {
     /// Starts `echelon run` of section-4 edited by `edit`, for `duration_s` of sim time in
     /// lockstep (recorded when `record`).
     fn start(tag: &str, duration_s: &str, record: bool, edit: impl FnOnce(&mut Scenario)) -> Self {
-        let serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+        let serial = echelon_tests::lock::exclusive(SERIAL);
         let mut s = Scenario::parse_builtin("section-4").expect("built-in");
         edit(&mut s);
         s.clone().validated().expect("the test's scenario is valid");
@@ -596,7 +596,7 @@ fn ctrl_c_to_the_whole_process_group_exits_0() {
             let _ = self.0.wait();
         }
     }
-    let _serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    let _serial = echelon_tests::lock::exclusive(SERIAL);
     let dir = echelon_tests::TempDir::new("supint");
     let swarm = echelon_tests::unique_swarm("supint");
     let log = dir.path().join("echelon.log");
