@@ -30,7 +30,7 @@ use echelon_bus::{
 use echelon_core::faults::{Fault, FaultTarget, Phase};
 use echelon_core::handover::Handover;
 use echelon_core::names::validate_name as check_name;
-use echelon_core::scenario::{ClockMode, DEFAULT_SCENARIO, Scenario};
+use echelon_core::scenario::{ClockMode, DEFAULT_SCENARIO, Scenario, ValidScenario};
 use echelon_core::summary::{RunSummary, SummaryBuilder, VehicleSample};
 use echelon_core::supervision::ProcessKind;
 use echelon_messages::{BrainState, FaultEvent, Reference, Status, Tick, Truth};
@@ -185,6 +185,18 @@ pub struct RunArgs {
     /// $ECHELON_HOST.
     #[arg(long, value_name = "NAME")]
     pub host: Option<String>,
+    /// How many vehicles' airframes one `plant-proc` hosts (`plant-proc --vehicles a,b,c`, in
+    /// the scenario's order, per host): fewer processes and wake-ups per frame, but a crash or a
+    /// kill of one such process takes all of its airframes out, so it is refused with a
+    /// `[[faults]]` entry on a plant. Default 1: one airframe per process.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub plants_per_process: u32,
+    /// Scheduling of the mocap, the brains and the plants: "off" (the default scheduler for
+    /// all), "nice" (nice 0, 1, 2: the mocap first, the plants last), "fifo" (SCHED_FIFO 3, 2, 1
+    /// where permitted, else as "nice", said once). The launcher, recorder and bridge are left
+    /// as they are.
+    #[arg(long, value_enum, default_value_t = crate::priority::Priorities::Off)]
+    pub priorities: crate::priority::Priorities,
 }
 
 /// Removes the recorders' reserve files (`.<recording>.reserve`) left in `run_dir`.
@@ -449,6 +461,16 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     // its own; on another host it starts and watches its own.
     let flies_here = |v: &str| here.as_ref().is_none_or(|h| h.flies(v));
     let gathers_summary = here.as_ref().is_none_or(|h| h.runs_mocap);
+    let plant_groups = plant_groups(&scenario, args.plants_per_process, &faults, flies_here)?;
+    if clock == ClockMode::Lockstep && args.priorities == crate::priority::Priorities::Fifo {
+        return Err(RunError::Usage(
+            "--priorities fifo: a lockstep swarm runs as fast as it can, and SCHED_FIFO would take the machine from everything else for as long; use it in real time (or --priorities nice)".into(),
+        ));
+    }
+    let (priorities, fell_back) = args.priorities.resolve();
+    if let Some(why) = fell_back {
+        crate::say!("warning: {why}");
+    }
     for o in &args.observers {
         check_name(o).map_err(|m| RunError::Usage(format!("--observer {o:?}: {m}")))?;
         if ["launcher", "recorder"].contains(&o.as_str()) {
@@ -611,10 +633,12 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
             None => format!("{}:{}", rust_brain(v), v.name),
         };
         names.insert(FaultTarget::Brain(v.name.clone()), name);
-        names.insert(
-            FaultTarget::Plant(v.name.clone()),
-            format!("plant-proc:{}", v.name),
-        );
+    }
+    // A plant fault (`echelon inject f1/plant kill`) acts on the process that hosts the airframe.
+    for group in &plant_groups {
+        for v in group {
+            names.insert(FaultTarget::Plant(v.clone()), plant_process_name(group));
+        }
     }
     let has_faults = !faults.is_empty();
     let mut scheduler = FaultScheduler::new(
@@ -665,6 +689,7 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
             args,
             log: logs.join(log),
             policy: scenario.restart_policy(kind, vehicle),
+            sched: priorities.of(kind),
         };
     let mut observers = vec![observer.to_string()];
     observers.extend(args.observers.iter().cloned());
@@ -790,6 +815,7 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
                 args: e.args.iter().cloned().chain(args).collect(),
                 log: logs.join(&e.log),
                 policy: scenario.restart_policy(ProcessKind::Brain, Some(&v.name)),
+                sched: priorities.of(ProcessKind::Brain),
             })?,
             None => {
                 let bin = rust_brain(v);
@@ -806,18 +832,26 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     }
     // Plants last: in lockstep their first truths start the clock, so every brain is up by then.
     let plant_wait = plant_wait_ms.to_string();
-    for v in scenario.vehicles.iter().filter(|v| flies_here(&v.name)) {
-        let mut plant_args = common(&["--vehicle", &v.name]);
+    for group in &plant_groups {
+        let names = group.join(",");
+        let mut plant_args = match group.as_slice() {
+            [v] => common(&["--vehicle", v]),
+            _ => common(&["--vehicles", &names]),
+        };
         if clock == ClockMode::Lockstep {
             plant_args.extend(["--barrier-timeout-ms".to_string(), plant_wait.clone()]);
         }
+        let log = match group.as_slice() {
+            [v] => format!("plant-{v}.log"),
+            _ => format!("plants-{names}.log"),
+        };
         sup.spawn(spec(
-            format!("plant-proc:{}", v.name),
+            plant_process_name(group),
             ProcessKind::Plant,
-            Some(&v.name),
+            Some(&group[0]),
             "plant-proc",
             plant_args,
-            format!("plant-{}.log", v.name),
+            log,
         ))?;
     }
 
@@ -1207,6 +1241,58 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
     summary_written?;
     printed?;
     Ok(result)
+}
+
+/// The `plant-proc` processes this launcher starts: this host's vehicles in the scenario's
+/// order, `per_process` airframes to a process. Refused when a group would host airframes of
+/// different restart policies (one process restarts as one), and when a `[[faults]]` entry acts
+/// on a plant that shares its process (it would take the others out with it).
+fn plant_groups(
+    scenario: &ValidScenario,
+    per_process: u32,
+    faults: &[Fault],
+    flies_here: impl Fn(&str) -> bool,
+) -> Result<Vec<Vec<String>>, RunError> {
+    let here: Vec<String> = scenario
+        .vehicles
+        .iter()
+        .filter(|v| flies_here(&v.name))
+        .map(|v| v.name.clone())
+        .collect();
+    let groups: Vec<Vec<String>> = here
+        .chunks(per_process.max(1) as usize)
+        .map(<[String]>::to_vec)
+        .collect();
+    for group in groups.iter().filter(|g| g.len() > 1) {
+        if let Some(f) = faults
+            .iter()
+            .find(|f| matches!(&f.target, FaultTarget::Plant(v) if group.contains(v)))
+        {
+            return Err(RunError::Usage(format!(
+                "--plants-per-process {per_process}: [[faults]][{}] acts on {}, whose airframe shares a plant-proc with {}; a fault on it would take them all out (use --plants-per-process 1)",
+                f.index,
+                f.target,
+                group.join(", ")
+            )));
+        }
+        let policy = scenario.restart_policy(ProcessKind::Plant, Some(&group[0]));
+        if let Some(v) = group[1..]
+            .iter()
+            .find(|v| scenario.restart_policy(ProcessKind::Plant, Some(v.as_str())) != policy)
+        {
+            return Err(RunError::Usage(format!(
+                "--plants-per-process {per_process}: vehicles {:?} and {v:?} share a plant-proc but have different [supervision] for their plants (one process restarts as one)",
+                group[0]
+            )));
+        }
+    }
+    Ok(groups)
+}
+
+/// The supervisor's name of the `plant-proc` hosting `group`: `plant-proc:f1` or
+/// `plant-proc:f1,f2,f3`.
+fn plant_process_name(group: &[String]) -> String {
+    format!("plant-proc:{}", group.join(","))
 }
 
 /// What a launcher of a scenario that spans hosts refuses: faults (it applies them to the

@@ -39,6 +39,7 @@ pub mod output;
 pub mod owners;
 pub mod placement;
 pub mod plant;
+pub mod priority;
 pub mod procfs;
 pub mod rogue;
 pub mod share;

@@ -1,6 +1,6 @@
-//! `plant-proc`: one airframe. It integrates the quadrotor model (36)-(42) behind its firmware
-//! (rate loop, failsafe) and publishes its truth on `<swarm>/<vehicle>/truth`; it takes commands
-//! from `<swarm>/<vehicle>/cmd`.
+//! `plant-proc`: one airframe, or several. It integrates the quadrotor model (36)-(42) behind its
+//! firmware (rate loop, failsafe) and publishes its truth on `<swarm>/<vehicle>/truth`; it takes
+//! commands from `<swarm>/<vehicle>/cmd`.
 //!
 //! In lockstep it answers the clock: for each frame `k` of the mocap it waits for its brain's
 //! command of frame `k` (at most `--barrier-timeout-ms` of wall time; a brain that misses it is
@@ -8,6 +8,13 @@
 //! `k + 1`. A plant that starts while the swarm flies joins at the next frame. In real time it
 //! integrates on the wall clock with the latest command held, waking on each command, and
 //! publishes its truth for the next motion-capture frame's instant (see the doc of its real-time loop, `real_time`).
+//!
+//! With `--vehicles a,b,c` one process hosts the airframes of several vehicles: each keeps its
+//! own claim (`plant.<vehicle>`), topics, firmware and brain, exactly as a process of its own
+//! would, but one wake-up serves every command that came in while the process slept, and in
+//! lockstep a frame costs the process one wait for all its brains instead of one per airframe.
+//! A kill of the process takes every airframe it hosts out of the swarm; one airframe per process
+//! is the default for that reason.
 //!
 //! It takes commands from its brain's node alone (the `brain.<vehicle>` claim); of those it
 //! refuses the non-finite ones and those whose frame goes backwards, and says at its end how many
@@ -28,20 +35,25 @@ use echelon_messages::wire::{firmware_command_of, truth_of};
 use echelon_messages::{Command, FaultEvent, Tick, Truth, monotonic_ns};
 use std::time::{Duration, Instant};
 
-/// `plant-proc`: the airframe of one vehicle.
+/// `plant-proc`: the airframe of one vehicle (or of several, `--vehicles`).
 #[derive(Debug, Clone, clap::Parser)]
 #[command(
     name = "plant-proc",
     version,
-    about = "One quadrotor airframe of an Echelon swarm: rigid-body model, firmware and failsafe"
+    about = "Quadrotor airframes of an Echelon swarm: rigid-body model, firmware and failsafe"
 )]
 pub struct PlantArgs {
     /// The swarm it flies in, and its scenario.
     #[command(flatten)]
     pub swarm: SwarmArgs,
     /// Vehicle name (its topics are <swarm>/<vehicle>/truth and /cmd).
-    #[arg(long)]
-    pub vehicle: String,
+    #[arg(long, required_unless_present = "vehicles")]
+    pub vehicle: Option<String>,
+    /// Several vehicles of the scenario (`a,b,c`), whose airframes this one process hosts, each
+    /// with its own claim, topics and firmware: fewer wake-ups per frame, but a kill of the
+    /// process takes all of them out. Needs --scenario (each airframe's settings come from it).
+    #[arg(long, value_delimiter = ',', conflicts_with_all = ["vehicle", "position", "yaw_rad", "mass_kg"], requires = "scenario")]
+    pub vehicles: Vec<String>,
     /// Initial position x,y,z in NED, m; z = 0 is on the floor (heights are negative).
     /// Default: the scenario's, else 0,0,0.
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
@@ -73,31 +85,67 @@ pub struct PlantArgs {
 pub struct PlantRunConfig {
     /// The swarm's name.
     pub swarm: String,
-    /// The vehicle's name.
-    pub vehicle: String,
+    /// The airframes it hosts, in the order given: each vehicle's name and airframe, from the
+    /// validated scenario (one but with `--vehicles`).
+    pub airframes: Vec<(String, PlantConfig)>,
     /// Real time or lockstep.
     pub clock: ClockMode,
-    /// The airframe, from the validated scenario.
-    pub plant: PlantConfig,
     /// Lockstep: wall time to wait for the brain's command of a frame.
     pub barrier_timeout: Duration,
 }
 
 impl PlantArgs {
+    /// The vehicles whose airframes it hosts, in the order given: `--vehicle`'s, or
+    /// `--vehicles`' (refused when empty, with an empty name or with a name twice).
+    pub fn vehicle_names(&self) -> Result<Vec<String>, RunError> {
+        if let Some(v) = &self.vehicle {
+            return Ok(vec![v.clone()]);
+        }
+        if self.vehicles.is_empty() {
+            return Err(RunError::Usage("--vehicles: no vehicle named".into()));
+        }
+        for (i, v) in self.vehicles.iter().enumerate() {
+            if v.trim().is_empty() {
+                return Err(RunError::Usage(format!(
+                    "--vehicles {:?}: name {} is empty",
+                    self.vehicles.join(","),
+                    i + 1
+                )));
+            }
+            if self.vehicles[..i].contains(v) {
+                return Err(RunError::Usage(format!(
+                    "--vehicles {:?}: {v:?} is named twice (one process hosts an airframe once)",
+                    self.vehicles.join(",")
+                )));
+            }
+        }
+        Ok(self.vehicles.clone())
+    }
+
     /// Resolves the configuration: the scenario (or, without one, a one-vehicle scenario whose
     /// vehicle flies the default path, which a plant never reads) with the flags, validated.
     pub fn config(&self) -> Result<PlantRunConfig, RunError> {
         self.swarm.validate()?;
+        let names = self.vehicle_names()?;
+        let first = names[0].clone();
         let mut fs = FlagScenario::new(&self.swarm, || {
             Ok(one_vehicle(VehicleConfig {
                 path: Some(PathConfig::default()),
-                ..flag_vehicle(&self.vehicle)
+                ..flag_vehicle(&first)
             }))
         })?;
         if !fs.from_file() {
             fs.blame("--vehicle", &["name".into(), "vehicles[0].name".into()]);
         }
-        let i = fs.vehicle_index(&self.vehicle)?;
+        let mut indices = Vec::with_capacity(names.len());
+        for name in &names {
+            indices.push(fs.vehicle_index(name).map_err(|e| match &self.vehicle {
+                Some(_) => e,
+                None => RunError::Usage(format!("--vehicles: {e}")),
+            })?);
+        }
+        // Per-airframe flags exist with --vehicle only (clap refuses them with --vehicles).
+        let i = indices[0];
         let at = |f: &str| format!("vehicles[{i}].{f}");
         if let Some(p) = self.position {
             fs.set("--position", &[at("initial_position_m")], |s| {
@@ -137,49 +185,94 @@ impl PlantArgs {
             fs.set("--mocap-rate-hz", &fields, |s| s.mocap.rate_hz = r);
         }
         let valid = fs.validated()?;
-        let plant = valid.plant_config(&self.vehicle).ok_or_else(|| {
-            RunError::Usage(format!("--vehicle {:?}: no such vehicle", self.vehicle))
-        })?;
+        let airframes = names
+            .iter()
+            .map(|name| {
+                valid
+                    .plant_config(name)
+                    .map(|p| (name.clone(), p))
+                    .ok_or_else(|| RunError::Usage(format!("--vehicle {name:?}: no such vehicle")))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
         Ok(PlantRunConfig {
             swarm: self.swarm.swarm.clone(),
-            vehicle: self.vehicle.clone(),
+            airframes,
             clock: self.swarm.clock_mode(Some(&valid)),
-            plant,
             barrier_timeout: Duration::from_millis(self.barrier_timeout_ms),
         })
     }
 }
 
-struct Ports {
+/// One hosted airframe: its model, its ports, and what the loops keep about its brain.
+struct Airframe {
     /// Who it is in the log ("plant f1").
     who: String,
-    /// The node the ports belong to, kept for as long as they live.
-    _bus: Bus,
+    vehicle: String,
+    plant: Plant,
     truth: Publisher<Truth>,
     cmd: Subscriber<Command>,
-    tick: Subscriber<Tick>,
-    /// Lockstep: the swarm's fault events, for a fault that stops or freezes its brain (the
-    /// plant then stops waiting for its commands at once, not after the barrier timeout).
-    faults: Option<Subscriber<FaultEvent>>,
+    /// The frame of the newest command applied (lockstep: none yet; real time: 0).
+    last_cmd_frame: Option<u64>,
+    /// Lockstep: whether the frame waits for its brain's command.
+    brain_present: bool,
+    /// Lockstep: the publisher of the brain that was last taken as absent (a publisher of the
+    /// brain's process other than it is a restarted brain).
+    absent_publisher: Option<u128>,
+    /// Lockstep: the command taken for the frame being waited on.
+    taken: Option<Command>,
+    /// Real time: the frame instant whose truth was published last (sim time, s).
+    predicted_for: f64,
 }
 
-fn open(config: &PlantRunConfig, claim: &mut Claim) -> Result<Ports, RunError> {
-    let bus = Bus::open(&config.swarm, &format!("{}-plant", config.vehicle))
+struct Ports {
+    /// The node the ports belong to, kept for as long as they live.
+    _bus: Bus,
+    tick: Subscriber<Tick>,
+    /// Lockstep: the swarm's fault events, for a fault that stops or freezes a brain (the
+    /// plant then stops waiting for its commands at once, not after the barrier timeout).
+    faults: Option<Subscriber<FaultEvent>>,
+    airframes: Vec<Airframe>,
+}
+
+/// The process's bus node: `<vehicle>-plant` for one airframe, `<first>+<n - 1>-plants` for `n`.
+fn node_name(airframes: &[(String, PlantConfig)]) -> String {
+    match airframes {
+        [(v, _)] => format!("{v}-plant"),
+        [(v, _), rest @ ..] => format!("{v}+{}-plants", rest.len()),
+        [] => "plants".into(),
+    }
+}
+
+fn open(config: &PlantRunConfig, claims: &mut [Claim]) -> Result<Ports, RunError> {
+    let bus = Bus::open(&config.swarm, &node_name(&config.airframes))
         .map_err(|e| RunError::failed("opening the bus", e))?;
-    crate::owners::record_node(claim, &bus)?;
+    for claim in claims.iter_mut() {
+        crate::owners::record_node(claim, &bus)?;
+    }
     bus.cleanup_dead_nodes();
-    let truth = bus
-        .publisher::<Truth>(&config.vehicle, TopicKind::Truth)
-        .map_err(|e| RunError::failed("truth publisher", e))?;
-    // Commands only from the vehicle's brain, the clock only from the mocap emulator: anyone
-    // else publishing there is ignored and counted (echelon_bus::Bus::subscriber_owned_by).
-    let cmd = bus
-        .subscriber_owned_by::<Command>(
-            &config.vehicle,
-            TopicKind::Cmd,
-            &Role::Brain(config.vehicle.clone()),
-        )
-        .map_err(|e| RunError::failed("command subscriber", e))?;
+    let mut airframes = Vec::with_capacity(config.airframes.len());
+    for (vehicle, plant) in &config.airframes {
+        let truth = bus
+            .publisher::<Truth>(vehicle, TopicKind::Truth)
+            .map_err(|e| RunError::failed(&format!("{vehicle}'s truth publisher"), e))?;
+        // Commands only from the vehicle's brain, the clock only from the mocap emulator: anyone
+        // else publishing there is ignored and counted (echelon_bus::Bus::subscriber_owned_by).
+        let cmd = bus
+            .subscriber_owned_by::<Command>(vehicle, TopicKind::Cmd, &Role::Brain(vehicle.clone()))
+            .map_err(|e| RunError::failed(&format!("{vehicle}'s command subscriber"), e))?;
+        airframes.push(Airframe {
+            who: format!("plant {vehicle}"),
+            vehicle: vehicle.clone(),
+            plant: plant.build().map_err(|e| RunError::Usage(e.to_string()))?,
+            truth,
+            cmd,
+            last_cmd_frame: None,
+            brain_present: true,
+            absent_publisher: None,
+            taken: None,
+            predicted_for: 0.0,
+        });
+    }
     let tick = bus
         .subscriber_owned_by::<Tick>(CLOCK_SOURCE, TopicKind::Frame, &Role::Mocap)
         .map_err(|e| RunError::failed("clock subscriber", e))?;
@@ -191,12 +284,10 @@ fn open(config: &PlantRunConfig, claim: &mut Claim) -> Result<Ports, RunError> {
         ClockMode::RealTime => None,
     };
     Ok(Ports {
-        who: format!("plant {}", config.vehicle),
         _bus: bus,
-        truth,
-        cmd,
         tick,
         faults,
+        airframes,
     })
 }
 
@@ -208,111 +299,141 @@ pub fn run(args: PlantArgs) -> Result<(), RunError> {
 }
 
 /// Runs the plant with a given configuration until `stop` is set. Refused (exit 3) while
-/// another plant of the vehicle runs in the swarm.
+/// another plant of one of its vehicles runs in the swarm (then it takes none of them).
 pub fn run_with(config: &PlantRunConfig, stop: &StopFlag) -> Result<(), RunError> {
-    let mut claim = crate::owners::claim(&config.swarm, Role::Plant(config.vehicle.clone()))?;
-    let mut ports = open(config, &mut claim)?;
-    let mut plant = config
-        .plant
-        .build()
-        .map_err(|e| RunError::Usage(e.to_string()))?;
-    let result = match config.clock {
-        ClockMode::Lockstep => lockstep(config, &mut ports, &mut plant, stop),
-        ClockMode::RealTime => real_time(config, &mut ports, &mut plant, stop),
+    let Some((_, first)) = config.airframes.first() else {
+        return Err(RunError::Usage("no airframe to host".into()));
     };
-    crate::owners::say_foreign_total(&ports.who, "commands", &ports.cmd);
-    crate::owners::say_refused_total(&ports.who, "commands", &ports.cmd);
-    crate::owners::say_foreign_total(&ports.who, "clock frames", &ports.tick);
+    if let Some((v, _)) = config.airframes.iter().find(|(_, p)| {
+        p.mocap_rate_hz != first.mocap_rate_hz || p.plant_rate_hz != first.plant_rate_hz
+    }) {
+        return Err(RunError::Usage(format!(
+            "{v}'s airframe runs at other rates than {}'s: one process hosts airframes of one clock",
+            config.airframes[0].0
+        )));
+    }
+    let mut claims = config
+        .airframes
+        .iter()
+        .map(|(v, _)| crate::owners::claim(&config.swarm, Role::Plant(v.clone())))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut ports = open(config, &mut claims)?;
+    let result = match config.clock {
+        ClockMode::Lockstep => lockstep(config, first, &mut ports, stop),
+        ClockMode::RealTime => real_time(first, &mut ports, stop),
+    };
+    for a in &ports.airframes {
+        crate::owners::say_foreign_total(&a.who, "commands", &a.cmd);
+        crate::owners::say_refused_total(&a.who, "commands", &a.cmd);
+    }
+    let who = match ports.airframes.as_slice() {
+        [a] => a.who.clone(),
+        _ => format!("plants {}", ports.airframes.len()),
+    };
+    crate::owners::say_foreign_total(&who, "clock frames", &ports.tick);
     result
 }
 
 /// Says once per foreign publisher of commands or of the clock that it is ignored (two field
-/// checks when there is none).
+/// checks per airframe when there is none).
 fn say_foreign(ports: &mut Ports) {
-    if ports.cmd.counters().rejected_foreign > 0 {
-        crate::owners::say_foreign(&ports.who, "commands", &mut ports.cmd);
+    for a in &mut ports.airframes {
+        if a.cmd.counters().rejected_foreign > 0 {
+            crate::owners::say_foreign(&a.who, "commands", &mut a.cmd);
+        }
     }
     if ports.tick.counters().rejected_foreign > 0 {
-        crate::owners::say_foreign(&ports.who, "clock frames", &mut ports.tick);
+        let who = match ports.airframes.as_slice() {
+            [a] => a.who.clone(),
+            _ => format!("plants {}", ports.airframes.len()),
+        };
+        crate::owners::say_foreign(&who, "clock frames", &mut ports.tick);
     }
 }
 
-/// Applies every command waiting on the port; returns the newest frame seen.
 /// The newest of the brain's commands waiting, up to `up_to_frame`'s (not applied: the caller
 /// applies the newest it took once it stops waiting, so that the firmware sees one command per
 /// frame, whichever way the commands were split between drains).
-fn take_commands(ports: &mut Ports, up_to_frame: Option<u64>) -> Option<Command> {
+fn take_commands(a: &mut Airframe, up_to_frame: Option<u64>) -> Option<Command> {
     let mut newest = None;
-    ports.cmd.drain(|c| {
+    a.cmd.drain(|c| {
         if up_to_frame.is_none_or(|f| c.frame <= f) {
             newest = Some(c);
         }
     });
-    say_foreign(ports);
     newest
 }
 
 fn lockstep(
     config: &PlantRunConfig,
+    rates: &PlantConfig,
     ports: &mut Ports,
-    plant: &mut Plant,
     stop: &StopFlag,
 ) -> Result<(), RunError> {
-    let dt = 1.0 / config.plant.mocap_rate_hz;
-    let substeps = config.plant.substeps();
-    // With its brain present the plant waits on commands alone: the command for frame k comes
+    let dt = 1.0 / rates.mocap_rate_hz;
+    let substeps = rates.substeps();
+    // With its brains present the plant waits on commands alone: the command for frame k comes
     // after the mocap's frame k, so waking on the frame as well would cost a second wake-up per
     // frame (and the mocap a notification). Without a brain it answers the frames.
-    let wait_set = |tick: bool| -> Result<Waiter, RunError> {
+    let wait_set = |ports: &Ports, tick: bool| -> Result<Waiter, RunError> {
         let mut w = Waiter::new().map_err(|e| RunError::failed("wait set", e))?;
         if tick {
             w.attach(&ports.tick)
                 .map_err(|e| RunError::failed("wait set", e))?;
         }
-        w.attach(&ports.cmd)
-            .map_err(|e| RunError::failed("wait set", e))?;
+        for a in &ports.airframes {
+            w.attach(&a.cmd)
+                .map_err(|e| RunError::failed("wait set", e))?;
+        }
         Ok(w)
     };
-    let mut frames_or_commands = wait_set(true)?;
-    let mut commands = wait_set(false)?;
+    let mut frames_or_commands = wait_set(ports, true)?;
+    let mut commands = wait_set(ports, false)?;
     // Join: after the newest frame already published, or at frame 0.
     let mut frame = 0;
     let joined = ports.tick.latest();
     if let Some(t) = joined {
         frame = t.frame + 1;
-        plant.time_s = t.time_s + t.dt_s;
+        for a in &mut ports.airframes {
+            a.plant.time_s = t.time_s + t.dt_s;
+        }
     }
     // A swarm that has not started yet starts when every plant has published its first truth:
-    // before that, give the brain up to BRAIN_START_TIMEOUT to open its command topic (its
+    // before that, give each brain up to BRAIN_START_TIMEOUT to open its command topic (its
     // last port), so that every brain is subscribed to everything before frame 0 and the run
     // does not depend on which process the scheduler ran first.
     if joined.is_none() {
         let brain_deadline = Instant::now() + BRAIN_START_TIMEOUT.max(config.barrier_timeout);
-        while ports.cmd.publishers() == 0 && Instant::now() < brain_deadline && !stop.is_set() {
+        while ports.airframes.iter().any(|a| a.cmd.publishers() == 0)
+            && Instant::now() < brain_deadline
+            && !stop.is_set()
+        {
             std::thread::sleep(Duration::from_millis(2));
         }
     }
-    let mut last_cmd_frame: Option<u64> = None;
-    let publish = |ports: &mut Ports, plant: &Plant, frame: u64, cmd: Option<u64>| {
-        let t = truth_of(plant, frame, plant.time_s, cmd.unwrap_or(0));
-        ports
-            .truth
+    let publish = |a: &mut Airframe, frame: u64| {
+        let t = truth_of(
+            &a.plant,
+            frame,
+            a.plant.time_s,
+            a.last_cmd_frame.unwrap_or(0),
+        );
+        a.truth
             .publish(&t)
-            .map_err(|e| RunError::failed("publishing truth", e))
+            .map_err(|e| RunError::failed(&format!("publishing {}'s truth", a.vehicle), e))
     };
-    publish(ports, plant, frame, last_cmd_frame)?;
-    let mut brain_present = true;
-    // The publisher of the brain that was last taken as absent: a publisher of the brain's
-    // process other than it is a restarted brain.
-    let mut absent_publisher: Option<u128> = None;
+    for a in &mut ports.airframes {
+        publish(a, frame)?;
+    }
     let mut newest_tick: Option<Tick> = None;
+    let mut stopped = vec![false; ports.airframes.len()];
     while !stop.is_set() {
         // 1. The mocap's frame `frame` (its poses are out).
         ports.tick.drain(|t| newest_tick = Some(t));
         let tick = match newest_tick {
             Some(t) if t.frame >= frame || t.frame + 1 < frame => t,
             _ => {
-                let waiter = if brain_present {
+                let waiter = if ports.airframes.iter().all(|a| a.brain_present) {
                     &mut commands
                 } else {
                     &mut frames_or_commands
@@ -323,10 +444,11 @@ fn lockstep(
                 {
                     // A subscriber that connected since (the mocap starting after us) receives
                     // the history sample only once the publisher updates its connections.
-                    ports
-                        .truth
-                        .update_connections()
-                        .map_err(|e| RunError::failed("truth publisher", e))?;
+                    for a in &ports.airframes {
+                        a.truth.update_connections().map_err(|e| {
+                            RunError::failed(&format!("{}'s truth publisher", a.vehicle), e)
+                        })?;
+                    }
                 }
                 continue;
             }
@@ -334,43 +456,57 @@ fn lockstep(
         if tick.frame != frame {
             // We fell behind (dropped from the barrier) or the mocap restarted: resynchronise.
             frame = tick.frame;
-            plant.time_s = tick.time_s;
+            for a in &mut ports.airframes {
+                a.plant.time_s = tick.time_s;
+            }
         }
-        // 2. The brain's command for this frame. A brain whose command topic has no publisher
+        // 2. Each brain's command for this frame. A brain whose command topic has no publisher
         // left (killed, and its port cleaned up) is absent at once, without a wait; an absent
         // brain is present again when a command of its arrives or when a new publisher of its
         // process appears (restarted): so a lockstep launcher that removes a killed brain's
         // ports and starts it again before a frame decides exactly which frames wait for it.
-        if brain_present && ports.cmd.publishers() == 0 {
-            brain_present = false;
-            absent_publisher = None;
-        }
-        // Read every frame, so that no old event is left to act later.
-        if brain_stopped_by_fault(ports, &config.vehicle) && brain_present {
-            brain_present = false;
-            absent_publisher = ports.cmd.owner_publisher();
-        }
-        if !brain_present
-            && let Some(p) = ports.cmd.owner_publisher()
-            && Some(p) != absent_publisher
-        {
-            brain_present = true;
+        // Every frame reads the fault events, so that no old event is left to act later.
+        brains_stopped_by_fault(ports, &mut stopped);
+        for (a, &stopped) in ports.airframes.iter_mut().zip(&stopped) {
+            if a.brain_present && a.cmd.publishers() == 0 {
+                a.brain_present = false;
+                a.absent_publisher = None;
+            }
+            if stopped && a.brain_present {
+                a.brain_present = false;
+                a.absent_publisher = a.cmd.owner_publisher();
+            }
+            if !a.brain_present
+                && let Some(p) = a.cmd.owner_publisher()
+                && Some(p) != a.absent_publisher
+            {
+                a.brain_present = true;
+            }
+            a.taken = None;
         }
         let deadline = Instant::now() + config.barrier_timeout;
-        let mut taken: Option<Command> = None;
         loop {
-            if let Some(c) = take_commands(ports, Some(frame)) {
-                last_cmd_frame = Some(c.frame);
-                brain_present = true;
-                taken = Some(c);
+            let mut waiting = false;
+            for a in &mut ports.airframes {
+                if let Some(c) = take_commands(a, Some(frame)) {
+                    a.last_cmd_frame = Some(c.frame);
+                    a.brain_present = true;
+                    a.taken = Some(c);
+                }
+                waiting |= a.brain_present && a.last_cmd_frame != Some(frame);
             }
-            if !brain_present || last_cmd_frame == Some(frame) || stop.is_set() {
+            say_foreign(ports);
+            if !waiting || stop.is_set() {
                 break;
             }
             let now = Instant::now();
             if now >= deadline {
-                brain_present = false;
-                absent_publisher = ports.cmd.owner_publisher();
+                for a in &mut ports.airframes {
+                    if a.brain_present && a.last_cmd_frame != Some(frame) {
+                        a.brain_present = false;
+                        a.absent_publisher = a.cmd.owner_publisher();
+                    }
+                }
                 break;
             }
             commands
@@ -382,38 +518,42 @@ fn lockstep(
                 break;
             }
         }
-        if let Some(fc) = taken.as_ref().and_then(firmware_command_of) {
-            plant.command(fc);
-        }
         // 3. Integrate [t_k, t_k+1] and publish the truth of frame k + 1.
-        plant.advance(dt, substeps);
         frame += 1;
-        publish(ports, plant, frame, last_cmd_frame)?;
+        for a in &mut ports.airframes {
+            if let Some(fc) = a.taken.as_ref().and_then(firmware_command_of) {
+                a.plant.command(fc);
+            }
+            a.plant.advance(dt, substeps);
+            publish(a, frame)?;
+        }
     }
     Ok(())
 }
 
-/// Whether a fault event since the last call says that this vehicle's brain was stopped or
-/// frozen (its process is there, or its port not yet removed, but it will not answer).
-fn brain_stopped_by_fault(ports: &mut Ports, vehicle: &str) -> bool {
+/// Sets `stopped[i]` to whether the fault events since the last call say that airframe `i`'s
+/// brain was stopped or frozen (its process is there, or its port not yet removed, but it will
+/// not answer); `false` where no event is about it.
+fn brains_stopped_by_fault(ports: &mut Ports, stopped: &mut [bool]) {
+    stopped.fill(false);
     let Some(faults) = ports.faults.as_mut() else {
-        return false;
+        return;
     };
-    // The newest event about the brain wins (applied, then ended or restarted: back).
-    let mut stopped = false;
+    let airframes = &ports.airframes;
+    // The newest event about a brain wins (applied, then ended or restarted: back).
     faults.drain(|e| {
         if let Some(o) = e.occurrence()
             && o.action.on_process()
-            && o.target == FaultTarget::Brain(vehicle.to_string())
+            && let FaultTarget::Brain(v) = &o.target
+            && let Some(i) = airframes.iter().position(|a| &a.vehicle == v)
         {
             match o.phase {
-                Phase::Applied => stopped = true,
-                Phase::Ended | Phase::Restarted => stopped = false,
+                Phase::Applied => stopped[i] = true,
+                Phase::Ended | Phase::Restarted => stopped[i] = false,
                 Phase::Requested => {}
             }
         }
     });
-    stopped
 }
 
 /// Lockstep, before the first frame: the longest wait for the brain's command topic.
@@ -444,31 +584,40 @@ pub const SCHEDULE_JUMP_NS: i128 = 5_000_000;
 /// publishing jitter does not delay it). Before any tick the plant keeps its own timeline.
 /// Measured: 1.7 % of a vCPU per plant when it ticked at 1 kHz, most of it context switches
 /// (`BENCHMARKS.md`); the physics is the same, integrated in steps of at most 1 / plant rate.
-fn real_time(
-    config: &PlantRunConfig,
-    ports: &mut Ports,
-    plant: &mut Plant,
-    stop: &StopFlag,
-) -> Result<(), RunError> {
+/// With several airframes, each is integrated and predicted on its own commands exactly as it
+/// would be in a process of its own; a wake-up serves every command that came in meanwhile.
+fn real_time(rates: &PlantConfig, ports: &mut Ports, stop: &StopFlag) -> Result<(), RunError> {
     let mut waiter = Waiter::new().map_err(|e| RunError::failed("wait set", e))?;
-    waiter
-        .attach(&ports.cmd)
-        .map_err(|e| RunError::failed("wait set", e))?;
-    let rate = config.plant.mocap_rate_hz;
+    for a in &ports.airframes {
+        waiter
+            .attach(&a.cmd)
+            .map_err(|e| RunError::failed("wait set", e))?;
+    }
+    let rate = rates.mocap_rate_hz;
+    let plant_rate_hz = rates.plant_rate_hz;
     let period_s = 1.0 / rate;
     // Sim time = wall time minus `offset_ns`; before any tick, time since start.
     let mut offset_ns: i128 = monotonic_ns() as i128;
     let mut have_tick = false;
     let sim_now = |offset_ns: i128| (monotonic_ns() as i128 - offset_ns) as f64 * 1e-9;
     let next_frame_after = |t_s: f64| ((t_s * rate + 1e-6).floor() + 1.0) / rate;
-    plant.time_s = sim_now(offset_ns);
-    // The frame instant whose truth was published last, and the clock's (frame, time) anchor.
-    let mut predicted_for = plant.time_s;
+    let start_s = sim_now(offset_ns);
+    for a in &mut ports.airframes {
+        a.plant.time_s = start_s;
+        a.predicted_for = start_s;
+        a.last_cmd_frame = Some(0);
+    }
+    // The clock's (frame, time) anchor.
     let mut anchor: (u64, f64) = (0, 0.0);
-    let mut last_cmd_frame = 0;
-    let mut prediction = plant.clone();
+    let mut prediction = ports.airframes[0].plant.clone();
     while !stop.is_set() {
-        let wake_s = predicted_for + period_s - TRUTH_LEAD.as_secs_f64();
+        let wake_s = ports
+            .airframes
+            .iter()
+            .map(|a| a.predicted_for)
+            .fold(f64::INFINITY, f64::min)
+            + period_s
+            - TRUTH_LEAD.as_secs_f64();
         let timeout_ns = (offset_ns + (wake_s * 1e9) as i128 - monotonic_ns() as i128).max(0);
         let outcome = waiter
             .wait(Duration::from_nanos(timeout_ns as u64))
@@ -486,44 +635,46 @@ fn real_time(
             have_tick = true;
         }
         let now_s = sim_now(offset_ns);
-        let jumped = !(now_s - plant.time_s).is_finite() || (now_s - plant.time_s).abs() > 1.0;
-        if jumped {
-            // A jump of the clock (mocap restarted): take its time.
-            plant.time_s = now_s;
-        }
-        // Each command takes effect at the instant it was published, not when this process got
-        // to run: the physics does not depend on how the scheduler treated the plant.
-        let mut commanded = None;
-        ports.cmd.drain(|c| {
-            let at_s = (c.stamp_wall_ns as i128 - offset_ns) as f64 * 1e-9;
-            advance_to(plant, at_s.min(now_s), config.plant.plant_rate_hz);
-            if let Some(fc) = firmware_command_of(&c) {
-                plant.command(fc);
-            }
-            commanded = Some(c.frame);
-        });
-        advance_to(plant, now_s, config.plant.plant_rate_hz);
-        say_foreign(ports);
-        if let Some(f) = commanded {
-            last_cmd_frame = f;
-        }
         let next_s = next_frame_after(now_s);
-        if commanded.is_some() || jumped || next_s > predicted_for + 0.5 * period_s {
-            prediction.clone_from(plant);
-            advance_to(&mut prediction, next_s, config.plant.plant_rate_hz);
-            let frames_ahead = ((next_s - anchor.1) * rate).round().max(0.0) as u64;
-            let t = truth_of(
-                &prediction,
-                anchor.0 + frames_ahead,
-                prediction.time_s,
-                last_cmd_frame,
-            );
-            ports
-                .truth
-                .publish(&t)
-                .map_err(|e| RunError::failed("publishing truth", e))?;
-            predicted_for = next_s;
+        for a in &mut ports.airframes {
+            let plant = &mut a.plant;
+            let jumped = !(now_s - plant.time_s).is_finite() || (now_s - plant.time_s).abs() > 1.0;
+            if jumped {
+                // A jump of the clock (mocap restarted): take its time.
+                plant.time_s = now_s;
+            }
+            // Each command takes effect at the instant it was published, not when this process
+            // got to run: the physics does not depend on how the scheduler treated the plant.
+            let mut commanded = None;
+            a.cmd.drain(|c| {
+                let at_s = (c.stamp_wall_ns as i128 - offset_ns) as f64 * 1e-9;
+                advance_to(plant, at_s.min(now_s), plant_rate_hz);
+                if let Some(fc) = firmware_command_of(&c) {
+                    plant.command(fc);
+                }
+                commanded = Some(c.frame);
+            });
+            if commanded.is_some() {
+                a.last_cmd_frame = commanded;
+            }
+            if commanded.is_some() || jumped || next_s > a.predicted_for + 0.5 * period_s {
+                advance_to(plant, now_s, plant_rate_hz);
+                prediction.clone_from(plant);
+                advance_to(&mut prediction, next_s, plant_rate_hz);
+                let frames_ahead = ((next_s - anchor.1) * rate).round().max(0.0) as u64;
+                let t = truth_of(
+                    &prediction,
+                    anchor.0 + frames_ahead,
+                    prediction.time_s,
+                    a.last_cmd_frame.unwrap_or(0),
+                );
+                a.truth.publish(&t).map_err(|e| {
+                    RunError::failed(&format!("publishing {}'s truth", a.vehicle), e)
+                })?;
+                a.predicted_for = next_s;
+            }
         }
+        say_foreign(ports);
     }
     Ok(())
 }

@@ -16,6 +16,7 @@
 //! supervisor does not see it (only the launcher's stall timeout does).
 
 use crate::exit::RunError;
+use crate::priority::Sched;
 use echelon_core::supervision::{ProcessKind, Restart, RestartPolicy};
 use std::fs::{File, OpenOptions};
 use std::io::Write;
@@ -40,6 +41,8 @@ pub struct ProcessSpec {
     pub log: PathBuf,
     /// Its restart policy, resolved from the scenario.
     pub policy: RestartPolicy,
+    /// Its scheduling (`echelon run --priorities`), at every start.
+    pub sched: Sched,
 }
 
 /// Where a supervised process is in its life.
@@ -239,6 +242,7 @@ impl Supervisor {
             .try_clone()
             .map_err(|e| RunError::failed("log file", e))?;
         let mut cmd = supervised(&spec.bin, &spec.args);
+        crate::priority::apply(&mut cmd, spec.sched);
         cmd.stdout(log).stderr(err);
         cmd.spawn().map_err(|e| {
             RunError::failed(
@@ -269,6 +273,7 @@ impl Supervisor {
     ) -> Result<std::sync::mpsc::Receiver<String>, RunError> {
         let file = Self::open_log(&spec.log, true)?;
         let mut cmd = supervised(&spec.bin, &spec.args);
+        crate::priority::apply(&mut cmd, spec.sched);
         cmd.stdout(Stdio::piped()).stderr(file);
         let mut child = cmd.spawn().map_err(|e| {
             RunError::failed(
@@ -573,6 +578,7 @@ mod tests {
             args: vec!["-c".into(), script.into()],
             log: dir.join(format!("{name}.log")),
             policy,
+            sched: Sched::Inherit,
         }
     }
 

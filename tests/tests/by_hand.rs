@@ -231,6 +231,56 @@ fn wrong_flags_are_usage_errors_with_exit_code_2() {
             ],
             "dx,dy",
         ),
+        ("plant-proc", &["--vehicles", "f1,f2"], "--scenario"),
+        (
+            "plant-proc",
+            &["--scenario", "section-4", "--vehicles", "f1,f1"],
+            "\"f1\" is named twice",
+        ),
+        (
+            "plant-proc",
+            &["--scenario", "section-4", "--vehicles", "f1,,f2"],
+            "name 2 is empty",
+        ),
+        (
+            "plant-proc",
+            &["--scenario", "section-4", "--vehicles", "f1,f9"],
+            "--vehicles: --vehicle \"f9\" is not in scenario",
+        ),
+        (
+            "plant-proc",
+            &[
+                "--scenario",
+                "section-4",
+                "--vehicles",
+                "f1,f2",
+                "--mass-kg",
+                "0.2",
+            ],
+            "cannot be used with",
+        ),
+        (
+            "echelon",
+            &["run", "section-4", "--plants-per-process", "0"],
+            "--plants-per-process",
+        ),
+        (
+            "echelon",
+            &["run", "section-4-faults", "--plants-per-process", "3"],
+            "[[faults]][2] acts on f2/plant, whose airframe shares a plant-proc with leader, f1, f2",
+        ),
+        (
+            "echelon",
+            &[
+                "run",
+                "section-4",
+                "--clock",
+                "lockstep",
+                "--priorities",
+                "fifo",
+            ],
+            "a lockstep swarm runs as fast as it can",
+        ),
         ("echelon", &["run", "no-such-scenario"], "no such file"),
         ("echelon", &["fly"], "unrecognized subcommand"),
     ];

@@ -95,6 +95,158 @@ fn cascade_of_depth_3_in_lockstep() {
     assert_eq!(deepest, 3);
 }
 
+/// The cascade of depth 3 with its 15 airframes four to a `plant-proc` (`--plants-per-process
+/// 4`: 4 processes, not 15) flies the same flight as one airframe per process: the summary is
+/// bit-identical to the reference, and the run's logs are the four plant processes'.
+#[test]
+fn cascade_with_four_airframes_per_plant_process_matches_the_reference() {
+    let dir = TempDir::new("cas4");
+    let run_dir = dir.path().join("run");
+    let run_dir_arg = run_dir.display().to_string();
+    let run = echelon_run(
+        "cas4",
+        &[
+            "cascade-15",
+            "--clock",
+            "lockstep",
+            "--seed",
+            "1",
+            "--duration-s",
+            "45",
+            "--plants-per-process",
+            "4",
+            "--run-dir",
+            &run_dir_arg,
+        ],
+    );
+    assert_matches_reference(&run, "cascade-15-seed-1-45s.json");
+    let mut plant_logs: Vec<String> = std::fs::read_dir(run_dir.join("logs"))
+        .expect("the run's logs")
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("plant"))
+        .collect();
+    plant_logs.sort();
+    let scenario = Scenario::builtin("cascade-15").unwrap();
+    let names: Vec<&str> = scenario.vehicles.iter().map(|v| v.name.as_str()).collect();
+    let want: Vec<String> = names
+        .chunks(4)
+        .map(|g| format!("plants-{}.log", g.join(",")))
+        .collect();
+    let mut want_sorted = want.clone();
+    want_sorted.sort();
+    assert_eq!(plant_logs, want_sorted);
+}
+
+/// Real time, 10 s, the three airframes of Section 4 in one `plant-proc`
+/// (`--plants-per-process 3`): the mocap keeps 50 Hz (frame count within 2 % of 500) and the
+/// formation flies, as with a process per airframe.
+#[test]
+fn real_time_with_every_airframe_in_one_plant_process_flies() {
+    let run = echelon_run(
+        "rt3",
+        &[
+            "section-4",
+            "--clock",
+            "real-time",
+            "--duration-s",
+            "10",
+            "--plants-per-process",
+            "3",
+        ],
+    );
+    let s = &run.summary;
+    eprintln!("{}", s.table());
+    assert!(
+        (490..=510).contains(&s.frames),
+        "{} frames in 10 s",
+        s.frames
+    );
+    assert!(s.trigger_time_s.is_some(), "no trigger in 10 s");
+    for name in ["f1", "f2"] {
+        assert_eq!(follower(s, name).final_state, "formation", "{name}");
+    }
+}
+
+/// `echelon run --priorities fifo` in real time: while the swarm flies, the mocap runs
+/// SCHED_FIFO 3, each brain 2, each plant 1, and the recorder as it was inherited (nice 0).
+/// Where SCHED_FIFO is refused (not root: CI runs as root and gets the first) the launcher says
+/// so once and they run at nice 0, 1 and 2 instead. The trigger (35) fires within the 12 s either
+/// way (at about 8.3 s).
+#[test]
+fn priorities_rank_the_mocap_above_the_brains_above_the_plants() {
+    use echelon_runtime::priority::{Priorities, Sched, of_process};
+    let launch = echelon_tests::echelon_start(
+        "prio",
+        &[
+            "section-4",
+            "--clock",
+            "real-time",
+            "--duration-s",
+            "12",
+            "--priorities",
+            "fifo",
+        ],
+    );
+    let fifo = Priorities::Fifo.resolve().0 == Priorities::Fifo;
+    let want = |comm: &str| -> Sched {
+        let rank = match comm {
+            "mocap-emulator" => 3,
+            "leader-proc" | "follower-proc" => 2,
+            "plant-proc" => 1,
+            _ => return Sched::Nice(0),
+        };
+        if fifo {
+            Sched::Fifo(rank)
+        } else {
+            Sched::Nice(3 - rank)
+        }
+    };
+    // The launcher's children: mocap, recorder, 3 brains, 3 plants.
+    let children = |pid: u32| -> Vec<u32> {
+        std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
+            .unwrap_or_default()
+            .split_whitespace()
+            .filter_map(|p| p.parse().ok())
+            .collect()
+    };
+    let started = std::time::Instant::now();
+    let mut seen = Vec::new();
+    while started.elapsed() < std::time::Duration::from_secs(60) {
+        let kids = children(launch.pid());
+        seen = kids
+            .iter()
+            .filter_map(|&c| {
+                let comm = std::fs::read_to_string(format!("/proc/{c}/comm")).ok()?;
+                Some((comm.trim().to_string(), of_process(c)?))
+            })
+            .collect::<Vec<_>>();
+        if seen.len() == 8 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    seen.sort_by(|a, b| a.0.cmp(&b.0));
+    assert_eq!(seen.len(), 8, "the launcher's children: {seen:?}");
+    for (comm, sched) in &seen {
+        assert_eq!(*sched, want(comm), "{comm}: {seen:?}");
+    }
+    let kinds: Vec<&str> = seen.iter().map(|(c, _)| c.as_str()).collect();
+    assert_eq!(
+        kinds.iter().filter(|c| **c == "plant-proc").count(),
+        3,
+        "{kinds:?}"
+    );
+    let run = launch.finish();
+    let stderr = String::from_utf8_lossy(&run.output.stderr);
+    assert_eq!(
+        stderr.contains("SCHED_FIFO is not permitted here"),
+        !fifo,
+        "{stderr}"
+    );
+    assert!(run.summary.trigger_time_s.is_some(), "no trigger in 12 s");
+}
+
 /// The same scenario and seed run twice in lockstep give identical summaries, to the last bit.
 #[test]
 fn lockstep_is_deterministic() {
