@@ -13,6 +13,9 @@
 //! - [`foxglove`]: the live Foxglove server (`echelon-foxglove`) beside a real-time swarm, one
 //!   Foxglove client (node) subscribed to everything: the server's CPU and the latency from a
 //!   sample's publication to its WebSocket frame in the client.
+//! - [`frame_cost`]: one vehicle-frame's CPU (its brain, its plant, its share of the mocap)
+//!   beside its floor: a futex handoff per wake-up it needs plus its own mathematics (the
+//!   single-process simulator flying the same swarm).
 //! - [`report`]: the table, the JSON and the PNG of cost against swarm size.
 //! - [`soak`]: a real-time swarm flown for half an hour, sampled every minute for what grows
 //!   (memory, fds, threads, files in /dev/shm and the root folder) and for missed frames.
@@ -22,6 +25,7 @@
 
 pub mod bridge;
 pub mod foxglove;
+pub mod frame_cost;
 pub mod hop;
 pub mod procs;
 pub mod report;

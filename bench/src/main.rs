@@ -1,14 +1,19 @@
 //! `echelon-bench`: see the crate docs and BENCHMARKS.md.
 
 use clap::{Parser, Subcommand};
+use echelon_bench::frame_cost;
 use echelon_bench::hop::{self, Placement, Transport};
 use echelon_bench::report::{self, Results};
 use echelon_bench::swarm::{self, Env};
 use echelon_core::scenario::ClockMode;
 use echelon_runtime::placement::CpuPlacement;
+use echelon_runtime::priority::Priorities;
 use echelon_runtime::{say, say_part};
 use std::path::PathBuf;
 use std::time::Duration;
+
+/// Simulated seconds of the single-process simulator behind a vehicle-frame's mathematics.
+const MATH_SIM_S: f64 = 10.0;
 
 /// Writes to standard output; a closed pipe (`| head`) ends the program quietly with status 0,
 /// as every Echelon command does (`echelon_runtime::output`). Diagnostics go to standard error
@@ -53,6 +58,14 @@ struct Cli {
     /// Folder for each run's scenario and logs (kept only when a run fails).
     #[arg(long, global = true, default_value = "/tmp/echelon-bench")]
     work_dir: PathBuf,
+    /// Airframes per plant process (`plant-proc --vehicles`, as `echelon run
+    /// --plants-per-process`); 1: one process per airframe.
+    #[arg(long, global = true, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    plants_per_process: u32,
+    /// Scheduling of the mocap, brains and plants, as `echelon run --priorities`: off, nice
+    /// (0, 1, 2) or fifo (SCHED_FIFO 3, 2, 1 where permitted, else nice).
+    #[arg(long, global = true, value_enum, default_value_t = Priorities::Off)]
+    priorities: Priorities,
     #[command(subcommand)]
     cmd: Cmd,
 }
@@ -232,6 +245,14 @@ fn run(cli: Cli) -> Result<(), String> {
     let env = Env {
         bins: echelon_bench::bin_dir(cli.bin_dir.as_deref()),
         work: cli.work_dir.clone(),
+        plants_per_process: cli.plants_per_process as usize,
+        priorities: {
+            let (p, fell_back) = cli.priorities.resolve();
+            if let Some(why) = fell_back {
+                say!("echelon-bench: {why}");
+            }
+            p
+        },
     };
     let machine = echelon_bench::machine();
     match cli.cmd {
@@ -347,13 +368,18 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         Cmd::FrameToCommand { vehicles, seconds } => {
+            let floor = hop::run_all(&exe, 20_000, &placements("same")?, &[Transport::Futex])?;
             let r = swarm::real_time(&env, vehicles, Duration::from_secs_f64(seconds))?;
+            let math = frame_cost::mathematics(vehicles, MATH_SIM_S)?;
             let rs = [r];
             out!(
                 "{}",
                 report::real_time_table("mocap frame to command, real time, 50 Hz", &rs)
             );
             out!("{}", report::cost_table(&rs));
+            let futex = report::futex_same_vcpu_us(&floor);
+            let vf = [frame_cost::vehicle_frame(&rs[0], futex, &math)];
+            out!("{}", report::vehicle_frame_table(&vf));
             Ok(())
         }
         Cmd::Foxglove {
@@ -434,10 +460,23 @@ fn run(cli: Cli) -> Result<(), String> {
             say!("echelon-bench: one hop, {messages} round trips per transport and placement");
             r.hop = hop::run_all(&exe, messages, &placements("both")?, &Transport::ALL)?;
             say_part!("{}", report::hop_table(&r.hop));
+            r.plants_per_process = env.plants_per_process;
+            r.priorities = format!("{:?}", env.priorities).to_lowercase();
+            let futex = report::futex_same_vcpu_us(&r.hop);
             for &n in &sizes {
                 say!("echelon-bench: frame to command, {n} vehicles, {f2c_seconds} s");
                 match swarm::real_time(&env, n, Duration::from_secs_f64(f2c_seconds)) {
-                    Ok(x) => r.frame_to_command.push(x),
+                    Ok(x) => {
+                        match frame_cost::mathematics(n, MATH_SIM_S) {
+                            Ok(m) => {
+                                r.vehicle_frame
+                                    .push(frame_cost::vehicle_frame(&x, futex, &m));
+                                r.mathematics.push(m);
+                            }
+                            Err(e) => r.errors.push(format!("mathematics, {n} vehicles: {e}")),
+                        }
+                        r.frame_to_command.push(x);
+                    }
                     Err(e) => r
                         .errors
                         .push(format!("frame to command, {n} vehicles: {e}")),

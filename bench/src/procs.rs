@@ -1,6 +1,7 @@
 //! Processes a benchmark starts, reaped when the guard drops (also on panic); CPU pinning;
 //! CPU time and memory of a process from `/proc`.
 
+use echelon_runtime::priority::Sched;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -57,6 +58,22 @@ impl Procs {
         args: &[String],
         log: Option<&Path>,
     ) -> std::io::Result<u32> {
+        self.spawn_scheduled(label, wrapper, env, bin, args, log, Sched::Inherit)
+    }
+
+    /// [`Procs::spawn_wrapped`] with the process's scheduling set before it runs
+    /// (`echelon_runtime::priority`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn spawn_scheduled(
+        &mut self,
+        label: &str,
+        wrapper: &[String],
+        env: &[(String, String)],
+        bin: &Path,
+        args: &[String],
+        log: Option<&Path>,
+        sched: Sched,
+    ) -> std::io::Result<u32> {
         let mut cmd = match wrapper.split_first() {
             Some((first, rest)) => {
                 let mut c = Command::new(first);
@@ -68,6 +85,7 @@ impl Procs {
         cmd.args(args)
             .envs(env.iter().map(|(k, v)| (k, v)))
             .stdin(Stdio::null());
+        echelon_runtime::priority::apply(&mut cmd, sched);
         match log {
             Some(p) => {
                 let f = std::fs::File::create(p)?;

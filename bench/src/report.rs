@@ -41,8 +41,70 @@ pub struct Results {
     pub largest_real_time_swarm: Option<usize>,
     /// Lockstep-speed runs, one per swarm size and CPU placement that ran (failures: `errors`).
     pub lockstep: Vec<LockstepResult>,
+    /// Airframes per plant process in the swarms of this run.
+    pub plants_per_process: usize,
+    /// Scheduling of the swarms' mocap, brains and plants (`off`, `nice`, `fifo`).
+    pub priorities: String,
+    /// The vehicle-frame of each frame-to-command run, beside its floor.
+    pub vehicle_frame: Vec<crate::frame_cost::VehicleFrame>,
+    /// The single-process simulator at each frame-to-command size (the floor's mathematics).
+    pub mathematics: Vec<crate::frame_cost::Mathematics>,
     /// Runs that failed (the rest still ran), with why.
     pub errors: Vec<String>,
+}
+
+/// The futex handoff's one-way p50 on one vCPU, µs (NaN when `hops` has none).
+pub fn futex_same_vcpu_us(hops: &[HopResult]) -> f64 {
+    hops.iter()
+        .find(|h| h.transport == Transport::Futex && h.placement.ping_cpu == h.placement.peer_cpu)
+        .map_or(f64::NAN, |h| h.one_way_us.p50)
+}
+
+/// The vehicle-frame table: measured CPU per vehicle-frame, broken down, beside its floor.
+pub fn vehicle_frame_table(runs: &[crate::frame_cost::VehicleFrame]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "one vehicle-frame, real time: CPU of the swarm / (vehicles x frames), beside its floor = wake-ups x futex handoff (same vCPU, this run) + the single-process simulator's CPU"
+    );
+    let _ = writeln!(
+        s,
+        "{:>8} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7}",
+        "vehicles",
+        "plants/p",
+        "measured",
+        "brain",
+        "plant",
+        "mocap",
+        "wakeups",
+        "futex",
+        "maths",
+        "floor",
+        "x floor"
+    );
+    let _ = writeln!(
+        s,
+        "{:>8} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7}",
+        "", "", "µs", "µs", "µs", "µs", "", "µs", "µs", "µs", ""
+    );
+    for v in runs {
+        let _ = writeln!(
+            s,
+            "{:>8} {:>7} {:>9.1} {:>8.1} {:>8.1} {:>8.1} {:>8.2} {:>8.2} {:>8.2} {:>9.2} {:>7.1}",
+            v.vehicles,
+            v.plants_per_process,
+            v.measured_us,
+            v.brain_us,
+            v.plant_us,
+            v.mocap_us,
+            v.wakeups,
+            v.futex_us,
+            v.mathematics_us,
+            v.floor_us,
+            v.ratio
+        );
+    }
+    s
 }
 
 /// The hop table: one row per transport and placement, with the ratio of each percentile to
@@ -223,8 +285,8 @@ pub fn table(r: &Results) -> String {
     let m = &r.machine;
     let _ = writeln!(
         s,
-        "machine: {}, {} vCPU, {:.1} GiB, Linux {}, {}",
-        m.cpu_model, m.vcpus, m.mem_gib, m.kernel, m.date_utc
+        "machine: {}, {} vCPU, {:.1} GiB, Linux {}, {}; {} airframe(s) per plant process; priorities {}",
+        m.cpu_model, m.vcpus, m.mem_gib, m.kernel, m.date_utc, r.plants_per_process, r.priorities
     );
     if !r.hop.is_empty() {
         s.push('\n');
@@ -237,6 +299,10 @@ pub fn table(r: &Results) -> String {
             &r.frame_to_command,
         ));
         s.push_str(&cost_table(&r.frame_to_command));
+    }
+    if !r.vehicle_frame.is_empty() {
+        s.push('\n');
+        s.push_str(&vehicle_frame_table(&r.vehicle_frame));
     }
     if !r.scale.is_empty() {
         s.push('\n');

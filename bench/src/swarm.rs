@@ -10,8 +10,10 @@ use crate::procs::{Procs, cpu_seconds, machine_jiffies, memory_kib};
 use crate::stats::{Summary, summarize};
 use echelon_bus::{Bus, CLOCK_SOURCE, Subscriber, TopicKind};
 use echelon_core::scenario::ClockMode;
+use echelon_core::supervision::ProcessKind;
 use echelon_messages::{Command, Status, Tick};
 use echelon_runtime::placement::{self, CpuPlacement};
+use echelon_runtime::priority::Priorities;
 use echelon_tests::hosts::Net;
 use serde::Serialize;
 use std::collections::HashMap;
@@ -153,7 +155,7 @@ impl Clock {
             Self::Lockstep => "lockstep",
         }
     }
-    fn toml(self) -> &'static str {
+    pub(crate) fn toml(self) -> &'static str {
         match self {
             Self::RealTime => "real_time",
             Self::Lockstep => "lockstep",
@@ -169,6 +171,12 @@ pub struct Env {
     pub bins: PathBuf,
     /// Scenario and logs of every run go into `<work>/<swarm>/` (removed after a clean run).
     pub work: PathBuf,
+    /// Airframes per `plant-proc` (`plant-proc --vehicles`, consecutive vehicles of one host);
+    /// 1: one process per airframe, as `echelon run` starts them by default.
+    pub plants_per_process: usize,
+    /// Scheduling of the mocap, brains and plants (already resolved: `Fifo` only where
+    /// permitted).
+    pub priorities: Priorities,
 }
 
 /// CPU time and memory of a run's processes.
@@ -182,8 +190,12 @@ pub struct Cost {
     pub cpu_per_vehicle_pct: f64,
     /// CPU of the mocap process, % of one vCPU.
     pub cpu_mocap_pct: f64,
-    /// CPU of one plant process (mean over the plants), % of one vCPU.
+    /// CPU of one plant process (mean over the plant processes), % of one vCPU.
     pub cpu_plant_pct: f64,
+    /// CPU of every plant process / vehicles (one airframe's share), % of one vCPU.
+    pub cpu_plants_per_vehicle_pct: f64,
+    /// CPU of every brain / vehicles, % of one vCPU.
+    pub cpu_brains_per_vehicle_pct: f64,
     /// CPU of one leader brain (mean over the leaders), % of one vCPU.
     pub cpu_leader_pct: f64,
     /// CPU of one follower brain (mean over the followers), % of one vCPU; NaN if there is none.
@@ -211,6 +223,8 @@ pub struct Cost {
 pub struct RealTimeResult {
     /// Vehicles in the swarm.
     pub vehicles: usize,
+    /// Airframes per plant process.
+    pub plants_per_process: usize,
     /// Wall-clock length of the measuring window (after start-up and a second of settling), s.
     pub window_s: f64,
     /// Clock frames published in the window.
@@ -242,6 +256,8 @@ pub struct RealTimeResult {
 pub struct LockstepResult {
     /// Vehicles in the swarm.
     pub vehicles: usize,
+    /// Airframes per plant process.
+    pub plants_per_process: usize,
     /// Simulated time between the first and the last clock tick measured, s.
     pub sim_s: f64,
     /// Wall time between the same two ticks, from their wall-clock stamps, s.
@@ -296,6 +312,8 @@ pub(crate) struct Flight {
     pub(crate) buses: Vec<Bus>,
     /// The swarm's processes: the mocap, then the plants, then the brains.
     pub(crate) procs: Procs,
+    /// Airframes per plant process.
+    pub(crate) plants_per_process: usize,
     /// On one host, the swarm's namespace (on two, the hosts' owner removes it).
     _namespace: Option<Namespace>,
 }
@@ -374,27 +392,41 @@ pub(crate) fn start_on(
     };
     let spawn = |procs: &mut Procs, host: usize, label: &str, bin: &str, args: Vec<String>| {
         let (wrapper, vars) = net.map(|n| n.on(host)).unwrap_or_default();
+        let kind = match kind_of(label) {
+            "mocap" => ProcessKind::Mocap,
+            "plant" => ProcessKind::Plant,
+            _ => ProcessKind::Brain,
+        };
         procs
-            .spawn_wrapped(
+            .spawn_scheduled(
                 label,
                 &wrapper,
                 &vars,
                 &env.bins.join(bin),
                 &args,
                 Some(&dir.join(format!("{label}.log"))),
+                env.priorities.of(kind),
             )
             .map(|_| ())
             .map_err(|e| e.to_string())
     };
     spawn(&mut procs, 0, "mocap", "mocap-emulator", common(&[]))?;
-    for v in &vehicles {
-        spawn(
-            &mut procs,
-            host_of(v, two),
-            &format!("plant-{}", v.name),
-            "plant-proc",
-            common(&["--vehicle", &v.name]),
-        )?;
+    for host in 0..=usize::from(two) {
+        let here: Vec<&str> = vehicles
+            .iter()
+            .filter(|v| host_of(v, two) == host)
+            .map(|v| v.name.as_str())
+            .collect();
+        for group in here.chunks(env.plants_per_process.max(1)) {
+            let (label, args) = match group {
+                [v] => (format!("plant-{v}"), common(&["--vehicle", v])),
+                _ => (
+                    format!("plant-{}+{}", group[0], group.len() - 1),
+                    common(&["--vehicles", &group.join(",")]),
+                ),
+            };
+            spawn(&mut procs, host, &label, "plant-proc", args)?;
+        }
     }
     for v in &vehicles {
         let host = host_of(v, two);
@@ -426,6 +458,7 @@ pub(crate) fn start_on(
         statuses,
         buses,
         procs,
+        plants_per_process: env.plants_per_process.max(1),
         _namespace: namespace,
     })
 }
@@ -508,6 +541,7 @@ impl Flight {
                 .get(k)
                 .map_or(f64::NAN, |(s, c)| pct(*s) / (*c).max(1) as f64)
         };
+        let total_pct = |k: &str| by_kind.get(k).map_or(0.0, |(s, _)| pct(*s));
         let mut rss = [[0u64; 4]; 3];
         let mut counts = [0u64; 4];
         for (label, pid) in self.procs.pids() {
@@ -542,6 +576,9 @@ impl Flight {
             cpu_per_vehicle_pct: pct(total) / self.vehicles.len().max(1) as f64,
             cpu_mocap_pct: mean_pct("mocap"),
             cpu_plant_pct: mean_pct("plant"),
+            cpu_plants_per_vehicle_pct: total_pct("plant") / self.vehicles.len().max(1) as f64,
+            cpu_brains_per_vehicle_pct: (total_pct("leader") + total_pct("follower"))
+                / self.vehicles.len().max(1) as f64,
             cpu_leader_pct: mean_pct("leader"),
             cpu_follower_pct: mean_pct("follower"),
             machine_busy_pct: 100.0 * vcpus * busy / all,
@@ -710,6 +747,7 @@ pub(crate) fn measure_real_time(
     }
     Ok(RealTimeResult {
         vehicles: f.vehicles.len(),
+        plants_per_process: f.plants_per_process,
         window_s,
         frames: last - first + 1,
         measured_vehicles: f.cmds.len(),
@@ -795,11 +833,14 @@ pub(crate) fn measure_lockstep(f: &mut Flight, sim_s: f64) -> Result<LockstepRes
     cost.cpu_per_vehicle_pct *= k;
     cost.cpu_mocap_pct *= k;
     cost.cpu_plant_pct *= k;
+    cost.cpu_plants_per_vehicle_pct *= k;
+    cost.cpu_brains_per_vehicle_pct *= k;
     cost.cpu_leader_pct *= k;
     cost.cpu_follower_pct *= k;
     let log = std::fs::read_to_string(f.dir.join("mocap.log")).unwrap_or_default();
     Ok(LockstepResult {
         vehicles: f.vehicles.len(),
+        plants_per_process: f.plants_per_process,
         sim_s: sim,
         wall_s,
         speed: sim / wall_s,

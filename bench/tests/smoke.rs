@@ -18,6 +18,8 @@ fn env() -> Env {
     Env {
         bins: bins().to_path_buf(),
         work: std::env::temp_dir().join("echelon-bench-smoke"),
+        plants_per_process: 1,
+        priorities: echelon_runtime::priority::Priorities::Off,
     }
 }
 
@@ -59,6 +61,34 @@ fn frame_to_command_smoke() {
         "{r:?}"
     );
     assert!(swarm::shm_footprint("nonexistent-swarm").0 == 0);
+}
+
+#[test]
+fn plants_per_process_and_vehicle_frame_smoke() {
+    // 5 vehicles, 2 airframes per plant process in the layout's order (2 + 2 + 1), so 1 mocap +
+    // 3 plants + 5 brains.
+    let env = Env {
+        plants_per_process: 2,
+        ..env()
+    };
+    let r = swarm::real_time(&env, 5, Duration::from_secs(3)).expect("real time");
+    assert_eq!((r.vehicles, r.plants_per_process), (5, 2));
+    assert_eq!(r.cost.processes, 9, "{r:?}");
+    assert!(r.frame_to_command_us.n > 0, "{r:?}");
+    assert!(r.cost.cpu_plants_per_vehicle_pct > 0.0, "{r:?}");
+    let math = echelon_bench::frame_cost::mathematics(5, 1.0).expect("mathematics");
+    assert_eq!(math.frames, 50);
+    assert!(math.us_per_vehicle_frame > 0.0, "{math:?}");
+    let v = echelon_bench::frame_cost::vehicle_frame(&r, 2.0, &math);
+    assert!((v.wakeups - (1.0 + 0.5 + 0.2)).abs() < 1e-12, "{v:?}");
+    assert!(
+        v.measured_us > 0.0 && v.ratio.is_finite() && v.floor_us > math.us_per_vehicle_frame,
+        "{v:?}"
+    );
+    assert!(report::vehicle_frame_table(&[v]).contains("x floor"));
+    let ls = swarm::lockstep(&env, 5, 2.0, &CpuPlacement::All).expect("lockstep");
+    assert_eq!(ls.cost.processes, 9, "{ls:?}");
+    assert!(ls.speed > 0.0, "{ls:?}");
 }
 
 #[test]
