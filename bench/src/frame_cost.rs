@@ -81,8 +81,11 @@ pub struct VehicleFrame {
     pub plant_us: f64,
     /// Of it, the mocap's share (its CPU / vehicles), µs.
     pub mocap_us: f64,
-    /// Wake-ups per vehicle-frame: 1 + 1 / M + 1 / N.
+    /// Wake-ups per vehicle-frame the design needs: 1 + 1 / M + 1 / N.
     pub wakeups: f64,
+    /// Wake-ups per vehicle-frame measured: the processes' voluntary context switches over the
+    /// window / (vehicles × frames).
+    pub measured_wakeups: f64,
     /// The futex handoff of the same run (same vCPU, p50), µs.
     pub futex_us: f64,
     /// The single-process simulator's CPU time per vehicle-frame, µs.
@@ -111,6 +114,7 @@ pub fn vehicle_frame(r: &RealTimeResult, futex_us: f64, math: &Mathematics) -> V
         plant_us: per_frame_us(r.cost.cpu_plants_per_vehicle_pct),
         mocap_us: per_frame_us(r.cost.cpu_mocap_pct / n),
         wakeups,
+        measured_wakeups: r.cost.voluntary_switches_per_s / (n * 50.0),
         futex_us,
         mathematics_us: math.us_per_vehicle_frame,
         floor_us,

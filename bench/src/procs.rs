@@ -229,6 +229,28 @@ pub fn memory_kib(pid: u32) -> Option<(u64, u64, u64)> {
     Some((field("VmRSS:"), field("RssAnon:"), field("RssShmem:")))
 }
 
+/// Context switches of a process, summed over its threads (`/proc/<pid>/task/*/status`):
+/// (voluntary, involuntary). A voluntary one is a wait that blocked: a wake-up it needed.
+pub fn context_switches(pid: u32) -> Option<(u64, u64)> {
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).ok()?;
+    let (mut voluntary, mut involuntary) = (0u64, 0u64);
+    for t in tasks.flatten() {
+        let Ok(s) = std::fs::read_to_string(t.path().join("status")) else {
+            continue;
+        };
+        let field = |name: &str| -> u64 {
+            s.lines()
+                .find(|l| l.starts_with(name))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0)
+        };
+        voluntary += field("voluntary_ctxt_switches:");
+        involuntary += field("nonvoluntary_ctxt_switches:");
+    }
+    Some((voluntary, involuntary))
+}
+
 /// Busy and total jiffies of the whole machine from `/proc/stat` (for the load of others).
 pub fn machine_jiffies() -> Option<(u64, u64)> {
     let s = std::fs::read_to_string("/proc/stat").ok()?;

@@ -65,11 +65,11 @@ pub fn vehicle_frame_table(runs: &[crate::frame_cost::VehicleFrame]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "one vehicle-frame, real time: CPU of the swarm / (vehicles x frames), beside its floor = wake-ups x futex handoff (same vCPU, this run) + the single-process simulator's CPU"
+        "one vehicle-frame, real time: CPU of the swarm / (vehicles x frames), beside its floor = wake-ups needed x futex handoff (same vCPU, this run) + the single-process simulator's CPU; woken = the processes' voluntary context switches / (vehicles x frames)"
     );
     let _ = writeln!(
         s,
-        "{:>8} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7}",
+        "{:>8} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7}",
         "vehicles",
         "plants/p",
         "measured",
@@ -77,6 +77,7 @@ pub fn vehicle_frame_table(runs: &[crate::frame_cost::VehicleFrame]) -> String {
         "plant",
         "mocap",
         "wakeups",
+        "woken",
         "futex",
         "maths",
         "floor",
@@ -84,13 +85,13 @@ pub fn vehicle_frame_table(runs: &[crate::frame_cost::VehicleFrame]) -> String {
     );
     let _ = writeln!(
         s,
-        "{:>8} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7}",
-        "", "", "µs", "µs", "µs", "µs", "", "µs", "µs", "µs", ""
+        "{:>8} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7}",
+        "", "", "µs", "µs", "µs", "µs", "needed", "measured", "µs", "µs", "µs", ""
     );
     for v in runs {
         let _ = writeln!(
             s,
-            "{:>8} {:>7} {:>9.1} {:>8.1} {:>8.1} {:>8.1} {:>8.2} {:>8.2} {:>8.2} {:>9.2} {:>7.1}",
+            "{:>8} {:>7} {:>9.1} {:>8.1} {:>8.1} {:>8.1} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>9.2} {:>7.1}",
             v.vehicles,
             v.plants_per_process,
             v.measured_us,
@@ -98,6 +99,7 @@ pub fn vehicle_frame_table(runs: &[crate::frame_cost::VehicleFrame]) -> String {
             v.plant_us,
             v.mocap_us,
             v.wakeups,
+            v.measured_wakeups,
             v.futex_us,
             v.mathematics_us,
             v.floor_us,

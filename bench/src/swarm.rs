@@ -6,7 +6,7 @@
 //! never wakes on a notification, so it adds no wake-ups to the swarm; the subscriber queues
 //! (64 samples, 1.28 s at 50 Hz) hold what arrives between polls.
 
-use crate::procs::{Procs, cpu_seconds, machine_jiffies, memory_kib};
+use crate::procs::{Procs, context_switches, cpu_seconds, machine_jiffies, memory_kib};
 use crate::stats::{Summary, summarize};
 use echelon_bus::{Bus, CLOCK_SOURCE, Subscriber, TopicKind};
 use echelon_core::scenario::ClockMode;
@@ -196,6 +196,11 @@ pub struct Cost {
     pub cpu_plants_per_vehicle_pct: f64,
     /// CPU of every brain / vehicles, % of one vCPU.
     pub cpu_brains_per_vehicle_pct: f64,
+    /// Voluntary context switches (waits that blocked: the wake-ups) of all the processes over
+    /// the window, per second.
+    pub voluntary_switches_per_s: f64,
+    /// Involuntary context switches (preemptions) of all the processes, per second.
+    pub involuntary_switches_per_s: f64,
     /// CPU of one leader brain (mean over the leaders), % of one vCPU.
     pub cpu_leader_pct: f64,
     /// CPU of one follower brain (mean over the followers), % of one vCPU; NaN if there is none.
@@ -514,6 +519,15 @@ impl Flight {
             .collect()
     }
 
+    /// Every process's (voluntary, involuntary) context switches so far.
+    fn switches_snapshot(&self) -> (u64, u64) {
+        self.procs
+            .pids()
+            .into_iter()
+            .filter_map(|(_, p)| context_switches(p))
+            .fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+    }
+
     fn statuses_snapshot(&mut self, last: &mut [Option<Status>]) {
         for (k, s) in self.statuses.iter_mut().enumerate() {
             if let Some(st) = s.latest() {
@@ -588,6 +602,9 @@ impl Flight {
             shm_files,
             shm_bytes,
             shm_allocated_bytes,
+            // Set by the real-time measurement, over its own window.
+            voluntary_switches_per_s: f64::NAN,
+            involuntary_switches_per_s: f64::NAN,
         }
     }
 
@@ -663,6 +680,7 @@ pub(crate) fn measure_real_time(
     }
     let _ = f.ticks.latest();
     let cpu0 = f.cpu_snapshot();
+    let switches0 = f.switches_snapshot();
     let machine0 = machine_jiffies().unwrap_or((0, 0));
     mark(false);
     let t0 = Instant::now();
@@ -684,7 +702,10 @@ pub(crate) fn measure_real_time(
     for (k, (_, c)) in f.cmds.iter_mut().enumerate() {
         c.drain(|m| cmds.push((k, m.frame, m.stamp_wall_ns)));
     }
-    let cost = f.cost(&cpu0, window_s, machine0);
+    let mut cost = f.cost(&cpu0, window_s, machine0);
+    let switches1 = f.switches_snapshot();
+    cost.voluntary_switches_per_s = switches1.0.saturating_sub(switches0.0) as f64 / window_s;
+    cost.involuntary_switches_per_s = switches1.1.saturating_sub(switches0.1) as f64 / window_s;
     let mut s1 = vec![None; f.statuses.len()];
     f.statuses_snapshot(&mut s1);
     let exited = f.procs.exited();
