@@ -8,9 +8,10 @@
 //! the single-process simulator ([`echelon_core::sim::Simulation`]: the same brains, plants and
 //! motion capture, with no transport at all) flying the same swarm, timed here in CPU time.
 //!
-//! Wake-ups per vehicle-frame: one for its brain (woken by the frame), `1 / M` for a plant
-//! process that hosts `M` airframes (woken by the commands, once per frame at best), and
-//! `1 / N` for the mocap of `N` vehicles (woken by its timer once per frame).
+//! Wake-ups per vehicle-frame: one for its brain (woken by the frame), its share of the
+//! `ceil(N / M)` plant processes that host `M` airframes each (woken by the commands, once per
+//! frame at best), and `1 / N` for the mocap of `N` vehicles (woken by its timer once per
+//! frame).
 
 use crate::swarm::{Clock, RealTimeResult, layout, scenario_toml};
 use echelon_core::scenario::Scenario;
@@ -81,7 +82,7 @@ pub struct VehicleFrame {
     pub plant_us: f64,
     /// Of it, the mocap's share (its CPU / vehicles), µs.
     pub mocap_us: f64,
-    /// Wake-ups per vehicle-frame the design needs: 1 + 1 / M + 1 / N.
+    /// Wake-ups per vehicle-frame the design needs: 1 + ceil(N / M) / N + 1 / N.
     pub wakeups: f64,
     /// Wake-ups per vehicle-frame measured: the processes' voluntary context switches over the
     /// window / (vehicles × frames).
@@ -103,7 +104,9 @@ pub fn vehicle_frame(r: &RealTimeResult, futex_us: f64, math: &Mathematics) -> V
     let m = r.plants_per_process.max(1) as f64;
     // % of one vCPU at 50 frames per second -> µs per frame: × 1e6 / 100 / 50.
     let per_frame_us = |pct: f64| pct * 200.0;
-    let wakeups = 1.0 + 1.0 / m + 1.0 / n;
+    // ceil(N / M) plant processes (the last may host fewer).
+    let plant_processes = (n / m).ceil();
+    let wakeups = 1.0 + plant_processes / n + 1.0 / n;
     let floor_us = wakeups * futex_us + math.us_per_vehicle_frame;
     let measured_us = per_frame_us(r.cost.cpu_per_vehicle_pct);
     VehicleFrame {

@@ -657,6 +657,7 @@ pub(crate) fn ready_timeout(n: usize) -> Duration {
 /// Flies `n` vehicles in real time for `window` (after start-up and a second of settling) and
 /// measures mocap frame to command and the cost.
 pub fn real_time(env: &Env, n: usize, window: Duration) -> Result<RealTimeResult, String> {
+    env.priorities.check(n)?;
     let mut f = start(env, n, Clock::RealTime)?;
     let r = measure_real_time(&mut f, window, &mut |_| {});
     f.finish(r.is_ok());
@@ -799,6 +800,14 @@ pub fn lockstep(
     if let Some(cpus) = &pinned {
         placement::pin(cpus).map_err(|e| format!("pinning to {cpus:?}: {e}"))?;
     }
+    // As `echelon run`, never SCHED_FIFO in lockstep (it would take the machine): nice instead.
+    let env = &Env {
+        priorities: match env.priorities {
+            Priorities::Fifo => Priorities::Nice,
+            p => p,
+        },
+        ..env.clone()
+    };
     let started = start(env, n, Clock::Lockstep);
     let r = started.and_then(|mut f| {
         let r = measure_lockstep(&mut f, sim_s);

@@ -80,7 +80,7 @@ fn plants_per_process_and_vehicle_frame_smoke() {
     assert_eq!(math.frames, 50);
     assert!(math.us_per_vehicle_frame > 0.0, "{math:?}");
     let v = echelon_bench::frame_cost::vehicle_frame(&r, 2.0, &math);
-    assert!((v.wakeups - (1.0 + 0.5 + 0.2)).abs() < 1e-12, "{v:?}");
+    assert!((v.wakeups - (1.0 + 0.6 + 0.2)).abs() < 1e-12, "{v:?}");
     assert!(v.measured_wakeups > 0.0, "{v:?}");
     assert!(
         v.measured_us > 0.0 && v.ratio.is_finite() && v.floor_us > math.us_per_vehicle_frame,

@@ -467,6 +467,9 @@ pub fn run_scenario(args: &RunArgs) -> Result<RunSummary, RunError> {
             "--priorities fifo: a lockstep swarm runs as fast as it can, and SCHED_FIFO would take the machine from everything else for as long; use it in real time (or --priorities nice)".into(),
         ));
     }
+    args.priorities
+        .check(scenario.vehicles.len())
+        .map_err(RunError::Usage)?;
     let (priorities, fell_back) = args.priorities.resolve();
     if let Some(why) = fell_back {
         crate::say!("warning: {why}");

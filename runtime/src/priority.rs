@@ -13,11 +13,20 @@
 //! back to [`Priorities::Nice`], which only lowers: mocap nice 0, brains 1, plants 2, always
 //! permitted.
 //!
+//! `SCHED_FIFO` is refused for swarms of more than [`FIFO_MAX_VEHICLES`] vehicles: at 256
+//! (289 processes, 8 airframes per plant process) their start-up never ended (measured
+//! 2026-12-21: load 448, most processes in uninterruptible sleep, 75 % system time, no frame
+//! after 10 minutes, until they were set back to `SCHED_OTHER` by hand), the start-up's retries
+//! and file-system work starving what they wait for.
+//!
 //! The policy is set in the child between `fork` and `exec`, so it holds for every thread the
 //! process starts, from its first instruction.
 
 use echelon_core::supervision::ProcessKind;
 use std::process::Command;
+
+/// The largest swarm that [`Priorities::Fifo`] is given to (see the module doc).
+pub const FIFO_MAX_VEHICLES: usize = 64;
 
 /// How a swarm's processes are scheduled (`--priorities`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
@@ -60,6 +69,16 @@ impl Priorities {
             },
             p => (p, None),
         }
+    }
+
+    /// Refuses `Fifo` for a swarm of more than [`FIFO_MAX_VEHICLES`] vehicles, with why.
+    pub fn check(self, vehicles: usize) -> Result<(), String> {
+        if self == Self::Fifo && vehicles > FIFO_MAX_VEHICLES {
+            return Err(format!(
+                "--priorities fifo: {vehicles} vehicles is more than {FIFO_MAX_VEHICLES}; the start-up of a 256-vehicle SCHED_FIFO swarm starved the machine (measured: runtime/src/priority.rs), so it is given to at most {FIFO_MAX_VEHICLES} (use --priorities nice)"
+            ));
+        }
+        Ok(())
     }
 
     /// What a process of `kind` gets (the kinds outside the frame's chain: [`Sched::Inherit`]).
@@ -174,6 +193,13 @@ mod tests {
             assert_eq!(p.of(Bridge), Sched::Inherit);
         }
         assert_eq!(Priorities::Off.of(Mocap), Sched::Inherit);
+        assert!(Priorities::Fifo.check(FIFO_MAX_VEHICLES).is_ok());
+        let e = Priorities::Fifo
+            .check(FIFO_MAX_VEHICLES + 1)
+            .expect_err("fifo above the limit");
+        assert!(e.contains("65 vehicles is more than 64"), "{e}");
+        assert!(Priorities::Nice.check(1024).is_ok());
+        assert!(Priorities::Off.check(1024).is_ok());
     }
 
     #[test]
