@@ -897,7 +897,9 @@ pub fn scale(
 }
 
 /// [`scale`] with the run of one size (`run`) and its verdict (`held`) given: the largest of
-/// `sizes` whose run held, tried in order with the same stopping rule.
+/// `sizes` whose run held, tried in order with the same stopping rule. A size that fails to run
+/// after others ran ends the search with those (said on stderr); a first size that fails is the
+/// error.
 pub fn scale_by<R>(
     sizes: &[usize],
     mut run: impl FnMut(usize) -> Result<R, String>,
@@ -907,7 +909,15 @@ pub fn scale_by<R>(
     let mut runs: Vec<R> = Vec::new();
     let mut best = None;
     for &n in sizes {
-        let r = run(n)?;
+        let r = match run(n) {
+            Ok(r) => r,
+            Err(e) if runs.is_empty() => return Err(e),
+            Err(e) => {
+                // The sizes already measured stay; this one failed to run, which ends it.
+                echelon_runtime::say!("echelon-bench: scale: {n} vehicles did not run: {e}");
+                break;
+            }
+        };
         progress(&r);
         let ok = held(&r);
         let failed_before = runs.iter().any(|r| !held(r));
@@ -927,6 +937,17 @@ pub fn scale_by<R>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_size_that_fails_to_run_keeps_the_sizes_before_it() {
+        let run = |n: usize| if n == 3 { Err("no".to_string()) } else { Ok(n) };
+        let (best, runs) = scale_by(&[1, 2, 3], run, |_| true, |_| {}).expect("two ran");
+        assert_eq!((best, runs), (Some(2), vec![1, 2]));
+        assert_eq!(
+            scale_by(&[3, 1], run, |_| true, |_| {}),
+            Err("no".to_string())
+        );
+    }
 
     #[test]
     fn layouts() {
