@@ -202,28 +202,32 @@ mod tests {
         assert!(Priorities::Off.check(1024).is_ok());
     }
 
-    #[test]
-    fn a_child_starts_with_its_policy() {
+    /// The policy a `sleep` started with `sched` has, read back from outside.
+    fn policy_of_a_child_given(sched: Sched) -> Option<Sched> {
         let mut cmd = Command::new("sleep");
         cmd.arg("5");
-        apply(&mut cmd, Sched::Nice(2));
+        apply(&mut cmd, sched);
         let mut child = cmd.spawn().expect("sleep");
         let got = of_process(child.id());
         let _ = child.kill();
         let _ = child.wait();
-        assert_eq!(got, Some(Sched::Nice(2)));
+        got
+    }
+
+    #[test]
+    fn a_child_starts_with_its_policy() {
+        assert_eq!(
+            policy_of_a_child_given(Sched::Nice(2)),
+            Some(Sched::Nice(2))
+        );
         let (p, why) = Priorities::Fifo.resolve();
         match p {
             Priorities::Fifo => {
                 assert!(why.is_none());
-                let mut cmd = Command::new("sleep");
-                cmd.arg("5");
-                apply(&mut cmd, Sched::Fifo(1));
-                let mut child = cmd.spawn().expect("sleep");
-                let got = of_process(child.id());
-                let _ = child.kill();
-                let _ = child.wait();
-                assert_eq!(got, Some(Sched::Fifo(1)));
+                assert_eq!(
+                    policy_of_a_child_given(Sched::Fifo(1)),
+                    Some(Sched::Fifo(1))
+                );
             }
             Priorities::Nice => assert!(why.is_some_and(|w| w.contains("not permitted"))),
             Priorities::Off => panic!("fifo resolved to off"),

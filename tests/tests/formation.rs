@@ -13,6 +13,21 @@ fn follower<'a>(s: &'a RunSummary, name: &str) -> &'a echelon_core::summary::Veh
         .unwrap_or_else(|| panic!("no vehicle {name} in {s:?}"))
 }
 
+/// A 10 s real-time flight of section-4: the mocap kept 50 Hz (frame count within 2 % of 500),
+/// the trigger fired and both followers are in formation at the end.
+fn kept_50_hz_and_flew(s: &RunSummary) {
+    eprintln!("{}", s.table());
+    assert!(
+        (490..=510).contains(&s.frames),
+        "{} frames in 10 s",
+        s.frames
+    );
+    assert!(s.trigger_time_s.is_some(), "no trigger in 10 s");
+    for name in ["f1", "f2"] {
+        assert_eq!(follower(s, name).final_state, "formation", "{name}");
+    }
+}
+
 /// Section 4 in lockstep, 60 s, seed 1 (the README's sample output): the trigger fires; from 20 s
 /// after it both followers fly in formation with the README's figures, each bound the measured
 /// value with a stated margin: tracking error RMS 0.009 m (bound 0.012 m), formation error (true
@@ -155,17 +170,7 @@ fn real_time_with_every_airframe_in_one_plant_process_flies() {
             "3",
         ],
     );
-    let s = &run.summary;
-    eprintln!("{}", s.table());
-    assert!(
-        (490..=510).contains(&s.frames),
-        "{} frames in 10 s",
-        s.frames
-    );
-    assert!(s.trigger_time_s.is_some(), "no trigger in 10 s");
-    for name in ["f1", "f2"] {
-        assert_eq!(follower(s, name).final_state, "formation", "{name}");
-    }
+    kept_50_hz_and_flew(&run.summary);
 }
 
 /// `echelon run --priorities fifo` in real time: while the swarm flies, the mocap runs
@@ -345,17 +350,7 @@ fn real_time_keeps_50_hz_and_flies() {
         "rt",
         &["section-4", "--clock", "real-time", "--duration-s", "10"],
     );
-    let s = &run.summary;
-    eprintln!("{}", s.table());
-    assert!(
-        (490..=510).contains(&s.frames),
-        "{} frames in 10 s",
-        s.frames
-    );
-    assert!(s.trigger_time_s.is_some(), "no trigger in 10 s");
-    for name in ["f1", "f2"] {
-        assert_eq!(follower(s, name).final_state, "formation", "{name}");
-    }
+    kept_50_hz_and_flew(&run.summary);
 }
 
 /// A lockstep run's recording holds every message of every topic: 10 s at 50 Hz is 500 frames;
