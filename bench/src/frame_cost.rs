@@ -13,7 +13,7 @@
 //! frame at best), and `1 / N` for the mocap of `N` vehicles (woken by its timer once per
 //! frame).
 
-use crate::swarm::{Clock, RealTimeResult, layout, scenario_toml};
+use crate::swarm::{Clock, RATE_HZ, RealTimeResult, layout, scenario_toml};
 use echelon_core::scenario::Scenario;
 use echelon_core::sim::Simulation;
 use serde::Serialize;
@@ -102,8 +102,8 @@ pub struct VehicleFrame {
 pub fn vehicle_frame(r: &RealTimeResult, futex_us: f64, math: &Mathematics) -> VehicleFrame {
     let n = r.vehicles.max(1) as f64;
     let m = r.plants_per_process.max(1) as f64;
-    // % of one vCPU at 50 frames per second -> µs per frame: × 1e6 / 100 / 50.
-    let per_frame_us = |pct: f64| pct * 200.0;
+    // % of one vCPU at RATE_HZ frames per second -> µs per frame.
+    let per_frame_us = |pct: f64| pct / 100.0 / RATE_HZ * 1e6;
     // ceil(N / M) plant processes (the last may host fewer).
     let plant_processes = (n / m).ceil();
     let wakeups = 1.0 + plant_processes / n + 1.0 / n;
@@ -117,7 +117,7 @@ pub fn vehicle_frame(r: &RealTimeResult, futex_us: f64, math: &Mathematics) -> V
         plant_us: per_frame_us(r.cost.cpu_plants_per_vehicle_pct),
         mocap_us: per_frame_us(r.cost.cpu_mocap_pct / n),
         wakeups,
-        measured_wakeups: r.cost.voluntary_switches_per_s / (n * 50.0),
+        measured_wakeups: r.cost.voluntary_switches_per_s / (n * RATE_HZ),
         futex_us,
         mathematics_us: math.us_per_vehicle_frame,
         floor_us,

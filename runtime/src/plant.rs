@@ -234,6 +234,16 @@ struct Ports {
     airframes: Vec<Airframe>,
 }
 
+impl Ports {
+    /// Who the process is in the log: "plant f1", or "plants 8" for eight airframes.
+    fn who(&self) -> String {
+        match self.airframes.as_slice() {
+            [a] => a.who.clone(),
+            _ => format!("plants {}", self.airframes.len()),
+        }
+    }
+}
+
 /// The process's bus node: `<vehicle>-plant` for one airframe, `<first>+<n - 1>-plants` for `n`.
 fn node_name(airframes: &[(String, PlantConfig)]) -> String {
     match airframes {
@@ -301,17 +311,10 @@ pub fn run(args: PlantArgs) -> Result<(), RunError> {
 /// Runs the plant with a given configuration until `stop` is set. Refused (exit 3) while
 /// another plant of one of its vehicles runs in the swarm (then it takes none of them).
 pub fn run_with(config: &PlantRunConfig, stop: &StopFlag) -> Result<(), RunError> {
+    // The rates are the scenario's, the same for every airframe: the first's serve all.
     let Some((_, first)) = config.airframes.first() else {
         return Err(RunError::Usage("no airframe to host".into()));
     };
-    if let Some((v, _)) = config.airframes.iter().find(|(_, p)| {
-        p.mocap_rate_hz != first.mocap_rate_hz || p.plant_rate_hz != first.plant_rate_hz
-    }) {
-        return Err(RunError::Usage(format!(
-            "{v}'s airframe runs at other rates than {}'s: one process hosts airframes of one clock",
-            config.airframes[0].0
-        )));
-    }
     let mut claims = config
         .airframes
         .iter()
@@ -326,11 +329,7 @@ pub fn run_with(config: &PlantRunConfig, stop: &StopFlag) -> Result<(), RunError
         crate::owners::say_foreign_total(&a.who, "commands", &a.cmd);
         crate::owners::say_refused_total(&a.who, "commands", &a.cmd);
     }
-    let who = match ports.airframes.as_slice() {
-        [a] => a.who.clone(),
-        _ => format!("plants {}", ports.airframes.len()),
-    };
-    crate::owners::say_foreign_total(&who, "clock frames", &ports.tick);
+    crate::owners::say_foreign_total(&ports.who(), "clock frames", &ports.tick);
     result
 }
 
@@ -343,10 +342,7 @@ fn say_foreign(ports: &mut Ports) {
         }
     }
     if ports.tick.counters().rejected_foreign > 0 {
-        let who = match ports.airframes.as_slice() {
-            [a] => a.who.clone(),
-            _ => format!("plants {}", ports.airframes.len()),
-        };
+        let who = ports.who();
         crate::owners::say_foreign(&who, "clock frames", &mut ports.tick);
     }
 }

@@ -4,8 +4,9 @@
 //! and the plants wake on the commands. Under the default scheduler every process of the burst
 //! has the same weight, and the mocap, whose lateness delays the next frame of every vehicle,
 //! can wait behind hundreds of them. [`Priorities::Fifo`] makes the mocap, the brains and the
-//! plants `SCHED_FIFO` at 3, 2 and 1 (below every kernel thread and any real-time program on the
-//! machine, which sit at 50 and up): a woken mocap runs at once, a brain before any plant.
+//! plants `SCHED_FIFO` at 3, 2 and 1 (above every `SCHED_OTHER` process and kernel thread, below
+//! the kernel's threaded interrupt handlers at `SCHED_FIFO` 50 and a real-time program that uses
+//! the usual priorities): a woken mocap runs at once, a brain before any plant.
 //! Everything else (the launcher, the recorder, the bridge, the shell) stays at the default, and
 //! the kernel's real-time throttling (`/proc/sys/kernel/sched_rt_runtime_us`, 95 % of each
 //! second by default) keeps the machine's other work alive even if a swarm process spun.
