@@ -95,6 +95,19 @@ pub struct VehicleFrame {
     pub floor_us: f64,
     /// `measured_us / floor_us`.
     pub ratio: f64,
+    /// The bare wake graph's CPU per vehicle-frame at the same size and plants per process
+    /// ([`crate::wake_graph`], same run), µs; NaN when it was not measured.
+    pub graph_us: f64,
+    /// `measured_us / graph_us`.
+    pub x_graph: f64,
+}
+
+impl VehicleFrame {
+    /// Adds the bare wake graph of the same size (`g`) beside the measured vehicle-frame.
+    pub fn set_graph(&mut self, g: &crate::wake_graph::WakeGraphResult) {
+        self.graph_us = g.cpu_per_vehicle_frame_us;
+        self.x_graph = self.measured_us / g.cpu_per_vehicle_frame_us;
+    }
 }
 
 /// The vehicle-frame of real-time run `r` against the futex handoff `futex_us` and the
@@ -122,5 +135,7 @@ pub fn vehicle_frame(r: &RealTimeResult, futex_us: f64, math: &Mathematics) -> V
         mathematics_us: math.us_per_vehicle_frame,
         floor_us,
         ratio: measured_us / floor_us,
+        graph_us: f64::NAN,
+        x_graph: f64::NAN,
     }
 }

@@ -8,6 +8,7 @@
 //! half a round trip, timed with `CLOCK_MONOTONIC` in the pinging process.
 
 use crate::procs::{Procs, pin_to, unpin};
+use crate::shm::{SharedFile, futex_wait, futex_wake};
 use crate::stats::{Summary, summarize};
 use echelon_bus::{Bus, TopicKind, WaitOutcome, Waiter};
 use echelon_messages::Pose;
@@ -188,7 +189,7 @@ pub fn run_one(
         }
         Transport::Futex => {
             let path = PathBuf::from(format!("/dev/shm/{}", unique("echelon-bench-futex-")));
-            let shm = Shm::create(&path)?;
+            let shm = SharedFile::create(&path, SHM_LEN)?;
             peer_args.extend(["--shm".into(), path.display().to_string()]);
             let spawned = procs.spawn("hop-peer", exe, &peer_args, None);
             let r = spawned
@@ -369,105 +370,16 @@ fn udp_peer(port: u16, total: u64) -> Result<(), String> {
 
 /// The shared page: the ping word at 0, its payload at 64; the pong word at 2048, its payload
 /// at 2112 (separate cache lines).
-struct Shm {
-    base: *mut u8,
-}
-
 const SHM_LEN: usize = 4096;
 const PING_WORD: usize = 0;
 const PING_DATA: usize = 64;
 const PONG_WORD: usize = 2048;
 const PONG_DATA: usize = 2112;
 
-impl Shm {
-    fn map(path: &Path, create: bool) -> Result<Shm, String> {
-        use std::os::fd::AsRawFd;
-        let f = std::fs::OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(create)
-            .truncate(create)
-            .open(path)
-            .map_err(|e| format!("{}: {e}", path.display()))?;
-        if create {
-            f.set_len(SHM_LEN as u64).map_err(|e| e.to_string())?;
-        }
-        // SAFETY: mapping SHM_LEN bytes of a file that is at least that long, shared.
-        let p = unsafe {
-            libc::mmap(
-                std::ptr::null_mut(),
-                SHM_LEN,
-                libc::PROT_READ | libc::PROT_WRITE,
-                libc::MAP_SHARED,
-                f.as_raw_fd(),
-                0,
-            )
-        };
-        if p == libc::MAP_FAILED {
-            return Err(format!("mmap: {}", std::io::Error::last_os_error()));
-        }
-        Ok(Shm { base: p.cast() })
-    }
-    fn create(path: &Path) -> Result<Shm, String> {
-        Self::map(path, true)
-    }
-    fn word(&self, off: usize) -> &AtomicU32 {
-        // SAFETY: off is 4-aligned and inside the mapping, which lives as long as self; the
-        // word is only accessed atomically by both processes.
-        unsafe { &*self.base.add(off).cast::<AtomicU32>() }
-    }
-    fn copy(&self, from: usize, to: usize) {
-        // SAFETY: both ranges lie inside the mapping and do not overlap. The copy is ordered
-        // by the Release/Acquire on the words.
-        unsafe { std::ptr::copy_nonoverlapping(self.base.add(from), self.base.add(to), PAYLOAD) }
-    }
-    fn write(&self, to: usize, data: &[u8; PAYLOAD]) {
-        // SAFETY: as in `copy`.
-        unsafe { std::ptr::copy_nonoverlapping(data.as_ptr(), self.base.add(to), PAYLOAD) }
-    }
-    fn read(&self, from: usize, data: &mut [u8; PAYLOAD]) {
-        // SAFETY: as in `copy`.
-        unsafe { std::ptr::copy_nonoverlapping(self.base.add(from), data.as_mut_ptr(), PAYLOAD) }
-    }
-}
-
-impl Drop for Shm {
-    fn drop(&mut self) {
-        // SAFETY: unmapping what `map` mapped.
-        unsafe { libc::munmap(self.base.cast(), SHM_LEN) };
-    }
-}
-
-/// FUTEX_WAIT (shared, not private: the word is in a mapping of two processes) while the word
-/// holds `expected`, at most `timeout`.
-fn futex_wait(word: &AtomicU32, expected: u32, timeout: Duration) {
-    let ts = libc::timespec {
-        tv_sec: timeout.as_secs() as libc::time_t,
-        tv_nsec: timeout.subsec_nanos() as libc::c_long,
-    };
-    // SAFETY: futex(2) on a valid aligned u32 with a valid timespec.
-    unsafe {
-        libc::syscall(
-            libc::SYS_futex,
-            word.as_ptr(),
-            libc::FUTEX_WAIT,
-            expected,
-            &ts as *const libc::timespec,
-        );
-    }
-}
-
-fn futex_wake(word: &AtomicU32) {
-    // SAFETY: futex(2) FUTEX_WAKE of one waiter on a valid aligned u32.
-    unsafe {
-        libc::syscall(libc::SYS_futex, word.as_ptr(), libc::FUTEX_WAKE, 1);
-    }
-}
-
-fn futex_ping(shm: &Shm, total: usize, rtts: &mut Vec<f64>) -> Result<(), String> {
+fn futex_ping(shm: &SharedFile, total: usize, rtts: &mut Vec<f64>) -> Result<(), String> {
     // Handshake: the peer sets the pong word to u32::MAX when it has mapped the page.
     let start = Instant::now();
-    while shm.word(PONG_WORD).load(Ordering::Acquire) != u32::MAX {
+    while shm.u32_at(PONG_WORD).load(Ordering::Acquire) != u32::MAX {
         if start.elapsed() > Duration::from_secs(20) {
             return Err("futex hop: the peer never mapped the page".into());
         }
@@ -478,18 +390,18 @@ fn futex_ping(shm: &Shm, total: usize, rtts: &mut Vec<f64>) -> Result<(), String
         buf[..4].copy_from_slice(&i.to_le_bytes());
         let t0 = Instant::now();
         shm.write(PING_DATA, &buf);
-        shm.word(PING_WORD).store(i, Ordering::Release);
-        futex_wake(shm.word(PING_WORD));
+        shm.u32_at(PING_WORD).store(i, Ordering::Release);
+        futex_wake(shm.u32_at(PING_WORD), 1);
         let deadline = Instant::now() + Duration::from_secs(5);
         loop {
-            let v = shm.word(PONG_WORD).load(Ordering::Acquire);
+            let v = shm.u32_at(PONG_WORD).load(Ordering::Acquire);
             if v == i {
                 break;
             }
             if Instant::now() > deadline {
                 return Err(format!("futex hop: no answer to {i}"));
             }
-            futex_wait(shm.word(PONG_WORD), v, Duration::from_secs(1));
+            futex_wait(shm.u32_at(PONG_WORD), v, Duration::from_secs(1));
         }
         shm.read(PONG_DATA, &mut buf);
         rtts.push(ns_since(t0));
@@ -498,23 +410,23 @@ fn futex_ping(shm: &Shm, total: usize, rtts: &mut Vec<f64>) -> Result<(), String
 }
 
 fn futex_peer(path: &Path, total: u32) -> Result<(), String> {
-    let shm = Shm::map(path, false)?;
-    shm.word(PONG_WORD).store(u32::MAX, Ordering::Release);
+    let shm = SharedFile::open(path)?;
+    shm.u32_at(PONG_WORD).store(u32::MAX, Ordering::Release);
     let mut last = 0u32;
     let mut idle = Instant::now();
     loop {
-        let v = shm.word(PING_WORD).load(Ordering::Acquire);
+        let v = shm.u32_at(PING_WORD).load(Ordering::Acquire);
         if v == last {
             if idle.elapsed() > Duration::from_secs(10) {
                 return Err("futex peer: no ping for 10 s".into());
             }
-            futex_wait(shm.word(PING_WORD), last, Duration::from_secs(1));
+            futex_wait(shm.u32_at(PING_WORD), last, Duration::from_secs(1));
             continue;
         }
         idle = Instant::now();
-        shm.copy(PING_DATA, PONG_DATA);
-        shm.word(PONG_WORD).store(v, Ordering::Release);
-        futex_wake(shm.word(PONG_WORD));
+        shm.copy(PING_DATA, PONG_DATA, PAYLOAD);
+        shm.u32_at(PONG_WORD).store(v, Ordering::Release);
+        futex_wake(shm.u32_at(PONG_WORD), 1);
         last = v;
         if v >= total {
             return Ok(());

@@ -16,6 +16,10 @@
 //! - [`frame_cost`]: one vehicle-frame's CPU (its brain, its plant, its share of the mocap)
 //!   beside its floor: a futex handoff per wake-up it needs plus its own mathematics (the
 //!   single-process simulator flying the same swarm).
+//! - [`wake_graph`]: the swarm's wake graph with nothing else in it (a futex per wake-up and a
+//!   160-byte copy between them, as many processes, at 50 Hz): what a process-per-vehicle design
+//!   costs on this machine before any bus or mathematics, beside the vehicle-frame.
+//! - [`shm`]: the shared mapping and futex calls both floors are made of.
 //! - [`report`]: the table, the JSON and the PNG of cost against swarm size.
 //! - [`soak`]: a real-time swarm flown for half an hour, sampled every minute for what grows
 //!   (memory, fds, threads, files in /dev/shm and the root folder) and for missed frames.
@@ -29,9 +33,11 @@ pub mod frame_cost;
 pub mod hop;
 pub mod procs;
 pub mod report;
+pub mod shm;
 pub mod soak;
 pub mod stats;
 pub mod swarm;
+pub mod wake_graph;
 
 use std::path::{Path, PathBuf};
 

@@ -5,6 +5,7 @@ use echelon_bench::frame_cost;
 use echelon_bench::hop::{self, Placement, Transport};
 use echelon_bench::report::{self, Results};
 use echelon_bench::swarm::{self, Env};
+use echelon_bench::wake_graph;
 use echelon_core::scenario::ClockMode;
 use echelon_runtime::placement::CpuPlacement;
 use echelon_runtime::priority::Priorities;
@@ -143,6 +144,23 @@ enum Cmd {
     /// One end of the bridge bench's hop (started by it, in a host's network namespace).
     #[command(hide = true)]
     BridgePeer(echelon_bench::bridge::PeerArgs),
+    /// The swarm's wake graph with nothing else in it: a mocap, N brains and their plant
+    /// processes woken as a real-time swarm wakes them, by a futex each, with a 160-byte copy
+    /// between; its CPU per vehicle-frame beside the futex handoff (same vCPU, this run).
+    WakeGraph {
+        /// Swarm sizes, comma-separated.
+        #[arg(value_delimiter = ',', default_value = "16,64,256")]
+        vehicles: Vec<usize>,
+        /// Measured window, wall seconds (after a second of settling).
+        #[arg(long, default_value_t = 20.0)]
+        seconds: f64,
+        /// KiB of its own memory each process reads and writes per wake-up.
+        #[arg(long, default_value_t = 0)]
+        touch_kb: usize,
+    },
+    /// A process of the wake graph (started by it).
+    #[command(hide = true)]
+    WakeGraphPeer(echelon_bench::wake_graph::PeerArgs),
     /// The largest swarm that holds 50 Hz for the window with zero missed and late frames.
     Scale {
         /// Sizes to try, in order (going up stops at the first failure).
@@ -257,6 +275,30 @@ fn run(cli: Cli) -> Result<(), String> {
     let machine = echelon_bench::machine();
     match cli.cmd {
         Cmd::HopPeer(a) => hop::peer(&a),
+        Cmd::WakeGraphPeer(a) => wake_graph::peer(&a),
+        Cmd::WakeGraph {
+            vehicles,
+            seconds: window,
+            touch_kb,
+        } => {
+            let floor = hop::run_all(&exe, 20_000, &placements("same")?, &[Transport::Futex])?;
+            let mut runs = Vec::new();
+            for n in vehicles {
+                let cfg = wake_graph::GraphConfig {
+                    vehicles: n,
+                    per_plant: env.plants_per_process,
+                    window: seconds("--seconds", window)?,
+                    touch_kb,
+                };
+                runs.push(wake_graph::run(&env, &exe, &cfg)?);
+            }
+            out!("{}", report::hop_table(&floor));
+            out!(
+                "{}",
+                report::wake_graph_table(&runs, report::futex_same_vcpu_us(&floor))
+            );
+            Ok(())
+        }
         Cmd::BridgePeer(a) => echelon_bench::bridge::peer(&a),
         Cmd::Bridge {
             messages,
@@ -367,9 +409,12 @@ fn run(cli: Cli) -> Result<(), String> {
             out!("{}", report::hop_table(&r));
             Ok(())
         }
-        Cmd::FrameToCommand { vehicles, seconds } => {
+        Cmd::FrameToCommand {
+            vehicles,
+            seconds: window_s,
+        } => {
             let floor = hop::run_all(&exe, 20_000, &placements("same")?, &[Transport::Futex])?;
-            let r = swarm::real_time(&env, vehicles, Duration::from_secs_f64(seconds))?;
+            let r = swarm::real_time(&env, vehicles, seconds("--seconds", window_s)?)?;
             let math = frame_cost::mathematics(vehicles, MATH_SIM_S)?;
             let rs = [r];
             out!(
@@ -378,8 +423,20 @@ fn run(cli: Cli) -> Result<(), String> {
             );
             out!("{}", report::cost_table(&rs));
             let futex = report::futex_same_vcpu_us(&floor);
-            let vf = [frame_cost::vehicle_frame(&rs[0], futex, &math)];
+            let graph = wake_graph::run(
+                &env,
+                &exe,
+                &wake_graph::GraphConfig {
+                    vehicles,
+                    per_plant: env.plants_per_process,
+                    window: seconds("--seconds", window_s)?,
+                    touch_kb: 0,
+                },
+            )?;
+            let mut vf = [frame_cost::vehicle_frame(&rs[0], futex, &math)];
+            vf[0].set_graph(&graph);
             out!("{}", report::vehicle_frame_table(&vf));
+            out!("{}", report::wake_graph_table(&[graph], futex));
             Ok(())
         }
         Cmd::Foxglove {
@@ -465,7 +522,8 @@ fn run(cli: Cli) -> Result<(), String> {
             let futex = report::futex_same_vcpu_us(&r.hop);
             for &n in &sizes {
                 say!("echelon-bench: frame to command, {n} vehicles, {f2c_seconds} s");
-                match swarm::real_time(&env, n, Duration::from_secs_f64(f2c_seconds)) {
+                let window = seconds("--f2c-seconds", f2c_seconds)?;
+                match swarm::real_time(&env, n, window) {
                     Ok(x) => {
                         match frame_cost::mathematics(n, MATH_SIM_S) {
                             Ok(m) => {
@@ -480,6 +538,22 @@ fn run(cli: Cli) -> Result<(), String> {
                     Err(e) => r
                         .errors
                         .push(format!("frame to command, {n} vehicles: {e}")),
+                }
+                say!("echelon-bench: the bare wake graph, {n} vehicles, {f2c_seconds} s");
+                let cfg = wake_graph::GraphConfig {
+                    vehicles: n,
+                    per_plant: env.plants_per_process,
+                    window,
+                    touch_kb: 0,
+                };
+                match wake_graph::run(&env, &exe, &cfg) {
+                    Ok(g) => {
+                        if let Some(v) = r.vehicle_frame.iter_mut().find(|v| v.vehicles == n) {
+                            v.set_graph(&g);
+                        }
+                        r.wake_graph.push(g);
+                    }
+                    Err(e) => r.errors.push(format!("wake graph, {n} vehicles: {e}")),
                 }
             }
             say!("echelon-bench: scale, {scale_sizes:?} vehicles, {scale_seconds} s each");

@@ -133,6 +133,18 @@ impl Procs {
             .collect()
     }
 
+    /// Labels and statuses of the processes that have exited with a failure (a non-zero
+    /// status or a signal).
+    pub fn exited_with_failure(&mut self) -> Vec<String> {
+        self.procs
+            .iter_mut()
+            .filter_map(|p| match p.child.try_wait() {
+                Ok(Some(st)) if !st.success() => Some(format!("{} ({st})", p.label)),
+                _ => None,
+            })
+            .collect()
+    }
+
     /// Waits up to `timeout` for the process labelled `label` to exit by itself; its status,
     /// or `None` if it still runs (or no process has that label).
     pub fn wait_one(&mut self, label: &str, timeout: Duration) -> Option<std::process::ExitStatus> {

@@ -49,6 +49,8 @@ pub struct Results {
     pub vehicle_frame: Vec<crate::frame_cost::VehicleFrame>,
     /// The single-process simulator at each frame-to-command size (the floor's mathematics).
     pub mathematics: Vec<crate::frame_cost::Mathematics>,
+    /// The bare wake graph at each frame-to-command size ([`crate::wake_graph`]).
+    pub wake_graph: Vec<crate::wake_graph::WakeGraphResult>,
     /// Runs that failed (the rest still ran), with why.
     pub errors: Vec<String>,
 }
@@ -60,16 +62,100 @@ pub fn futex_same_vcpu_us(hops: &[HopResult]) -> f64 {
         .map_or(f64::NAN, |h| h.one_way_us.p50)
 }
 
+/// The bare wake graph's table ([`crate::wake_graph`]), beside `futex_us` (the same run's
+/// futex handoff on one vCPU, hot): what the graph costs per vehicle-frame, how many hot
+/// handoffs that is per wake-up, and whether it held 50 Hz.
+pub fn wake_graph_table(runs: &[crate::wake_graph::WakeGraphResult], futex_us: f64) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "the bare wake graph, real time: the swarm's processes woken as the swarm wakes them (mocap -> every brain -> its plant process) at 50 Hz, by a futex each, with a 160-byte copy between; CPU (schedstat) / (vehicles x frames); per wake = CPU / wake-ups needed; x futex = per wake / futex handoff (same vCPU, hot, this run: {futex_us:.2} µs)"
+    );
+    let _ = writeln!(
+        s,
+        "{:>8} {:>7} {:>6} {:>6} {:>7} {:>8} {:>7} {:>7} {:>7} {:>7} {:>8} {:>8} {:>7} {:>8} {:>8} {:>8} {:>7} {:>5} {:>5}",
+        "vehicles",
+        "plants/p",
+        "touch",
+        "prio",
+        "frames",
+        "CPU",
+        "brain",
+        "plant",
+        "mocap",
+        "woken",
+        "per wake",
+        "x futex",
+        "f2c p50",
+        "f2c p99",
+        "f2c max",
+        "missing",
+        "late",
+        "lateF",
+        "held"
+    );
+    let _ = writeln!(
+        s,
+        "{:>8} {:>7} {:>6} {:>6} {:>7} {:>8} {:>7} {:>7} {:>7} {:>7} {:>8} {:>8} {:>7} {:>8} {:>8} {:>8} {:>7} {:>5} {:>5}",
+        "",
+        "",
+        "KiB",
+        "",
+        "",
+        "µs",
+        "µs",
+        "µs",
+        "µs",
+        "",
+        "µs",
+        "",
+        "µs",
+        "µs",
+        "µs",
+        "",
+        "",
+        "",
+        ""
+    );
+    for g in runs {
+        let per_wake = g.cpu_per_vehicle_frame_us / g.wakeups;
+        let _ = writeln!(
+            s,
+            "{:>8} {:>7} {:>6} {:>6} {:>7} {:>8.1} {:>7.1} {:>7.1} {:>7.1} {:>7.2} {:>8.1} {:>8.1} {:>7.0} {:>8.0} {:>8.0} {:>8} {:>7} {:>5} {:>5}",
+            g.vehicles,
+            g.plants_per_process,
+            g.touch_kb,
+            g.priorities,
+            g.frames,
+            g.cpu_per_vehicle_frame_us,
+            g.brain_us,
+            g.plant_us,
+            g.mocap_us,
+            g.measured_wakeups,
+            per_wake,
+            per_wake / futex_us,
+            g.frame_to_command_us.p50,
+            g.frame_to_command_us.p99,
+            g.frame_to_command_us.max,
+            g.missing_commands,
+            g.late_commands,
+            g.late_mocap_frames,
+            if g.held_rate { "yes" } else { "no" }
+        );
+    }
+    s
+}
+
 /// The vehicle-frame table: measured CPU per vehicle-frame, broken down, beside its floor.
 pub fn vehicle_frame_table(runs: &[crate::frame_cost::VehicleFrame]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "one vehicle-frame, real time: CPU of the swarm / (vehicles x frames), beside its floor = wake-ups needed x futex handoff (same vCPU, this run) + the single-process simulator's CPU; woken = the processes' voluntary context switches / (vehicles x frames)"
+        "one vehicle-frame, real time: CPU of the swarm / (vehicles x frames), beside its floor = wake-ups needed x futex handoff (same vCPU, this run) + the single-process simulator's CPU, and beside the bare wake graph of the same size (graph: futex wake-ups and 160-byte copies only, this run); woken = the processes' voluntary context switches / (vehicles x frames)"
     );
     let _ = writeln!(
         s,
-        "{:>8} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7}",
+        "{:>8} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7} {:>8} {:>7}",
         "vehicles",
         "plants/p",
         "measured",
@@ -81,17 +167,19 @@ pub fn vehicle_frame_table(runs: &[crate::frame_cost::VehicleFrame]) -> String {
         "futex",
         "maths",
         "floor",
-        "x floor"
+        "x floor",
+        "graph",
+        "x graph"
     );
     let _ = writeln!(
         s,
-        "{:>8} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7}",
-        "", "", "µs", "µs", "µs", "µs", "needed", "measured", "µs", "µs", "µs", ""
+        "{:>8} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7} {:>8} {:>7}",
+        "", "", "µs", "µs", "µs", "µs", "needed", "measured", "µs", "µs", "µs", "", "µs", ""
     );
     for v in runs {
         let _ = writeln!(
             s,
-            "{:>8} {:>7} {:>9.1} {:>8.1} {:>8.1} {:>8.1} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>9.2} {:>7.1}",
+            "{:>8} {:>7} {:>9.1} {:>8.1} {:>8.1} {:>8.1} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>9.2} {:>7.1} {:>8.1} {:>7.1}",
             v.vehicles,
             v.plants_per_process,
             v.measured_us,
@@ -103,7 +191,9 @@ pub fn vehicle_frame_table(runs: &[crate::frame_cost::VehicleFrame]) -> String {
             v.futex_us,
             v.mathematics_us,
             v.floor_us,
-            v.ratio
+            v.ratio,
+            v.graph_us,
+            v.x_graph
         );
     }
     s
@@ -305,6 +395,10 @@ pub fn table(r: &Results) -> String {
     if !r.vehicle_frame.is_empty() {
         s.push('\n');
         s.push_str(&vehicle_frame_table(&r.vehicle_frame));
+    }
+    if !r.wake_graph.is_empty() {
+        s.push('\n');
+        s.push_str(&wake_graph_table(&r.wake_graph, futex_same_vcpu_us(&r.hop)));
     }
     if !r.scale.is_empty() {
         s.push('\n');

@@ -238,3 +238,52 @@ fn bridge_smoke() {
     assert_eq!(lockstep.len(), 2, "{r}");
     assert!(lockstep.iter().all(|l| positive(&l["speed"])), "{r}");
 }
+
+#[test]
+fn wake_graph_smoke() {
+    use echelon_bench::wake_graph::{self, GraphConfig};
+    let exe = bins().join("echelon-bench");
+    let env = Env {
+        work: std::env::temp_dir().join("echelon-bench-smoke-graph"),
+        ..env()
+    };
+    // 5 vehicles, 2 airframes per plant process: 1 mocap + 3 plants + 5 brains.
+    let cfg = GraphConfig {
+        vehicles: 5,
+        per_plant: 2,
+        window: Duration::from_secs(2),
+        touch_kb: 16,
+    };
+    let g = wake_graph::run(&env, &exe, &cfg).expect("wake graph");
+    assert_eq!((g.vehicles, g.plants_per_process, g.touch_kb), (5, 2, 16));
+    assert!(g.frames > 0, "{g:?}");
+    // every (vehicle, frame) of the window is either a latency or a missing command
+    assert_eq!(
+        g.frame_to_command_us.n as u64 + g.missing_commands,
+        5 * g.frames,
+        "{g:?}"
+    );
+    assert!(
+        g.frame_to_command_us.n > 0 && g.frame_to_command_us.p50.is_finite(),
+        "{g:?}"
+    );
+    assert!(
+        g.brain_us > 0.0 && g.plant_us > 0.0 && g.mocap_us > 0.0,
+        "{g:?}"
+    );
+    assert!(
+        (g.wakeups - (1.0 + 3.0 / 5.0 + 1.0 / 5.0)).abs() < 1e-12,
+        "{g:?}"
+    );
+    assert!(g.measured_wakeups > 0.0, "{g:?}");
+    // the shared file is gone
+    let left: Vec<_> = std::fs::read_dir("/dev/shm")
+        .expect("/dev/shm")
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&format!("echelon-bench-graph-{}x", std::process::id())))
+        .collect();
+    assert!(left.is_empty(), "left in /dev/shm: {left:?}");
+    let table = report::wake_graph_table(&[g], 2.0);
+    assert!(table.lines().count() == 4, "{table}");
+}
