@@ -49,11 +49,13 @@ const H_STOP: usize = 4;
 const H_GO: usize = 8;
 /// The last frame the mocap published (u32, own cache line).
 const H_FRAME: usize = 64;
-/// Parameters: vehicles, airframes per plant process, frame capacity, KiB touched per wake-up.
+/// Parameters: vehicles, airframes per plant process, frame capacity, KiB touched per wake-up,
+/// the bench's pid.
 const H_VEHICLES: usize = 128;
 const H_PER_PLANT: usize = 132;
 const H_FRAMES: usize = 136;
 const H_TOUCH_KB: usize = 140;
+const H_PARENT: usize = 144;
 /// A vehicle's slot: its pose word and pose, its command word and command (own cache lines).
 const SLOT: usize = 512;
 const POSE_WORD: usize = 0;
@@ -252,6 +254,7 @@ pub fn run(env: &Env, exe: &Path, cfg: &GraphConfig) -> Result<WakeGraphResult, 
         (H_PER_PLANT, per_plant),
         (H_FRAMES, frames),
         (H_TOUCH_KB, cfg.touch_kb),
+        (H_PARENT, std::process::id() as usize),
     ] {
         let v = u32::try_from(v).map_err(|_| format!("wake graph: {v} is too large"))?;
         shm.u32_at(off).store(v, Ordering::Release);
@@ -516,10 +519,23 @@ fn sleep_until(deadline_ns: u64) {
     };
 }
 
-/// Runs one child until the bench sets the stop flag.
+/// Runs one child until the bench sets the stop flag; a child whose bench is gone (killed, so
+/// that it could not set the flag) is killed with it.
 pub fn peer(a: &PeerArgs) -> Result<(), String> {
     let shm = SharedFile::open(&a.shm)?;
     let l = Layout::of(&shm)?;
+    // SAFETY: prctl(2) PR_SET_PDEATHSIG with a signal number; it only sets this process's
+    // parent-death signal.
+    unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) };
+    // The bench may have died before the call: then this process has another parent already.
+    // SAFETY: getppid(2) has no arguments and cannot fail.
+    let parent = unsafe { libc::getppid() } as u32;
+    if parent != shm.u32_at(H_PARENT).load(Ordering::Acquire) {
+        return Err(format!(
+            "{}: the bench that made it is gone (this process's parent is {parent})",
+            a.shm.display()
+        ));
+    }
     let touch = Touch::new(shm.u32_at(H_TOUCH_KB).load(Ordering::Acquire) as usize);
     let stop = || shm.u32_at(H_STOP).load(Ordering::Acquire) != 0;
     match a.role {

@@ -287,3 +287,70 @@ fn wake_graph_smoke() {
     let table = report::wake_graph_table(&[g], 2.0);
     assert!(table.lines().count() == 4, "{table}");
 }
+
+/// The processes whose command line mentions `needle` (from /proc/*/cmdline).
+fn processes_mentioning(needle: &str) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .expect("/proc")
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .is_ok_and(|c| String::from_utf8_lossy(&c).contains(needle))
+        })
+        .collect()
+}
+
+#[test]
+fn a_killed_wake_graph_takes_its_processes_with_it() {
+    let exe = bins().join("echelon-bench");
+    let work =
+        std::env::temp_dir().join(format!("echelon-bench-smoke-kill-{}", std::process::id()));
+    let mut bench = std::process::Command::new(&exe)
+        .args([
+            "--work-dir",
+            &work.display().to_string(),
+            "wake-graph",
+            "3",
+            "--seconds",
+            "60",
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("starting echelon-bench");
+    let shm = format!("/dev/shm/echelon-bench-graph-{}x0", bench.id());
+    // the graph's 1 mocap + 3 plants + 3 brains, once the futex floor before it is done
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while processes_mentioning(&shm).len() < 7 {
+        if std::time::Instant::now() > deadline || bench.try_wait().ok().flatten().is_some() {
+            let _ = bench.kill();
+            let _ = bench.wait();
+            for pid in processes_mentioning(&shm) {
+                // SAFETY: SIGKILL to a wake-graph child this test's bench started.
+                unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+            }
+            let _ = std::fs::remove_file(&shm);
+            panic!("the wake graph's 7 processes never all ran");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    bench.kill().expect("SIGKILL to the bench");
+    bench.wait().expect("reaping the bench");
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    let mut left = processes_mentioning(&shm);
+    while !left.is_empty() && std::time::Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+        left = processes_mentioning(&shm);
+    }
+    for &pid in &left {
+        // SAFETY: as above; only reached when the test is about to fail.
+        unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+    }
+    let _ = std::fs::remove_file(&shm);
+    let _ = std::fs::remove_dir_all(&work);
+    assert!(
+        left.is_empty(),
+        "still running 10 s after the bench was killed: {left:?}"
+    );
+}
