@@ -215,6 +215,44 @@ pub fn remove_half_made_segments(prefix: &str) -> usize {
     removed
 }
 
+/// The lock on one swarm's sweeps of its half-made segments: an abstract Unix socket named
+/// after the swarm's prefix, bound by the process that sweeps. Only one socket can hold a name;
+/// the kernel frees it when the socket closes, also when its process is killed; and it leaves
+/// no file behind (a clean stop leaves the root folder empty).
+pub(crate) struct SweepLock {
+    _socket: std::os::unix::net::UnixDatagram,
+}
+
+impl SweepLock {
+    /// The lock of `prefix` if no other process holds it (`Ok(None)` when one does).
+    pub(crate) fn try_take(prefix: &str) -> std::io::Result<Option<SweepLock>> {
+        use std::os::linux::net::SocketAddrExt;
+        let name = format!("echelon-half-made-sweep/{prefix}");
+        let addr = std::os::unix::net::SocketAddr::from_abstract_name(name.as_bytes())?;
+        match std::os::unix::net::UnixDatagram::bind_addr(&addr) {
+            Ok(socket) => Ok(Some(SweepLock { _socket: socket })),
+            Err(e) if e.kind() == std::io::ErrorKind::AddrInUse => Ok(None),
+            Err(e) => Err(e),
+        }
+    }
+}
+
+/// Sweeps the half-made segments of `prefix` ([`sweep_half_made_segments`]) unless another
+/// process of the swarm holds its [`SweepLock`] (it is sweeping them, or swept them less than
+/// 250 ms ago: [`HalfMadeSweeper`] keeps the lock until its next sweep); returns how many it
+/// removed. A sweep stats every file of the swarm in /dev/shm, thousands at 256 vehicles, and
+/// every process that opens a service sweeps every 250 ms for as long as the call lasts: without
+/// the lock, a 256-vehicle start-up (289 processes) swept /dev/shm hundreds of times a second,
+/// which slowed the calls, which kept more processes sweeping. Where the lock cannot be made
+/// at all, it sweeps.
+pub(crate) fn gated_sweep(prefix: &str) -> usize {
+    match SweepLock::try_take(prefix) {
+        Ok(Some(_lock)) => sweep_half_made_segments(prefix),
+        Ok(None) => 0,
+        Err(_) => sweep_half_made_segments(prefix),
+    }
+}
+
 /// [`remove_half_made_segments`], saying on stderr what it removed and where (a log then shows
 /// that a killed process left one); returns the count.
 pub(crate) fn sweep_half_made_segments(prefix: &str) -> usize {
@@ -229,7 +267,8 @@ pub(crate) fn sweep_half_made_segments(prefix: &str) -> usize {
 }
 
 /// Sweeps the half-made segments of a prefix ([`remove_half_made_segments`]) every 250 ms on a
-/// thread of its own while it lives: put around every iceoryx2 call that may clean up dead
+/// thread of its own while it lives, unless another process of the swarm holds their
+/// [`SweepLock`] ([`gated_sweep`]): put around every iceoryx2 call that may clean up dead
 /// nodes (node creation, service opening, [`Bus::cleanup_dead_nodes`](crate::Bus)). Such a call
 /// retries a half-made segment for as long as it exists, also one too young to be swept when
 /// the call began (a process killed a moment ago, restarted at once): once that segment is old
@@ -249,16 +288,31 @@ impl HalfMadeSweeper {
         let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         let flag = std::sync::Arc::clone(&stop);
         let prefix = prefix.to_string();
+
         let thread = std::thread::Builder::new()
             .name("half-made-sweep".into())
             .spawn(move || {
+                // The swarm's sweep lock, kept from one sweep to the next: no other process
+                // sweeps the swarm in between.
+                let mut held: Option<SweepLock> = None;
                 while !flag.load(std::sync::atomic::Ordering::Relaxed) {
                     std::thread::park_timeout(std::time::Duration::from_millis(250));
                     if flag.load(std::sync::atomic::Ordering::Relaxed) {
                         break;
                     }
-                    sweep_half_made_segments(&prefix);
+                    held = None;
+                    match SweepLock::try_take(&prefix) {
+                        Ok(Some(lock)) => {
+                            sweep_half_made_segments(&prefix);
+                            held = Some(lock);
+                        }
+                        Ok(None) => {}
+                        Err(_) => {
+                            sweep_half_made_segments(&prefix);
+                        }
+                    }
                 }
+                drop(held);
             })
             .ok();
         Self { stop, thread }
@@ -314,6 +368,32 @@ mod tests {
         assert!(validate_name(&"x".repeat(32)).is_ok());
         let e = validate_name("a/b").err().map(|e| e.to_string());
         assert!(e.is_some_and(|s| s.contains("\"a/b\"")));
+    }
+
+    #[test]
+    fn one_sweep_lock_per_prefix_and_free_again_once_dropped() {
+        let prefix = format!("e.lock{}.", std::process::id());
+        let first = SweepLock::try_take(&prefix).expect("an abstract socket");
+        assert!(first.is_some());
+        assert!(
+            SweepLock::try_take(&prefix)
+                .expect("an abstract socket")
+                .is_none()
+        );
+        // another swarm's lock is its own
+        let other = format!("e.lock{}b.", std::process::id());
+        assert!(
+            SweepLock::try_take(&other)
+                .expect("an abstract socket")
+                .is_some()
+        );
+        assert_eq!(gated_sweep(&prefix), 0, "swept under another's lock");
+        drop(first);
+        assert!(
+            SweepLock::try_take(&prefix)
+                .expect("an abstract socket")
+                .is_some()
+        );
     }
 
     #[test]

@@ -154,7 +154,7 @@ impl Bus {
         })?;
         // Node creation cleans up the dead nodes' ports, which opens their connections: first
         // remove the segments a killed process left half made, or that clean-up waits forever.
-        crate::namespace::sweep_half_made_segments(&prefix);
+        crate::namespace::gated_sweep(&prefix);
         let sweeper = HalfMadeSweeper::start(&prefix);
         let node = NodeBuilder::new()
             .name(&name)
