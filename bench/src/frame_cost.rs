@@ -110,16 +110,21 @@ impl VehicleFrame {
     }
 }
 
+/// Wake-ups per vehicle-frame a swarm of `vehicles` needs with `per_plant` airframes per plant
+/// process: 1 for the brain, ceil(N / M) / N for the plant processes, 1 / N for the mocap.
+pub fn wakeups_needed(vehicles: usize, per_plant: usize) -> f64 {
+    let n = vehicles.max(1) as f64;
+    let plant_processes = vehicles.max(1).div_ceil(per_plant.max(1)) as f64;
+    1.0 + plant_processes / n + 1.0 / n
+}
+
 /// The vehicle-frame of real-time run `r` against the futex handoff `futex_us` and the
 /// simulator's `math` of the same size.
 pub fn vehicle_frame(r: &RealTimeResult, futex_us: f64, math: &Mathematics) -> VehicleFrame {
     let n = r.vehicles.max(1) as f64;
-    let m = r.plants_per_process.max(1) as f64;
     // % of one vCPU at RATE_HZ frames per second -> µs per frame.
     let per_frame_us = |pct: f64| pct / 100.0 / RATE_HZ * 1e6;
-    // ceil(N / M) plant processes (the last may host fewer).
-    let plant_processes = (n / m).ceil();
-    let wakeups = 1.0 + plant_processes / n + 1.0 / n;
+    let wakeups = wakeups_needed(r.vehicles, r.plants_per_process);
     let floor_us = wakeups * futex_us + math.us_per_vehicle_frame;
     let measured_us = per_frame_us(r.cost.cpu_per_vehicle_pct);
     VehicleFrame {

@@ -10,11 +10,12 @@
 use crate::procs::{Procs, pin_to, unpin};
 use crate::shm::{SharedFile, futex_wait, futex_wake};
 use crate::stats::{Summary, summarize};
+use crate::swarm::unique_swarm;
 use echelon_bus::{Bus, TopicKind, WaitOutcome, Waiter};
 use echelon_messages::Pose;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 /// Payload size, bytes: one [`Pose`], the largest message a brain reads every frame.
@@ -110,16 +111,6 @@ pub fn run_all(
     Ok(out)
 }
 
-static RUN: AtomicU32 = AtomicU32::new(0);
-
-fn unique(tag: &str) -> String {
-    format!(
-        "{tag}{}x{}",
-        std::process::id(),
-        RUN.fetch_add(1, Ordering::Relaxed)
-    )
-}
-
 /// One transport at one placement.
 pub fn run_one(
     exe: &Path,
@@ -143,7 +134,7 @@ pub fn run_one(
     let mut rtts: Vec<f64> = Vec::with_capacity(total);
     match transport {
         Transport::Bus => {
-            let swarm = unique("bh");
+            let swarm = unique_swarm("bh");
             peer_args.extend(["--swarm".into(), swarm.clone()]);
             procs
                 .spawn("hop-peer", exe, &peer_args, None)
@@ -188,7 +179,7 @@ pub fn run_one(
             r?;
         }
         Transport::Futex => {
-            let path = PathBuf::from(format!("/dev/shm/{}", unique("echelon-bench-futex-")));
+            let path = PathBuf::from(format!("/dev/shm/{}", unique_swarm("echelon-bench-futex-")));
             let shm = SharedFile::create(&path, SHM_LEN)?;
             peer_args.extend(["--shm".into(), path.display().to_string()]);
             let spawned = procs.spawn("hop-peer", exe, &peer_args, None);

@@ -281,14 +281,13 @@ fn run(cli: Cli) -> Result<(), String> {
             seconds: window,
             touch_kb,
         } => {
-            let floor = hop::run_all(&exe, 20_000, &placements("same")?, &[Transport::Futex])?;
+            let floor = same_vcpu_futex_floor(&exe)?;
+            let window = seconds("--seconds", window)?;
             let mut runs = Vec::new();
             for n in vehicles {
                 let cfg = wake_graph::GraphConfig {
-                    vehicles: n,
-                    per_plant: env.plants_per_process,
-                    window: seconds("--seconds", window)?,
                     touch_kb,
+                    ..wake_graph::GraphConfig::of_swarm(&env, n, window)
                 };
                 runs.push(wake_graph::run(&env, &exe, &cfg)?);
             }
@@ -413,8 +412,9 @@ fn run(cli: Cli) -> Result<(), String> {
             vehicles,
             seconds: window_s,
         } => {
-            let floor = hop::run_all(&exe, 20_000, &placements("same")?, &[Transport::Futex])?;
-            let r = swarm::real_time(&env, vehicles, seconds("--seconds", window_s)?)?;
+            let floor = same_vcpu_futex_floor(&exe)?;
+            let window = seconds("--seconds", window_s)?;
+            let r = swarm::real_time(&env, vehicles, window)?;
             let math = frame_cost::mathematics(vehicles, MATH_SIM_S)?;
             let rs = [r];
             out!(
@@ -426,12 +426,7 @@ fn run(cli: Cli) -> Result<(), String> {
             let graph = wake_graph::run(
                 &env,
                 &exe,
-                &wake_graph::GraphConfig {
-                    vehicles,
-                    per_plant: env.plants_per_process,
-                    window: seconds("--seconds", window_s)?,
-                    touch_kb: 0,
-                },
+                &wake_graph::GraphConfig::of_swarm(&env, vehicles, window),
             )?;
             let mut vf = [frame_cost::vehicle_frame(&rs[0], futex, &math)];
             vf[0].set_graph(&graph);
@@ -540,13 +535,11 @@ fn run(cli: Cli) -> Result<(), String> {
                         .push(format!("frame to command, {n} vehicles: {e}")),
                 }
                 say!("echelon-bench: the bare wake graph, {n} vehicles, {f2c_seconds} s");
-                let cfg = wake_graph::GraphConfig {
-                    vehicles: n,
-                    per_plant: env.plants_per_process,
-                    window,
-                    touch_kb: 0,
-                };
-                match wake_graph::run(&env, &exe, &cfg) {
+                match wake_graph::run(
+                    &env,
+                    &exe,
+                    &wake_graph::GraphConfig::of_swarm(&env, n, window),
+                ) {
                     Ok(g) => {
                         if let Some(v) = r.vehicle_frame.iter_mut().find(|v| v.vehicles == n) {
                             v.set_graph(&g);
@@ -604,6 +597,12 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
     }
+}
+
+/// The futex handoff between two processes on one vCPU, 20 000 round trips: the floor printed
+/// beside a vehicle-frame and a wake graph.
+fn same_vcpu_futex_floor(exe: &std::path::Path) -> Result<Vec<hop::HopResult>, String> {
+    hop::run_all(exe, 20_000, &placements("same")?, &[Transport::Futex])
 }
 
 /// A duration from a command-line number of seconds, or what is wrong with it.

@@ -277,6 +277,26 @@ pub fn machine_jiffies() -> Option<(u64, u64)> {
     Some((total - idle, total))
 }
 
+/// The whole machine's busy share between two [`machine_jiffies`] readings, % of one vCPU
+/// (200 % is a 2-vCPU machine fully busy).
+pub fn machine_busy_pct(before: (u64, u64), after: (u64, u64)) -> f64 {
+    let busy = after.0.saturating_sub(before.0) as f64;
+    let all = after.1.saturating_sub(before.1).max(1) as f64;
+    let vcpus = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+    100.0 * vcpus * busy / all
+}
+
+/// CPU time of a process so far, ns (`/proc/<pid>/schedstat`: time on a CPU, summed over its
+/// threads; finer than the clock ticks of [`cpu_seconds`]).
+pub fn cpu_ns(pid: u32) -> Option<u64> {
+    std::fs::read_to_string(format!("/proc/{pid}/schedstat"))
+        .ok()?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
+}
+
 /// A process's memory and threads from `/proc/<pid>/status`, KiB (threads: a count).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct MemStatus {

@@ -6,7 +6,9 @@
 //! never wakes on a notification, so it adds no wake-ups to the swarm; the subscriber queues
 //! (64 samples, 1.28 s at 50 Hz) hold what arrives between polls.
 
-use crate::procs::{Procs, context_switches, cpu_seconds, machine_jiffies, memory_kib};
+use crate::procs::{
+    Procs, context_switches, cpu_seconds, machine_busy_pct, machine_jiffies, memory_kib,
+};
 use crate::stats::{Summary, summarize};
 use echelon_bus::{Bus, CLOCK_SOURCE, Subscriber, TopicKind};
 use echelon_core::scenario::ClockMode;
@@ -580,9 +582,6 @@ impl Flight {
             o
         };
         let machine1 = machine_jiffies().unwrap_or((0, 0));
-        let busy = machine1.0.saturating_sub(machine0.0) as f64;
-        let all = machine1.1.saturating_sub(machine0.1).max(1) as f64;
-        let vcpus = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
         let (shm_files, shm_bytes, shm_allocated_bytes) = shm_footprint(self.buses[0].swarm());
         Cost {
             processes: after.len(),
@@ -595,7 +594,7 @@ impl Flight {
                 / self.vehicles.len().max(1) as f64,
             cpu_leader_pct: mean_pct("leader"),
             cpu_follower_pct: mean_pct("follower"),
-            machine_busy_pct: 100.0 * vcpus * busy / all,
+            machine_busy_pct: machine_busy_pct(machine0, machine1),
             rss_kib: mean(rss[0]),
             rss_anon_kib: mean(rss[1]),
             rss_shmem_kib: mean(rss[2]),
@@ -652,6 +651,27 @@ pub fn shm_footprint(swarm: &str) -> (usize, u64, u64) {
 /// How long a swarm of `n` vehicles may take to start.
 pub(crate) fn ready_timeout(n: usize) -> Duration {
     Duration::from_secs(30) + Duration::from_millis(300 * n as u64)
+}
+
+/// Frames late against the mocap's schedule, and the worst lateness, ms, of the frames
+/// `(number, stamp ns)`: at best frame k is stamped s0 + k T, so lateness is measured against
+/// the earliest fit s0 = min(stamp_k - k T), and a frame is late when it is more than half a
+/// period `period_ns` behind.
+pub(crate) fn mocap_lateness(
+    stamps: impl Iterator<Item = (u64, u64)> + Clone,
+    period_ns: u64,
+) -> (u64, f64) {
+    let behind = |(k, s): (u64, u64)| s as i128 - k as i128 * period_ns as i128;
+    let Some(base) = stamps.clone().map(behind).min() else {
+        return (0, 0.0);
+    };
+    let lateness_ms = stamps.map(|f| (behind(f) - base) as f64 * 1e-6);
+    lateness_ms.fold((0, 0.0), |(late, worst), ms| {
+        (
+            late + u64::from(ms > 0.5e-6 * period_ns as f64),
+            f64::max(worst, ms),
+        )
+    })
 }
 
 /// Flies `n` vehicles in real time for `window` (after start-up and a second of settling) and
@@ -745,21 +765,7 @@ pub(crate) fn measure_real_time(
             }
         }
     }
-    // The mocap's schedule: stamp_k = s0 + k T at best; lateness against the earliest fit.
-    let base = ticks
-        .iter()
-        .map(|(k, s)| *s as i128 - (*k as i128) * period_ns as i128)
-        .min()
-        .unwrap_or(0);
-    let lateness: Vec<f64> = ticks
-        .iter()
-        .map(|(k, s)| (*s as i128 - (*k as i128) * period_ns as i128 - base) as f64 * 1e-6)
-        .collect();
-    let late_mocap = lateness
-        .iter()
-        .filter(|l| **l > 0.5e-6 * period_ns as f64)
-        .count() as u64;
-    let worst = lateness.iter().copied().fold(0.0, f64::max);
+    let (late_mocap, worst) = mocap_lateness(ticks.iter().map(|(&k, &s)| (k, s)), period_ns);
     let (mut bm, mut bl) = (0u64, 0u64);
     for (a, b) in s0.iter().zip(&s1) {
         if let (Some(a), Some(b)) = (a, b) {

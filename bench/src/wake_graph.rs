@@ -27,11 +27,13 @@
 //! processes are (`--priorities`); all are reaped, and the shared file removed, at the end, also
 //! on an error.
 
-use crate::procs::{Procs, machine_jiffies};
+use crate::frame_cost::wakeups_needed;
+use crate::procs::{Procs, cpu_ns, machine_busy_pct, machine_jiffies};
 use crate::shm::{SharedFile, futex_wait, futex_wake};
 use crate::stats::{Summary, summarize};
-use crate::swarm::{Env, RATE_HZ};
+use crate::swarm::{Env, RATE_HZ, mocap_lateness, unique_swarm};
 use echelon_core::supervision::ProcessKind;
+use echelon_messages::monotonic_ns;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -163,6 +165,19 @@ pub struct GraphConfig {
     pub touch_kb: usize,
 }
 
+impl GraphConfig {
+    /// The graph of a swarm of `vehicles` as `env` flies it (its airframes per plant process),
+    /// measured for `window`, with no working set: the one beside that swarm's vehicle-frame.
+    pub fn of_swarm(env: &Env, vehicles: usize, window: Duration) -> GraphConfig {
+        GraphConfig {
+            vehicles,
+            per_plant: env.plants_per_process,
+            window,
+            touch_kb: 0,
+        }
+    }
+}
+
 /// One run of the wake graph.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct WakeGraphResult {
@@ -207,17 +222,6 @@ pub struct WakeGraphResult {
     pub held_rate: bool,
 }
 
-/// CPU time of a process so far, ns (`/proc/<pid>/schedstat`: time on a CPU, summed over its
-/// threads; finer than the clock ticks of `/proc/<pid>/stat`).
-pub fn cpu_ns(pid: u32) -> Option<u64> {
-    std::fs::read_to_string(format!("/proc/{pid}/schedstat"))
-        .ok()?
-        .split_whitespace()
-        .next()?
-        .parse()
-        .ok()
-}
-
 /// Removes the shared file when dropped.
 struct Unlink(PathBuf);
 
@@ -226,8 +230,6 @@ impl Drop for Unlink {
         let _ = std::fs::remove_file(&self.0);
     }
 }
-
-static RUN: AtomicU32 = AtomicU32::new(0);
 
 /// Runs the wake graph of `cfg` with the children `exe wake-graph-peer`, scheduled as `env`
 /// says; their logs go to `<env.work>/<run>/` (removed after a clean run).
@@ -241,22 +243,19 @@ pub fn run(env: &Env, exe: &Path, cfg: &GraphConfig) -> Result<WakeGraphResult, 
     // Frames for the settling, the window and 5 s of slack (a slow start-up of the bench).
     let frames = ((settle + cfg.window).as_secs_f64() * RATE_HZ).ceil() as usize + 250;
     let l = Layout::new(n, per_plant, frames);
-    let tag = format!(
-        "echelon-bench-graph-{}x{}",
-        std::process::id(),
-        RUN.fetch_add(1, Ordering::Relaxed)
-    );
+    let tag = unique_swarm("echelon-bench-graph-");
     let path = PathBuf::from(format!("/dev/shm/{tag}"));
     let shm = SharedFile::create(&path, l.len)?;
     let _unlink = Unlink(path.clone());
-    for (off, v) in [
-        (H_VEHICLES, n),
-        (H_PER_PLANT, per_plant),
-        (H_FRAMES, frames),
-        (H_TOUCH_KB, cfg.touch_kb),
-        (H_PARENT, std::process::id() as usize),
+    for (off, what, v) in [
+        (H_VEHICLES, "vehicles", n),
+        (H_PER_PLANT, "airframes per plant process", per_plant),
+        (H_FRAMES, "frames (the window is too long)", frames),
+        (H_TOUCH_KB, "--touch-kb", cfg.touch_kb),
+        (H_PARENT, "the bench's pid", std::process::id() as usize),
     ] {
-        let v = u32::try_from(v).map_err(|_| format!("wake graph: {v} is too large"))?;
+        let v = u32::try_from(v)
+            .map_err(|_| format!("wake graph: {what} {v} is more than {}", u32::MAX))?;
         shm.u32_at(off).store(v, Ordering::Release);
     }
     shm.write(l.latency, &vec![0xff; l.len - l.latency]);
@@ -400,22 +399,10 @@ pub fn run(env: &Env, exe: &Path, cfg: &GraphConfig) -> Result<WakeGraphResult, 
             }
         }
     }
-    let stamps: Vec<(usize, u64)> = (k0 + 1..=k1)
-        .map(|k| (k, shm.u64_at(l.stamp(k)).load(Ordering::Acquire)))
-        .collect();
-    let base = stamps
-        .iter()
-        .map(|&(k, s)| s as i128 - k as i128 * period_ns as i128)
-        .min()
-        .unwrap_or(0);
-    let lateness_ms: Vec<f64> = stamps
-        .iter()
-        .map(|&(k, s)| (s as i128 - k as i128 * period_ns as i128 - base) as f64 * 1e-6)
-        .collect();
-    let late_mocap = lateness_ms
-        .iter()
-        .filter(|&&ms| ms > 0.5e-6 * period_ns as f64)
-        .count() as u64;
+    let (late_mocap, worst_mocap_lateness_ms) = mocap_lateness(
+        (k0 + 1..=k1).map(|k| (k as u64, shm.u64_at(l.stamp(k)).load(Ordering::Acquire))),
+        period_ns,
+    );
 
     let delta = |range: std::ops::Range<usize>| -> f64 {
         range.map(|j| cpu1[j].saturating_sub(cpu0[j])).sum::<u64>() as f64 * 1e-3
@@ -425,9 +412,6 @@ pub fn run(env: &Env, exe: &Path, cfg: &GraphConfig) -> Result<WakeGraphResult, 
     let mocap_us = delta(0..1) / vehicle_frames;
     let plant_us = delta(1..1 + plants) / vehicle_frames;
     let brain_us = delta(1 + plants..all.len()) / vehicle_frames;
-    let busy = machine1.0.saturating_sub(machine0.0) as f64;
-    let total = machine1.1.saturating_sub(machine0.1).max(1) as f64;
-    let vcpus = std::thread::available_parallelism().map_or(1, |v| v.get()) as f64;
     let _ = std::fs::remove_dir_all(&dir);
     Ok(WakeGraphResult {
         vehicles: n,
@@ -440,14 +424,14 @@ pub fn run(env: &Env, exe: &Path, cfg: &GraphConfig) -> Result<WakeGraphResult, 
         brain_us,
         plant_us,
         mocap_us,
-        wakeups: 1.0 + plants as f64 / n as f64 + 1.0 / n as f64,
+        wakeups: wakeups_needed(n, per_plant),
         measured_wakeups: sw1.saturating_sub(sw0) as f64 / vehicle_frames,
         frame_to_command_us: summarize(&mut lat),
         missing_commands: missing,
         late_commands: late,
         late_mocap_frames: late_mocap,
-        worst_mocap_lateness_ms: lateness_ms.iter().copied().fold(0.0, f64::max),
-        machine_busy_pct: busy / total * vcpus * 100.0,
+        worst_mocap_lateness_ms,
+        machine_busy_pct: machine_busy_pct(machine0, machine1),
         held_rate: missing == 0 && late == 0 && late_mocap == 0,
     })
 }
@@ -490,16 +474,6 @@ impl Touch {
             *b = std::hint::black_box(b.wrapping_add(1));
         }
     }
-}
-
-fn now_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes one timespec into the valid, exclusively borrowed `ts`.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 /// Sleeps until `CLOCK_MONOTONIC` reads `deadline_ns` (or a signal).
@@ -551,6 +525,21 @@ pub fn peer(a: &PeerArgs) -> Result<(), String> {
     }
 }
 
+/// Waits until `word` no longer holds `seen` and returns what it holds, or `None` once the
+/// bench has set the stop flag (looked at every [`POLL`] at least).
+fn next_change(word: &AtomicU32, seen: u32, stop: &dyn Fn() -> bool) -> Option<u32> {
+    loop {
+        let v = word.load(Ordering::Acquire);
+        if stop() {
+            return None;
+        }
+        if v != seen {
+            return Some(v);
+        }
+        futex_wait(word, seen, POLL);
+    }
+}
+
 fn ready(shm: &SharedFile) {
     shm.u32_at(H_READY).fetch_add(1, Ordering::AcqRel);
 }
@@ -563,20 +552,19 @@ fn mocap(
 ) -> Result<(), String> {
     ready(shm);
     let go = shm.u32_at(H_GO);
-    while go.load(Ordering::Acquire) == 0 {
-        if stop() {
-            return Ok(());
-        }
-        futex_wait(go, 0, POLL);
+    if next_change(go, 0, stop).is_none() {
+        return Ok(());
     }
     let period_ns = (1e9 / RATE_HZ) as u64;
-    let start = now_ns();
+    let frame_word = shm.u32_at(H_FRAME);
+    let start = monotonic_ns();
     for k in 1..=l.frames {
         sleep_until(start + k as u64 * period_ns);
         if stop() {
             return Ok(());
         }
-        shm.u64_at(l.stamp(k)).store(now_ns(), Ordering::Release);
+        shm.u64_at(l.stamp(k))
+            .store(monotonic_ns(), Ordering::Release);
         touch.run();
         for i in 0..l.vehicles {
             let slot = l.slot(i);
@@ -585,12 +573,10 @@ fn mocap(
             word.store(k as u32, Ordering::Release);
             futex_wake(word, 1);
         }
-        shm.u32_at(H_FRAME).store(k as u32, Ordering::Release);
+        frame_word.store(k as u32, Ordering::Release);
     }
-    // Past the last frame: wait for the stop.
-    while !stop() {
-        futex_wait(go, 1, POLL);
-    }
+    // Past the last frame: wait for the stop (the go word stays 1).
+    let _ = next_change(go, 1, stop);
     Ok(())
 }
 
@@ -603,28 +589,21 @@ fn brain(
 ) -> Result<(), String> {
     let slot = l.slot(i);
     let word = shm.u32_at(slot + POSE_WORD);
+    let cmd_word = shm.u32_at(slot + CMD_WORD);
     let p = i / l.per_plant;
     let plant_word = shm.u32_at(l.plant(p));
     let group = l.airframes(p).len() as u32;
     let mut pose = [0u8; MSG];
     let mut seen = 0u32;
     ready(shm);
-    loop {
-        let k = word.load(Ordering::Acquire);
-        if stop() {
-            return Ok(());
-        }
-        if k == seen {
-            futex_wait(word, seen, POLL);
-            continue;
-        }
+    while let Some(k) = next_change(word, seen, stop) {
         seen = k;
         shm.read(slot + POSE_DATA, &mut pose);
         touch.run();
         shm.write(slot + CMD_DATA, &pose);
-        shm.u32_at(slot + CMD_WORD).store(k, Ordering::Release);
+        cmd_word.store(k, Ordering::Release);
         let stamp = shm.u64_at(l.stamp(k as usize)).load(Ordering::Acquire);
-        let us = (now_ns().saturating_sub(stamp) / 1000).min(u64::from(NONE - 1)) as u32;
+        let us = (monotonic_ns().saturating_sub(stamp) / 1000).min(u64::from(NONE - 1)) as u32;
         shm.u32_at(l.latency(i, k as usize))
             .store(us, Ordering::Release);
         // The plant process is woken once it has every command of the frame.
@@ -632,6 +611,7 @@ fn brain(
             futex_wake(plant_word, 1);
         }
     }
+    Ok(())
 }
 
 fn plant(
@@ -647,15 +627,7 @@ fn plant(
     let mut cmd = [0u8; MSG];
     let mut seen = 0u32;
     ready(shm);
-    loop {
-        let c = word.load(Ordering::Acquire);
-        if stop() {
-            return Ok(());
-        }
-        if c == seen {
-            futex_wait(word, seen, POLL);
-            continue;
-        }
+    while let Some(c) = next_change(word, seen, stop) {
         seen = c;
         touch.run();
         for (j, i) in airframes.clone().enumerate() {
@@ -668,6 +640,7 @@ fn plant(
             }
         }
     }
+    Ok(())
 }
 
 #[cfg(test)]

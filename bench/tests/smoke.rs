@@ -319,7 +319,15 @@ fn a_killed_wake_graph_takes_its_processes_with_it() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .expect("starting echelon-bench");
-    let shm = format!("/dev/shm/echelon-bench-graph-{}x0", bench.id());
+    // the graph's shared file, whatever the run's number: /dev/shm/echelon-bench-graph-<pid>x<n>
+    let shm = format!("/dev/shm/echelon-bench-graph-{}x", bench.id());
+    let remove_shm = || {
+        for e in std::fs::read_dir("/dev/shm").expect("/dev/shm").flatten() {
+            if e.path().display().to_string().starts_with(&shm) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    };
     // the graph's 1 mocap + 3 plants + 3 brains, once the futex floor before it is done
     let deadline = std::time::Instant::now() + Duration::from_secs(60);
     while processes_mentioning(&shm).len() < 7 {
@@ -330,7 +338,7 @@ fn a_killed_wake_graph_takes_its_processes_with_it() {
                 // SAFETY: SIGKILL to a wake-graph child this test's bench started.
                 unsafe { libc::kill(pid as i32, libc::SIGKILL) };
             }
-            let _ = std::fs::remove_file(&shm);
+            remove_shm();
             panic!("the wake graph's 7 processes never all ran");
         }
         std::thread::sleep(Duration::from_millis(20));
@@ -347,7 +355,7 @@ fn a_killed_wake_graph_takes_its_processes_with_it() {
         // SAFETY: as above; only reached when the test is about to fail.
         unsafe { libc::kill(pid as i32, libc::SIGKILL) };
     }
-    let _ = std::fs::remove_file(&shm);
+    remove_shm();
     let _ = std::fs::remove_dir_all(&work);
     assert!(
         left.is_empty(),

@@ -246,10 +246,16 @@ impl SweepLock {
 /// which slowed the calls, which kept more processes sweeping. Where the lock cannot be made
 /// at all, it sweeps.
 pub(crate) fn gated_sweep(prefix: &str) -> usize {
+    sweep_under_lock(prefix).0
+}
+
+/// [`gated_sweep`], returning the lock it swept under (`None` when it did not sweep, or swept
+/// without one) for a caller that keeps it until its next sweep.
+fn sweep_under_lock(prefix: &str) -> (usize, Option<SweepLock>) {
     match SweepLock::try_take(prefix) {
-        Ok(Some(_lock)) => sweep_half_made_segments(prefix),
-        Ok(None) => 0,
-        Err(_) => sweep_half_made_segments(prefix),
+        Ok(Some(lock)) => (sweep_half_made_segments(prefix), Some(lock)),
+        Ok(None) => (0, None),
+        Err(_) => (sweep_half_made_segments(prefix), None),
     }
 }
 
@@ -288,7 +294,6 @@ impl HalfMadeSweeper {
         let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         let flag = std::sync::Arc::clone(&stop);
         let prefix = prefix.to_string();
-
         let thread = std::thread::Builder::new()
             .name("half-made-sweep".into())
             .spawn(move || {
@@ -300,19 +305,10 @@ impl HalfMadeSweeper {
                     if flag.load(std::sync::atomic::Ordering::Relaxed) {
                         break;
                     }
-                    held = None;
-                    match SweepLock::try_take(&prefix) {
-                        Ok(Some(lock)) => {
-                            sweep_half_made_segments(&prefix);
-                            held = Some(lock);
-                        }
-                        Ok(None) => {}
-                        Err(_) => {
-                            sweep_half_made_segments(&prefix);
-                        }
-                    }
+                    // Released first: this thread's own socket would hold the name.
+                    drop(held.take());
+                    held = sweep_under_lock(&prefix).1;
                 }
-                drop(held);
             })
             .ok();
         Self { stop, thread }
@@ -371,24 +367,27 @@ mod tests {
     }
 
     #[test]
-    fn one_sweep_lock_per_prefix_and_free_again_once_dropped() {
+    fn one_sweep_lock_per_prefix_and_no_sweep_under_anothers() {
         let prefix = format!("e.lock{}.", std::process::id());
         let first = SweepLock::try_take(&prefix).expect("an abstract socket");
         assert!(first.is_some());
-        assert!(
-            SweepLock::try_take(&prefix)
-                .expect("an abstract socket")
-                .is_none()
-        );
+        let again = SweepLock::try_take(&prefix).expect("an abstract socket");
+        assert!(again.is_none());
         // another swarm's lock is its own
         let other = format!("e.lock{}b.", std::process::id());
-        assert!(
-            SweepLock::try_take(&other)
-                .expect("an abstract socket")
-                .is_some()
-        );
+        let theirs = SweepLock::try_take(&other).expect("an abstract socket");
+        assert!(theirs.is_some());
+        // a half-made segment of the swarm, old enough to be swept
+        let half_made = std::path::Path::new(SHM_DIR).join(format!("{prefix}half-made"));
+        let f = std::fs::File::create(&half_made).expect("a file in /dev/shm");
+        f.set_modified(std::time::SystemTime::now() - 2 * HALF_MADE_MIN_AGE)
+            .expect("an old modification time");
+        drop(f);
         assert_eq!(gated_sweep(&prefix), 0, "swept under another's lock");
+        assert!(half_made.exists(), "removed under another's lock");
         drop(first);
+        assert_eq!(gated_sweep(&prefix), 1, "not swept once the lock was free");
+        assert!(!half_made.exists());
         assert!(
             SweepLock::try_take(&prefix)
                 .expect("an abstract socket")
